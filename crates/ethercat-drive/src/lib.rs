@@ -1,0 +1,2 @@
+//! ethercat-drive: drive a CiA 402 servo over EtherCAT.
+#![cfg_attr(not(feature = "std"), no_std)]

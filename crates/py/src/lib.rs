@@ -1,0 +1,1 @@
+//! Python bindings of fourbar (filled by the Python issue).

@@ -1,0 +1,5 @@
+//! The `fourbar` command-line tool.
+
+fn main() {
+    println!("fourbar");
+}
