@@ -1,0 +1,172 @@
+//! Reduced closed-chain dynamics of the four-bar by the Lagrange–d'Alembert projection
+//! (thesis 2.3, eq 2.42–2.64, re-derived; MODEL.md lists the printed errors).
+//!
+//! Open the loop at C: coordinates θ = (θ1, θ2, θ3) with θ2 relative to link 1. The open-chain
+//! model (eq 2.50) is M(θ) θ̈ + F(θ, θ̇) = β τ with, writing c2 = cos θ2, s2 = sin θ2,
+//! J1 = I1 + m1 Lc1², A2 = m2 Lc2² + I2, K = m2 d1 Lc2, J3 = I3 + m3 Lc3²:
+//!
+//! ```text
+//! M = [ J1 + m2 d1² + A2 + 2K c2   A2 + K c2   0  ]      F = [ −K s2 θ̇2 (2θ̇1 + θ̇2) ]
+//!     [ A2 + K c2                  A2          0  ]          [  K s2 θ̇1²            ]
+//!     [ 0                          0           J3 ]          [  0                    ]
+//! ```
+//!
+//! (eq 2.51 with M₂₂ = m2 Lc2² + I2, not m2 Lc1² + I2; eq 2.52.) The closure constraint
+//! (eq 2.54–2.60) makes θ̇ = S θ̇1 with S = [1; −J_g2⁻¹ J_g1] = [1; θ2′; θ3′] and
+//! θ̈ = S θ̈1 + S′ θ̇1², S′ = [0; θ2″; θ3″] (′ = d/dθ1, from [`crate::kinematics`]). Projecting
+//! with Sᵀ (eq 2.62–2.64, with the sign of the Ṡ term corrected):
+//!
+//! ```text
+//! M̄(θ1)     = Sᵀ M S
+//! F̄(θ1, θ̇1) = Sᵀ (F + M S′ θ̇1²)  = θ̇1² · [ −K s2 θ2′ (1 + θ2′) + θ2″ (M12 + M22 θ2′) + J3 θ3′ θ3″ ]
+//! ```
+//!
+//! Optional plant terms: the rotor inertia reflected through the pulley, J_r·n², adds to M̄;
+//! friction (viscous b·θ̇1 plus Coulomb) is returned separately in [`Reduced::friction_nm`].
+
+use crate::error::ModelError;
+use crate::model::{Model, Reduced};
+use crate::params::{ParamError, RobotParams};
+
+/// The thesis four-bar robot as a [`Model`]: closed-form kinematics and reduced dynamics.
+///
+/// Construct with [`FourBarModel::new`], which validates the parameters and precomputes the
+/// constant inertia combinations, so that one evaluation costs one `sincos`, one `sqrt`
+/// and four divisions, with no further trigonometry.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FourBarModel {
+    pub(crate) params: RobotParams,
+    /// +1 (up) or −1 (down).
+    pub(crate) branch_sign: f64,
+    pub(crate) d2_sq: f64,
+    pub(crate) d2_sq_minus_d3_sq: f64,
+    pub(crate) inv_d2: f64,
+    pub(crate) inv_d3: f64,
+    /// J1 + m2 d1² + A2: the constant part of M11.
+    m11_const: f64,
+    /// A2 = m2 Lc2² + I2 (M22, constant part of M12).
+    a2: f64,
+    /// K = m2 d1 Lc2.
+    k: f64,
+    /// J3 = I3 + m3 Lc3² (M33).
+    j3: f64,
+    /// Rotor inertia reflected to the link side, J_r n².
+    rotor_reflected: f64,
+    inv_coulomb_smoothing: f64,
+}
+
+impl FourBarModel {
+    /// A model of the robot `params`.
+    ///
+    /// # Errors
+    /// Any [`ParamError`] of [`RobotParams::validate`].
+    pub fn new(params: RobotParams) -> Result<Self, ParamError> {
+        params.validate()?;
+        Ok(Self::build(params))
+    }
+
+    /// The thesis robot (Table 2.1, [`RobotParams::THESIS`], which passes validation: tested).
+    #[must_use]
+    pub fn thesis() -> Self {
+        Self::build(RobotParams::THESIS)
+    }
+
+    /// Precomputes the constant inertia combinations; `params` must be valid.
+    fn build(params: RobotParams) -> Self {
+        let p = &params;
+        let j1 = p.i1_kgm2 + p.m1_kg * p.lc1_m * p.lc1_m;
+        let a2 = p.m2_kg * p.lc2_m * p.lc2_m + p.i2_kgm2;
+        let j3 = p.i3_kgm2 + p.m3_kg * p.lc3_m * p.lc3_m;
+        Self {
+            params,
+            branch_sign: params.branch.sign(),
+            d2_sq: p.d2_m * p.d2_m,
+            d2_sq_minus_d3_sq: p.d2_m * p.d2_m - p.d3_m * p.d3_m,
+            inv_d2: 1.0 / p.d2_m,
+            inv_d3: 1.0 / p.d3_m,
+            m11_const: j1 + p.m2_kg * p.d1_m * p.d1_m + a2,
+            a2,
+            k: p.m2_kg * p.d1_m * p.lc2_m,
+            j3,
+            rotor_reflected: p.rotor_inertia_kgm2 * p.transmission_ratio * p.transmission_ratio,
+            inv_coulomb_smoothing: if p.coulomb_smoothing_rad_s > 0.0 {
+                1.0 / p.coulomb_smoothing_rad_s
+            } else {
+                0.0
+            },
+        }
+    }
+
+    /// The parameters this model was built from.
+    #[must_use]
+    pub fn params(&self) -> &RobotParams {
+        &self.params
+    }
+
+    /// The friction torque at θ̇1 (link side, opposing the motion): viscous plus Coulomb,
+    /// with sign(0) = 0 or the tanh smoothing of [`RobotParams::coulomb_smoothing_rad_s`].
+    #[inline]
+    #[must_use]
+    pub fn friction_nm(&self, theta1d_rad_s: f64) -> f64 {
+        let p = &self.params;
+        let coulomb = if p.coulomb_nm == 0.0 {
+            0.0
+        } else if self.inv_coulomb_smoothing > 0.0 {
+            p.coulomb_nm * libm::tanh(theta1d_rad_s * self.inv_coulomb_smoothing)
+        } else if theta1d_rad_s > 0.0 {
+            p.coulomb_nm
+        } else if theta1d_rad_s < 0.0 {
+            -p.coulomb_nm
+        } else {
+            0.0
+        };
+        p.viscous_nms_per_rad * theta1d_rad_s + coulomb
+    }
+
+    /// M̄(θ1) and the coefficient F̄/θ̇1² at θ1.
+    #[inline]
+    fn mass_and_bias_coefficient(&self, theta1_rad: f64) -> Result<(f64, f64), ModelError> {
+        let ch = self.chain(theta1_rad)?;
+        let r = self.rates(&ch);
+        let sigma2 = r.phi2_d - 1.0; // θ2′ (θ2 relative to link 1)
+        let sigma3 = r.theta3_d; // θ3′
+        let m11 = self.m11_const + 2.0 * self.k * ch.c2;
+        let m12 = self.a2 + self.k * ch.c2;
+        let m22 = self.a2;
+        // eq 2.62: Sᵀ M S.
+        let mass = m11 + 2.0 * m12 * sigma2 + m22 * sigma2 * sigma2 + self.j3 * sigma3 * sigma3;
+        // eq 2.63 (corrected): Sᵀ F / θ̇1² = −K s2 θ2′ (2 + θ2′) + θ2′ K s2, plus Sᵀ M S′.
+        let bias_coef = -self.k * ch.s2 * sigma2 * (1.0 + sigma2)
+            + r.phi2_dd * (m12 + m22 * sigma2)
+            + self.j3 * sigma3 * r.theta3_dd;
+        Ok((mass + self.rotor_reflected, bias_coef))
+    }
+
+    /// M̄(θ1) alone, kg·m² (link side, including the reflected rotor inertia).
+    ///
+    /// # Errors
+    /// As [`FourBarModel::kinematics`].
+    pub fn mass_kgm2(&self, theta1_rad: f64) -> Result<f64, ModelError> {
+        Ok(self.mass_and_bias_coefficient(theta1_rad)?.0)
+    }
+}
+
+impl Model for FourBarModel {
+    #[inline]
+    fn reduced(&self, theta1_rad: f64, theta1d_rad_s: f64) -> Result<Reduced, ModelError> {
+        if !theta1d_rad_s.is_finite() {
+            return Err(ModelError::NonFinite);
+        }
+        let (mass_kgm2, bias_coef) = self.mass_and_bias_coefficient(theta1_rad)?;
+        Ok(Reduced {
+            mass_kgm2,
+            bias_nm: bias_coef * theta1d_rad_s * theta1d_rad_s,
+            friction_nm: self.friction_nm(theta1d_rad_s),
+        })
+    }
+
+    #[inline]
+    fn transmission_ratio(&self) -> f64 {
+        self.params.transmission_ratio
+    }
+}

@@ -1,0 +1,78 @@
+//! The simulated robot: the state (θ1, θ̇1, t) of a [`Model`] advanced by a fixed-step
+//! integrator under a torque held constant over each step (zero-order hold, as a drive
+//! applies a sampled torque command).
+
+use crate::error::ModelError;
+use crate::integrate::Integrator;
+use crate::model::Model;
+
+/// A simulated one-degree-of-freedom plant.
+#[derive(Clone, Copy, Debug)]
+pub struct Plant<M: Model> {
+    /// The plant's dynamics (the "true" robot).
+    pub model: M,
+    /// Input angle θ1, rad.
+    pub theta1_rad: f64,
+    /// Input velocity θ̇1, rad/s.
+    pub theta1d_rad_s: f64,
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// The method used by [`Plant::step`].
+    pub integrator: Integrator,
+}
+
+impl<M: Model> Plant<M> {
+    /// A plant at rest at `theta1_rad`, t = 0.
+    pub fn new(model: M, theta1_rad: f64, integrator: Integrator) -> Self {
+        Self {
+            model,
+            theta1_rad,
+            theta1d_rad_s: 0.0,
+            t_s: 0.0,
+            integrator,
+        }
+    }
+
+    /// The state as `[θ1, θ̇1]`.
+    #[must_use]
+    pub fn state(&self) -> [f64; 2] {
+        [self.theta1_rad, self.theta1d_rad_s]
+    }
+
+    /// θ̈1 (rad/s²) that `tau_link_nm` would produce at the current state.
+    ///
+    /// # Errors
+    /// As [`Model::forward_dynamics`].
+    pub fn acceleration_rad_s2(&self, tau_link_nm: f64) -> Result<f64, ModelError> {
+        self.model
+            .forward_dynamics(self.theta1_rad, self.theta1d_rad_s, tau_link_nm)
+    }
+
+    /// Advances the state by `dt_s` with the link-side torque `tau_link_nm` held constant.
+    /// On error the state is unchanged.
+    ///
+    /// # Errors
+    /// [`ModelError::NonFinite`] for a non-finite torque or step, or a model error at any
+    /// integrator stage (for instance [`ModelError::Unreachable`]).
+    pub fn step(&mut self, tau_link_nm: f64, dt_s: f64) -> Result<(), ModelError> {
+        if !tau_link_nm.is_finite() || !dt_s.is_finite() {
+            return Err(ModelError::NonFinite);
+        }
+        let model = &self.model;
+        let x = self.integrator.step(
+            |_t, x: &[f64; 2]| -> Result<[f64; 2], ModelError> {
+                Ok([x[1], model.forward_dynamics(x[0], x[1], tau_link_nm)?])
+            },
+            self.t_s,
+            &self.state(),
+            dt_s,
+        )?;
+        if !(x[0].is_finite() && x[1].is_finite()) {
+            return Err(ModelError::NonFinite);
+        }
+        self.theta1_rad = x[0];
+        self.theta1d_rad_s = x[1];
+        self.t_s += dt_s;
+        Ok(())
+    }
+}
