@@ -1,0 +1,93 @@
+//! The crate's single error type.
+
+use core::fmt;
+
+/// Everything that can go wrong in this crate. `Copy`, and every variant carries the values
+/// that made it fail so a log line can say what to change.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum IlcError {
+    /// The trajectory's samples per cycle do not fit the buffers: `requested` is 0 or larger
+    /// than the compile-time capacity `N`.
+    CycleLength {
+        /// Samples per cycle asked for (from the trajectory: period / Ts).
+        requested: usize,
+        /// Buffer capacity `N` of the learner.
+        capacity: usize,
+    },
+    /// A sample index at or past the configured cycle length was recorded.
+    SampleIndex {
+        /// The offending index.
+        index: usize,
+        /// Configured samples per cycle.
+        samples: usize,
+    },
+    /// A recorded error or error derivative was NaN or infinite; the sample was stored as 0.
+    NonFinite {
+        /// Sample index of the rejected value.
+        index: usize,
+    },
+    /// A configuration value is out of its documented range.
+    InvalidParameter {
+        /// Field name as written in the config struct.
+        name: &'static str,
+        /// The rejected value (integers are converted to f64).
+        value: f64,
+    },
+    /// The Gaussian Q filter needs more taps than the fixed kernel storage holds (its cutoff is
+    /// too low for the sample period).
+    KernelTooLong {
+        /// Half-kernel length the cutoff needs.
+        half_taps: usize,
+        /// [`crate::MAX_GAUSSIAN_HALF_TAPS`].
+        max: usize,
+    },
+    /// A slice handed to the learner has the wrong length.
+    LengthMismatch {
+        /// Configured samples per cycle.
+        expected: usize,
+        /// Length of the slice given.
+        got: usize,
+    },
+    /// The learner was built with [`crate::Learner::empty`] and never configured.
+    NotConfigured,
+}
+
+impl fmt::Display for IlcError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::CycleLength {
+                requested,
+                capacity,
+            } => write!(
+                f,
+                "cycle of {requested} samples does not fit the learner (capacity {capacity}, minimum 1); \
+                 check the trajectory period and sample period, or raise N"
+            ),
+            Self::SampleIndex { index, samples } => write!(
+                f,
+                "sample index {index} is outside the cycle of {samples} samples"
+            ),
+            Self::NonFinite { index } => {
+                write!(
+                    f,
+                    "non-finite error recorded at sample {index}; stored as 0"
+                )
+            }
+            Self::InvalidParameter { name, value } => {
+                write!(f, "ILC parameter `{name}` = {value} is out of range")
+            }
+            Self::KernelTooLong { half_taps, max } => write!(
+                f,
+                "Gaussian Q filter needs {half_taps} half-taps but at most {max} fit; raise cutoff_hz"
+            ),
+            Self::LengthMismatch { expected, got } => write!(
+                f,
+                "slice of {got} samples given where the cycle has {expected}"
+            ),
+            Self::NotConfigured => write!(f, "ILC learner used before configure()"),
+        }
+    }
+}
+
+impl core::error::Error for IlcError {}
