@@ -144,12 +144,21 @@ impl Trajectory for Poly7 {
         // a0..a7 of eq 2.69–2.74, a5 corrected):
         //   p′ = 140 s³ (1−s)³,  p″ = 420 s² (1−s)² (1−2s),  p‴ = 840 s (1−s)(1 − 5s + 5s²).
         // The factored forms are exact zeros at the ends, the expanded ones only to round-off.
-        let p = s2 * s2 * (35.0 + s * (-84.0 + s * (70.0 - 20.0 * s)));
+        // p(s) = 1 − p(1 − s): evaluate the half nearer its end so the bracket (8 at s = ½,
+        // 35 at 0) never cancels as it would near s = 1 (35 − 84 + 70 − 20 = 1).
+        let q = |x: f64| {
+            let x2 = x * x;
+            x2 * x2 * (35.0 + x * (-84.0 + x * (70.0 - 20.0 * x)))
+        };
         let dp = 140.0 * s3 * u3;
         let ddp = 420.0 * s2 * u2 * (1.0 - 2.0 * s);
         let dddp = 840.0 * s * u * (1.0 - 5.0 * s + 5.0 * s2);
         Setpoint {
-            pos_rad: self.theta0_rad + delta * p,
+            pos_rad: if s <= 0.5 {
+                self.theta0_rad + delta * q(s)
+            } else {
+                self.thetaf_rad - delta * q(u)
+            },
             vel_rad_s: delta * dp * inv_tf,
             acc_rad_s2: delta * ddp * inv_tf * inv_tf,
             jerk_rad_s3: delta * dddp * inv_tf * inv_tf * inv_tf,
