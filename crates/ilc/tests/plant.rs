@@ -1,7 +1,13 @@
 //! Closed-loop learning against simulated plants: convergence, divergence caught by the
 //! watchdog, and a Q-filtered phase-lead law whose error floor matches the frequency-domain
 //! prediction computed independently here.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::needless_range_loop,
+    missing_docs
+)]
 
 mod common;
 
