@@ -96,3 +96,129 @@ pub fn with_current_term(
     let delay = Complex::cis(-w * f64::from(delay_samples));
     t / (Complex::ONE + delay * t * kc)
 }
+
+/// What [`design_lead_and_q`] searches over.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
+pub struct DesignSpec {
+    /// Proportional learning gain, dimensionless. Default 0.5.
+    pub kp: f64,
+    /// Leads tried: 0..=max_lead_samples. Default 100.
+    pub max_lead_samples: u32,
+    /// Butterworth order of the Q filter (2, 4, 6, 8). Default 4.
+    pub order: u8,
+    /// Frequency grid step, Hz; the grid is step, 2·step, … up to Nyquist. Default 0.5.
+    pub freq_step_hz: f64,
+    /// Required robustness: max |Q(1 − L·T)| ≤ 1 − margin over the grid. Default 0.05.
+    pub margin: f64,
+}
+
+impl Default for DesignSpec {
+    fn default() -> Self {
+        Self {
+            kp: 0.5,
+            max_lead_samples: 100,
+            order: 4,
+            freq_step_hz: 0.5,
+            margin: 0.05,
+        }
+    }
+}
+
+/// Result of [`design_lead_and_q`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Design {
+    /// P-type law with the chosen lead.
+    pub law: LawConfig,
+    /// Zero-phase Butterworth Q with the chosen cutoff.
+    pub q_filter: crate::QFilter,
+    /// First grid frequency where |1 − L·T| > 1 − margin with the chosen lead, Hz (the
+    /// band learned with the required margin; Nyquist if never).
+    pub learnable_hz: f64,
+    /// The worst grid point with the chosen law and Q.
+    pub worst: FrequencyPoint,
+}
+
+/// Designs a robust P-type law with phase lead and a zero-phase Q (the remedy of ILC.md):
+/// picks the lead m that pushes the first frequency where |1 − kp·z^m·T| exceeds 1 − margin
+/// as high as possible, then the highest Butterworth cutoff (starting at 0.9 × Nyquist,
+/// lowered in 10 % steps) for which max |Q(1 − L·T)| ≤ 1 − margin on the grid. `t_of(f)` gives
+/// T(e^{j2πfTs}) at any frequency in Hz. Fails with [`IlcError::InvalidParameter`] naming
+/// the spec field if the inputs are out of range or no cutoff above one grid step works.
+///
+/// The verdict holds on the grid; pick `freq_step_hz` no coarser than the resonances of T.
+pub fn design_lead_and_q(
+    spec: &DesignSpec,
+    ts_s: f64,
+    mut t_of: impl FnMut(f64) -> Complex,
+) -> Result<Design, crate::IlcError> {
+    use crate::{IlcError, QFilter};
+    let nyquist = 0.5 / ts_s;
+    if !(ts_s.is_finite() && ts_s > 0.0) {
+        return Err(IlcError::InvalidParameter {
+            name: "ts_s",
+            value: ts_s,
+        });
+    }
+    if !(spec.freq_step_hz.is_finite() && spec.freq_step_hz > 0.0 && spec.freq_step_hz < nyquist) {
+        return Err(IlcError::InvalidParameter {
+            name: "freq_step_hz",
+            value: spec.freq_step_hz,
+        });
+    }
+    if !(spec.margin.is_finite() && (0.0..1.0).contains(&spec.margin)) {
+        return Err(IlcError::InvalidParameter {
+            name: "margin",
+            value: spec.margin,
+        });
+    }
+    if !(spec.kp.is_finite() && spec.kp > 0.0) {
+        return Err(IlcError::InvalidParameter {
+            name: "kp",
+            value: spec.kp,
+        });
+    }
+    let steps = libm::floor(nyquist / spec.freq_step_hz) as u32;
+    let grid = move || (1..=steps).map(move |k| f64::from(k) * spec.freq_step_hz);
+
+    let mut best_lead = 0;
+    let mut best_f = 0.0;
+    for m in 0..=spec.max_lead_samples {
+        let law = LawConfig::p_type(spec.kp).with_lead(m);
+        let first_bad = grid()
+            .find(|&f| {
+                (Complex::ONE - law.frequency_response(f, ts_s) * t_of(f)).abs() > 1.0 - spec.margin
+            })
+            .unwrap_or(nyquist);
+        if first_bad > best_f {
+            best_f = first_bad;
+            best_lead = m;
+        }
+    }
+    let law = LawConfig::p_type(spec.kp).with_lead(best_lead);
+    let mut cutoff = 0.9 * nyquist;
+    while cutoff >= spec.freq_step_hz {
+        let q_filter = QFilter::Butterworth {
+            cutoff_hz: cutoff,
+            order: spec.order,
+        };
+        let filter = ZeroPhaseFilter::new(q_filter, ts_s)?;
+        if let Some(worst) = worst_case(&law, &filter, ts_s, grid(), &mut t_of) {
+            if worst.learning_gain <= 1.0 - spec.margin {
+                return Ok(Design {
+                    law,
+                    q_filter,
+                    learnable_hz: best_f,
+                    worst,
+                });
+            }
+        }
+        cutoff *= 0.9;
+    }
+    Err(IlcError::InvalidParameter {
+        name: "margin",
+        value: spec.margin,
+    })
+}

@@ -303,3 +303,73 @@ fn current_cycle_term_converges_to_the_floor_predicted_with_the_effective_plant(
     let (no_cite, _) = q_lead_case(0.0);
     assert!(rms[0] < no_cite[0]);
 }
+
+#[test]
+fn designed_lead_and_q_converge_monotonically_on_the_plant() {
+    let r = reference();
+    let mut plant = SecondOrder::new(5.0, 0.7);
+    settle(&mut plant, &r, 3);
+    let spec = analysis::DesignSpec::default();
+    let design = analysis::design_lead_and_q(&spec, TS, |f| plant.response(f)).unwrap();
+    let QFilter::Butterworth { cutoff_hz, order } = design.q_filter else {
+        panic!("{design:?}");
+    };
+    assert!(design.law.lead_samples > 0 && cutoff_hz > 5.0, "{design:?}");
+    // Independent check of the claim on a fine grid, with the analytic Butterworth magnitude.
+    for k in 1..=5000 {
+        let f = f64::from(k) * 0.1;
+        let w = 2.0 * core::f64::consts::PI * f * TS;
+        let lead = f64::from(design.law.lead_samples);
+        let l = Complex::new((w * lead).cos(), (w * lead).sin()) * spec.kp;
+        let g = butterworth_q(f, cutoff_hz, order) * (Complex::ONE - l * plant.response(f)).abs();
+        assert!(g <= 0.95 + 1e-3, "{f} Hz: {g}");
+    }
+    let cfg = IlcConfig {
+        q_filter: design.q_filter,
+        ..IlcConfig::with_law(design.law)
+    };
+    let mut l: Learner<N> = Learner::new(cfg, N).unwrap();
+    // Between cycles, u_{k+1} − u_k = Q(1 − LT)(u_k − u_{k−1}), so the cycle-to-cycle change
+    // of the error contracts by at least the designed max |Q(1 − LT)| ≤ 0.95 every iteration
+    // (the error itself approaches its floor, not necessarily monotonically in RMS).
+    let mut prev: Option<Vec<f64>> = None;
+    let mut change = Vec::new();
+    let mut rms = Vec::new();
+    let mut peak = Vec::new();
+    for _ in 0..150 {
+        let e = run_cycle(&mut plant, &mut l, &r);
+        let rep = l.end_cycle().unwrap();
+        assert!(rep.event.is_none());
+        rms.push(rep.metrics.rms_error);
+        peak.push(rep.metrics.max_abs_error);
+        if let Some(p) = &prev {
+            let d: Vec<f64> = e.iter().zip(p).map(|(a, b)| a - b).collect();
+            change.push(common::rms(&d));
+        }
+        prev = Some(e);
+    }
+    for w in change.windows(2).filter(|w| w[0] > 1e-12) {
+        assert!(w[1] <= 0.96 * w[0], "change did not contract: {w:?}");
+    }
+    let floor = predicted_floor(
+        &r,
+        &plant,
+        spec.kp,
+        design.law.lead_samples,
+        0.0,
+        cutoff_hz,
+        order,
+    );
+    let rel = (rms[149] - floor).abs() / floor;
+    assert!(rel < 1e-2, "final {} vs predicted {floor}", rms[149]);
+    assert!(
+        rms[149] < 1e-2 * rms[0] && peak[149] < 2e-2 * peak[0],
+        "{} {}",
+        rms[149],
+        peak[149]
+    );
+    eprintln!(
+        "design {design:?}\nrms {:.3e} -> {:.3e} (floor {floor:.3e}), peak {:.3e} -> {:.3e}",
+        rms[0], rms[149], peak[0], peak[149]
+    );
+}
