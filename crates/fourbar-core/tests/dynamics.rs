@@ -58,7 +58,10 @@ fn inverse_dynamics_matches_constrained_open_chain_along_the_ilc_cycle() {
             max_err <= 1e-12 * max_tau,
             "{branch:?}: torque differs by {max_err:e} (peak {max_tau:e})"
         );
-        assert!(max_kin_err < 1e-12, "{branch:?}: M̄ vs 2T/θ̇²: {max_kin_err:e}");
+        assert!(
+            max_kin_err < 1e-12,
+            "{branch:?}: M̄ vs 2T/θ̇²: {max_kin_err:e}"
+        );
     }
 }
 
@@ -116,9 +119,8 @@ fn bias_is_half_the_mass_derivative_times_speed_squared() {
         for k in 0..720 {
             let th = 2.0 * PI * k as f64 / 720.0 + 0.001;
             let h = 1e-3;
-            let d = |h: f64| {
-                (m.mass_kgm2(th + h).unwrap() - m.mass_kgm2(th - h).unwrap()) / (2.0 * h)
-            };
+            let d =
+                |h: f64| (m.mass_kgm2(th + h).unwrap() - m.mass_kgm2(th - h).unwrap()) / (2.0 * h);
             let dm = (4.0 * d(h / 2.0) - d(h)) / 3.0;
             let w = 3.7;
             let r = m.reduced(th, w).unwrap();

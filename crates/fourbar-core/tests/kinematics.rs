@@ -40,10 +40,7 @@ fn closure_and_angles_over_full_rotation_both_branches() {
             );
             assert!(wrap(pos.theta3_rad - guess[1]).abs() < 1e-13);
             let b = [p.d1_m * th.cos(), p.d1_m * th.sin()];
-            let c = [
-                -p.l_m + p.d3_m * guess[1].cos(),
-                p.d3_m * guess[1].sin(),
-            ];
+            let c = [-p.l_m + p.d3_m * guess[1].cos(), p.d3_m * guess[1].sin()];
             for i in 0..2 {
                 assert!((pos.b_m[i] - b[i]).abs() < 1e-16);
                 assert!((pos.c_m[i] - c[i]).abs() < 1e-15);

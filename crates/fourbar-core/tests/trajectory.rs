@@ -140,7 +140,10 @@ fn cycle_wraps_periodically() {
         for shift in [-6.0, -3.0, 3.0, 30.0] {
             let b = as_array(c.sample(t + shift));
             for d in 0..4 {
-                assert!((a[d] - b[d]).abs() < 1e-9 * (1.0 + a[d].abs()), "t {t} + {shift}");
+                assert!(
+                    (a[d] - b[d]).abs() < 1e-9 * (1.0 + a[d].abs()),
+                    "t {t} + {shift}"
+                );
             }
         }
     }
