@@ -1,0 +1,1111 @@
+//! The general planar closed-chain model of a one-degree-of-freedom mechanism, built from a
+//! [`Description`] and evaluated without allocation in bounded time.
+//!
+//! # Formulation
+//!
+//! Fixed joints merge links into rigid bodies (thesis 3.1: a subassembly is one rigid body).
+//! The movable joints form a tree rooted at the ground; body `k` is the child of joint `k`, and
+//! parents come before children. Joint coordinates `q` are the file's own joint positions.
+//! With every position taken at the file's configuration (all `q = 0`), a revolute joint is a
+//! rotation by `s·q` (s = ±1, the sign of its axis along the plane normal) about a fixed
+//! reference point `c⁰`, a prismatic joint a translation by `q` along a reference direction
+//! `u⁰`; a body's pose is the product of the joint motions from the root (product of
+//! exponentials), so a body point `x⁰` moves to `x = R(φ_b)·x⁰ + t_b`.
+//!
+//! Each loop closure is a pin: point `x₁` of one body coincides with point `x₂` of another,
+//! `g(q) = x₁(q) − x₂(q) = 0` (two equations). With `q = (θ1, q_d)` split into the input and the
+//! dependent joints, Newton solves `g(θ1, q_d) = 0` for `q_d`, and with `G = ∂g/∂q =
+//! [G_i G_d]` (thesis eq 2.57–2.60):
+//!
+//! - velocities `q̇ = S·θ̇1`, `S = [1; −G_d⁻¹ G_i]` (eq 2.61);
+//! - accelerations `q̈ = S·θ̈1 + Ṡ·θ̇1`, where `Ṡ·θ̇1² = −G_d⁻¹ γ` and `γ` is the relative
+//!   acceleration of the closure points at `q̇ = S·θ̇1`, `q̈ = 0` (the velocity-product part of
+//!   `d²g/dt²`);
+//! - the Lagrange–d'Alembert projection (eq 2.62–2.64 as corrected in MODEL.md):
+//!   `τ1 = Σ_b [m_b v_b·a_b + I_b ω_b α_b] / θ̇1`, i.e. `M̄ = Σ_b m_b |v̂_b|² + I_b ω̂_b²` and
+//!   `F̄ = θ̇1² Σ_b m_b v̂_b·â_b + I_b ω̂_b α̂_b`, with `v̂, ω̂` the centre-of-mass velocities per
+//!   unit `θ̇1` (columns of `J·S`) and `â, α̂` the accelerations at unit `θ̇1`, `θ̈1 = 0`
+//!   (`J·Ṡ + J̇·S`). This is `Sᵀ M S` and `Sᵀ (M Ṡ + C S) θ̇1²` without forming `M`.
+//!
+//! Body velocities and accelerations are propagated root to leaf (the recursion of a tree,
+//! with the Coriolis term `2 ω × u q̇` for a prismatic joint on a rotating body).
+//!
+//! # Bounded evaluation on the right branch
+//!
+//! At build time the chain is assembled at the file's configuration and followed by
+//! predictor–corrector continuation over the input's whole range (a full turn for a continuous
+//! joint), storing the dependent coordinates and their slopes `S` at [`TABLE_NODES`] + 1 nodes.
+//! An evaluation takes its Newton start from the cubic Hermite interpolant of that table (an
+//! error of order 1e-9 rad), so Newton converges in one or two steps to the solution on the
+//! branch of the file's configuration, whatever the previous call was; the iteration count is
+//! capped ([`MAX_NEWTON`]). Build-time continuation refuses ranges where the chain cannot close
+//! or meets a parallel singularity, so no evaluation inside the range can fail for those
+//! reasons.
+
+use std::f64::consts::TAU;
+
+use fourbar_core::{Model, ModelError, Reduced};
+use nalgebra::{SMatrix, SVector, Vector2, Vector3};
+
+use crate::description::{Description, JointKind};
+use crate::error::{ErrorKind, ImportError};
+
+/// Most movable joints (= moving rigid bodies after merging) a model can have.
+pub const MAX_JOINTS: usize = 5;
+/// Most loop closures a model can have.
+pub const MAX_LOOPS: usize = 2;
+/// Most dependent coordinates: two per loop.
+const MAX_DEP: usize = 2 * MAX_LOOPS;
+/// Intervals of the continuation table over the input range.
+pub const TABLE_NODES: usize = 256;
+/// Continuation substeps per table interval at build time.
+const SUBSTEPS: usize = 8;
+/// Cap on Newton iterations in one evaluation (plus one polishing step).
+pub const MAX_NEWTON: usize = 8;
+/// Tolerance on joint axes being parallel to the plane normal (sine of the angle): CAD
+/// exports round rotations.
+const AXIS_TOL: f64 = 1e-6;
+const GROUND: usize = usize::MAX;
+
+type V2 = Vector2<f64>;
+type Dep = SVector<f64, MAX_DEP>;
+type DepMat = SMatrix<f64, MAX_DEP, MAX_DEP>;
+type Jac = SMatrix<f64, MAX_DEP, MAX_JOINTS>;
+type Q = [f64; MAX_JOINTS];
+
+/// 90° rotation in the plane (ω × r for ω along the normal).
+#[inline]
+fn perp(v: V2) -> V2 {
+    V2::new(-v.y, v.x)
+}
+
+#[inline]
+fn rotate(c: f64, s: f64, v: V2) -> V2 {
+    V2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+}
+
+/// One movable joint and the rigid body it carries, projected on the plane.
+#[derive(Clone, Copy, Debug, Default)]
+struct Body {
+    prismatic: bool,
+    /// +1 if the revolute axis points along the plane normal, −1 against.
+    sign: f64,
+    /// Parent body, or [`GROUND`].
+    parent: usize,
+    /// Revolute: a point of the axis; prismatic: unit direction. Reference configuration.
+    axis0: V2,
+    /// Bit `j` set when joint `j` lies on the path from the ground to this body.
+    ancestors: u32,
+    mass_kg: f64,
+    com0_m: V2,
+    /// Inertia about the centre of mass, about the plane normal.
+    inertia_kgm2: f64,
+    damping: f64,
+    friction: f64,
+    armature: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Closure {
+    body1: usize,
+    p1: V2,
+    body2: usize,
+    p2: V2,
+}
+
+/// Poses of all bodies at one `q`.
+#[derive(Clone, Copy, Debug)]
+struct Frames {
+    cos: Q,
+    sin: Q,
+    /// Image of the world origin (translation part of the pose).
+    t: [V2; MAX_JOINTS],
+    /// Current axis point (revolute) or direction (prismatic) of each joint.
+    axis: [V2; MAX_JOINTS],
+}
+
+/// Velocities (ω, velocity of the point `t`) or accelerations (α, acceleration of `t`).
+#[derive(Clone, Copy, Debug)]
+struct Motion {
+    w: Q,
+    v: [V2; MAX_JOINTS],
+}
+
+const ZERO_MOTION: Motion = Motion {
+    w: [0.0; MAX_JOINTS],
+    v: [V2::new(0.0, 0.0); MAX_JOINTS],
+};
+
+/// The result of a closure solve.
+#[derive(Clone, Copy, Debug)]
+struct Solved {
+    frames: Frames,
+    jac: Jac,
+    residual_m: f64,
+    iterations: u32,
+}
+
+/// The input joint's range.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum InputRange {
+    /// A continuous revolute input: every angle, periodic with 2π.
+    FullTurn,
+    /// Limits from the file (rad, or m for a prismatic input).
+    Limited {
+        /// Lower limit.
+        lower: f64,
+        /// Upper limit.
+        upper: f64,
+    },
+}
+
+/// Everything one evaluation computes, for logs and tests.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Evaluation {
+    /// Reduced dynamics at the input joint, link side.
+    pub reduced: Reduced,
+    /// Joint positions (rad or m), model order ([`PlanarModel::joint_name`]); entries past
+    /// [`PlanarModel::joint_count`] are 0. Dependent revolute angles may differ by 2π from a
+    /// previous call.
+    pub positions: [f64; MAX_JOINTS],
+    /// dq_j/dθ1, the columns of S (eq 2.61).
+    pub velocity_ratios: [f64; MAX_JOINTS],
+    /// d²q_j/dθ1² (so that q̈ = S θ̈1 + this · θ̇1²).
+    pub acceleration_ratios: [f64; MAX_JOINTS],
+    /// Largest closure residual after Newton, m.
+    pub closure_residual_m: f64,
+    /// Newton iterations used.
+    pub newton_iterations: u32,
+}
+
+/// A planar one-degree-of-freedom closed chain built from a mechanism file.
+///
+/// Implements [`fourbar_core::Model`]; `Clone + Send + Sync`, no interior mutability, so one
+/// model can serve a controller and a plant at once.
+#[derive(Clone, Debug)]
+pub struct PlanarModel {
+    n: usize,
+    bodies: [Body; MAX_JOINTS],
+    n_loops: usize,
+    closures: [Closure; MAX_LOOPS],
+    input: usize,
+    n_dep: usize,
+    dep: [usize; MAX_DEP],
+    names: Vec<String>,
+    body_names: Vec<String>,
+    range: InputRange,
+    /// Table start and node spacing over the input coordinate.
+    table_lo: f64,
+    table_h: f64,
+    table_q: Vec<Dep>,
+    table_s: Vec<Dep>,
+    reference: Q,
+    tol_m: f64,
+    ratio: f64,
+    normal: Vector3<f64>,
+    min_conditioning: f64,
+}
+
+/// |det A| / Π‖columns‖ of the dependent Jacobian: 1 for orthogonal columns, 0 at a parallel
+/// singularity; independent of units and scale. Signed by det.
+fn conditioning(a: &DepMat, n_dep: usize) -> f64 {
+    let mut scale = 1.0;
+    for i in 0..n_dep {
+        scale *= a.column(i).norm();
+    }
+    if scale == 0.0 {
+        return 0.0;
+    }
+    a.determinant() / scale
+}
+
+impl PlanarModel {
+    /// Builds the model: merges fixed joints, checks planarity, mobility and mass properties,
+    /// assembles the chain at the file's configuration and follows it over the input range.
+    ///
+    /// # Errors
+    /// Every reason a file cannot give a planar one-DOF model, located at the element
+    /// concerned (see [`ErrorKind`]).
+    #[allow(clippy::too_many_lines)]
+    pub fn from_description(desc: &Description) -> Result<Self, ImportError> {
+        // 1. Fixed joints weld links into groups (union–find, ground = group of link 0).
+        let nl = desc.links.len();
+        let mut group: Vec<usize> = (0..nl).collect();
+        fn find(g: &mut [usize], mut i: usize) -> usize {
+            while g[i] != i {
+                g[i] = g[g[i]];
+                i = g[i];
+            }
+            i
+        }
+        for j in desc.joints.iter().filter(|j| j.kind == JointKind::Fixed) {
+            let (a, b) = (find(&mut group, j.parent), find(&mut group, j.child));
+            if a != b {
+                // Keep the ground's representative as the ground's.
+                let (keep, drop) = if a == find(&mut group, 0) { (a, b) } else { (b, a) };
+                group[drop] = keep;
+            }
+        }
+        let gr: Vec<usize> = (0..nl).map(|i| find(&mut group, i)).collect();
+        let ground = gr.first().copied().unwrap_or(0);
+
+        // 2. Movable joints, breadth first from the ground: body k = child group of joint k.
+        let movable: Vec<usize> = (0..desc.joints.len())
+            .filter(|&k| desc.joints[k].kind != JointKind::Fixed)
+            .collect();
+        if movable.len() > MAX_JOINTS {
+            return Err(desc.file_error(ErrorKind::TooLarge {
+                what: "movable joints",
+                found: movable.len(),
+                max: MAX_JOINTS,
+            }));
+        }
+        if desc.closures.len() > MAX_LOOPS {
+            return Err(desc.closure_error(
+                MAX_LOOPS,
+                ErrorKind::TooLarge {
+                    what: "loop closures",
+                    found: desc.closures.len(),
+                    max: MAX_LOOPS,
+                },
+            ));
+        }
+        let dof = movable.len() as i64 - 2 * desc.closures.len() as i64;
+        if dof != 1 {
+            return Err(desc.file_error(ErrorKind::UnsupportedDof { dof }));
+        }
+        let mut order: Vec<usize> = Vec::with_capacity(movable.len()); // description joint ids
+        let mut body_of_group: Vec<usize> = vec![GROUND; nl];
+        let mut frontier = vec![ground];
+        while let Some(g) = frontier.pop() {
+            for &k in &movable {
+                let j = &desc.joints[k];
+                if gr[j.parent] == g && !order.contains(&k) {
+                    let child = gr[j.child];
+                    if child == ground || body_of_group[child] != GROUND {
+                        return Err(desc.joint_error(
+                            k,
+                            ErrorKind::BadTree {
+                                reason: "this joint joins two links already welded or \
+                                         connected; close loops with a loop closure"
+                                    .to_owned(),
+                            },
+                        ));
+                    }
+                    body_of_group[child] = order.len();
+                    order.push(k);
+                    frontier.insert(0, child);
+                }
+            }
+        }
+        if order.len() != movable.len() {
+            let lost = movable
+                .iter()
+                .copied()
+                .find(|k| !order.contains(k))
+                .unwrap_or(0);
+            return Err(desc.joint_error(
+                lost,
+                ErrorKind::BadTree {
+                    reason: "this joint is not connected to the ground".to_owned(),
+                },
+            ));
+        }
+        let n = order.len();
+
+        // 3. Input joint: the actuated one, else the first movable joint on the ground.
+        let input_desc = match desc.input_joint {
+            Some(k) => k,
+            None => movable
+                .iter()
+                .copied()
+                .find(|&k| gr[desc.joints[k].parent] == ground)
+                .unwrap_or(order[0]),
+        };
+        let input = order.iter().position(|&k| k == input_desc).ok_or_else(|| {
+            desc.joint_error(
+                input_desc,
+                ErrorKind::BadValue {
+                    attribute: "joint",
+                    value: desc.joints[input_desc].name.clone(),
+                    expected: "a movable joint as the actuated joint",
+                },
+            )
+        })?;
+
+        // 4. Plane: normal along the input's axis if revolute, else the first revolute axis.
+        let normal = if desc.joints[input_desc].kind == JointKind::Revolute {
+            desc.joints[input_desc].axis
+        } else {
+            order
+                .iter()
+                .map(|&k| &desc.joints[k])
+                .find(|j| j.kind == JointKind::Revolute)
+                .map(|j| j.axis)
+                .ok_or_else(|| desc.file_error(ErrorKind::NoPlane))?
+        };
+        let normal = normal.normalize();
+        let e1 = {
+            let x = Vector3::x();
+            let cand = if normal.cross(&x).norm() > 0.5 { x } else { Vector3::y() };
+            (cand - normal * normal.dot(&cand)).normalize()
+        };
+        let e2 = normal.cross(&e1);
+        let project = |p: &Vector3<f64>| V2::new(p.dot(&e1), p.dot(&e2));
+
+        // 5. Bodies: joint data and merged mass properties (parallel-axis theorem).
+        let mut bodies = [Body::default(); MAX_JOINTS];
+        let mut names = Vec::with_capacity(n);
+        let mut body_names = Vec::with_capacity(n);
+        for (b, &k) in order.iter().enumerate() {
+            let j = &desc.joints[k];
+            let along = j.axis.dot(&normal);
+            let off_plane = match j.kind {
+                JointKind::Revolute => j.axis.cross(&normal).norm(),
+                _ => along.abs(),
+            };
+            if off_plane > AXIS_TOL {
+                return Err(desc.joint_error(
+                    k,
+                    ErrorKind::NotPlanar {
+                        axis: j.axis.into(),
+                        normal: normal.into(),
+                    },
+                ));
+            }
+            let parent = match body_of_group[gr[j.parent]] {
+                GROUND => GROUND,
+                p => p,
+            };
+            let g = gr[j.child];
+            let members: Vec<usize> = (0..nl).filter(|&l| gr[l] == g).collect();
+            let mut mass = 0.0;
+            let mut first = Vector3::zeros();
+            for &l in &members {
+                if let Some(i) = &desc.links[l].inertial {
+                    mass += i.mass_kg;
+                    first += i.com_m * i.mass_kg;
+                }
+            }
+            if mass <= 0.0 {
+                return Err(desc.link_error(
+                    j.child,
+                    ErrorKind::MissingInertial {
+                        link: desc.links[j.child].name.clone(),
+                    },
+                ));
+            }
+            let com = first / mass;
+            let mut inertia_n = 0.0;
+            for &l in &members {
+                if let Some(i) = &desc.links[l].inertial {
+                    let r = i.com_m - com;
+                    let r_perp = r - normal * r.dot(&normal);
+                    inertia_n += normal.dot(&(i.inertia_kgm2 * normal))
+                        + i.mass_kg * r_perp.norm_squared();
+                }
+            }
+            let axis0 = match j.kind {
+                JointKind::Prismatic => project(&j.axis).normalize(),
+                _ => project(&j.origin_m),
+            };
+            let ancestors = match parent {
+                GROUND => 0,
+                p => bodies[p].ancestors,
+            } | (1 << b);
+            bodies[b] = Body {
+                prismatic: j.kind == JointKind::Prismatic,
+                sign: if along >= 0.0 { 1.0 } else { -1.0 },
+                parent,
+                axis0,
+                ancestors,
+                mass_kg: mass,
+                com0_m: project(&com),
+                inertia_kgm2: inertia_n,
+                damping: j.damping,
+                friction: j.friction,
+                armature: j.armature,
+            };
+            names.push(j.name.clone());
+            body_names.push(desc.links[j.child].name.clone());
+        }
+
+        // 6. Closures, projected: a pin's two points need only coincide in the plane.
+        let mut closures = [Closure::default(); MAX_LOOPS];
+        for (c, cd) in desc.closures.iter().enumerate() {
+            let b1 = body_of_group[gr[cd.link1]];
+            let b2 = body_of_group[gr[cd.link2]];
+            if b1 == b2 {
+                return Err(desc.closure_error(
+                    c,
+                    ErrorKind::BadTree {
+                        reason: "the loop closure joins a rigid body to itself".to_owned(),
+                    },
+                ));
+            }
+            closures[c] = Closure {
+                body1: b1,
+                p1: project(&cd.point1_m),
+                body2: b2,
+                p2: project(&cd.point2_m),
+            };
+        }
+
+        // Length scale for the Newton tolerance: extent of joint and closure points.
+        let mut lo = V2::repeat(f64::INFINITY);
+        let mut hi = V2::repeat(f64::NEG_INFINITY);
+        for p in bodies[..n]
+            .iter()
+            .filter(|b| !b.prismatic)
+            .map(|b| b.axis0)
+            .chain(closures[..desc.closures.len()].iter().flat_map(|c| [c.p1, c.p2]))
+        {
+            lo = lo.inf(&p);
+            hi = hi.sup(&p);
+        }
+        let extent = (hi - lo).norm();
+        let scale = if extent.is_finite() && extent > 1e-3 {
+            extent
+        } else {
+            1e-3
+        };
+
+        let mut dep = [0usize; MAX_DEP];
+        for (slot, b) in dep.iter_mut().zip((0..n).filter(|&b| b != input)) {
+            *slot = b;
+        }
+        let range = match (desc.joints[input_desc].limits, bodies[input].prismatic) {
+            (Some((lower, upper)), _) => InputRange::Limited { lower, upper },
+            (None, false) => InputRange::FullTurn,
+            (None, true) => {
+                return Err(desc.joint_error(
+                    input_desc,
+                    ErrorKind::MissingElement { name: "limit" },
+                ));
+            }
+        };
+        let mut model = Self {
+            n,
+            bodies,
+            n_loops: desc.closures.len(),
+            closures,
+            input,
+            n_dep: n - 1,
+            dep,
+            names,
+            body_names,
+            range,
+            table_lo: 0.0,
+            table_h: 1.0,
+            table_q: Vec::new(),
+            table_s: Vec::new(),
+            reference: [0.0; MAX_JOINTS],
+            // Newton switches to its final polishing step below this residual (quadratic
+            // convergence then leaves round-off only).
+            tol_m: 1e-8 * scale,
+            ratio: desc.transmission_ratio,
+            normal,
+            min_conditioning: f64::INFINITY,
+        };
+        model.build_table(desc, input_desc)?;
+        Ok(model)
+    }
+
+    /// Assembles at the file's configuration and follows the chain over the input range.
+    fn build_table(&mut self, desc: &Description, input_desc: usize) -> Result<(), ImportError> {
+        let closure_err = |input: f64, residual_m: f64| {
+            self.step_error(desc, input_desc, StepFail::Closure { input, residual_m })
+        };
+        // Assembly from the file's configuration, with the step limited so that a file whose
+        // loop is not closed exactly is pulled onto the nearest assembly, not thrown across.
+        let mut q: Q = [0.0; MAX_JOINTS];
+        let solved = self
+            .solve(&mut q, 60, 0.2)
+            .map_err(|r| closure_err(0.0, r))?;
+        self.reference = q;
+        let mut cond = self.cond_of(&solved.jac);
+        if cond.abs() < 1e-9 {
+            return Err(desc.joint_error(input_desc, ErrorKind::ParallelSingularity { input: 0.0 }));
+        }
+        self.min_conditioning = cond.abs();
+        let (lo, hi) = match self.range {
+            InputRange::FullTurn => (0.0, TAU),
+            InputRange::Limited { lower, upper } => (lower, upper),
+        };
+        let steps = TABLE_NODES * SUBSTEPS;
+        let h = (hi - lo) / steps as f64;
+        // Walk from the file's configuration (input 0) to the range start, then over the range.
+        let mut u = 0.0;
+        let walk_steps = ((lo - u).abs() / h).ceil().max(1.0) as usize;
+        let dh = (lo - u) / walk_steps as f64;
+        if dh != 0.0 {
+            for _ in 0..walk_steps {
+                self.continue_step(&mut q, &mut u, dh, &mut cond)
+                    .map_err(|e| self.step_error(desc, input_desc, e))?;
+            }
+        }
+        let mut table_q = Vec::with_capacity(TABLE_NODES + 1);
+        let mut table_s = Vec::with_capacity(TABLE_NODES + 1);
+        let start = q;
+        for node in 0..=TABLE_NODES {
+            let (qd, s) = self.node_values(&q)?;
+            table_q.push(qd);
+            table_s.push(s);
+            if node == TABLE_NODES {
+                break;
+            }
+            for sub in 0..SUBSTEPS {
+                // Land exactly on the node coordinate to keep the table grid exact.
+                let target = lo + h * (node * SUBSTEPS + sub + 1) as f64;
+                let du = target - u;
+                self.continue_step(&mut q, &mut u, du, &mut cond)
+                    .map_err(|e| self.step_error(desc, input_desc, e))?;
+            }
+        }
+        if self.range == InputRange::FullTurn {
+            let mut mismatch: f64 = 0.0;
+            for &d in &self.dep[..self.n_dep] {
+                let diff = q[d] - start[d];
+                let m = if self.bodies[d].prismatic {
+                    diff.abs()
+                } else {
+                    (diff - TAU * (diff / TAU).round()).abs()
+                };
+                mismatch = mismatch.max(m);
+            }
+            if mismatch > 1e-6 {
+                return Err(desc.joint_error(input_desc, ErrorKind::NotPeriodic { mismatch }));
+            }
+        }
+        self.table_lo = lo;
+        self.table_h = (hi - lo) / TABLE_NODES as f64;
+        self.table_q = table_q;
+        self.table_s = table_s;
+        Ok(())
+    }
+
+    fn step_error(&self, desc: &Description, input_desc: usize, e: StepFail) -> ImportError {
+        match e {
+            StepFail::Closure { input, residual_m } => {
+                let kind = ErrorKind::LoopCannotClose { input, residual_m };
+                if desc.closures.is_empty() {
+                    desc.joint_error(input_desc, kind)
+                } else {
+                    desc.closure_error(0, kind)
+                }
+            }
+            StepFail::Singular { input } => {
+                desc.joint_error(input_desc, ErrorKind::ParallelSingularity { input })
+            }
+        }
+    }
+
+    /// Dependent coordinates and slopes at an assembled `q` (for the table).
+    fn node_values(&self, q: &Q) -> Result<(Dep, Dep), ImportError> {
+        let fr = self.frames(q);
+        let (_, jac) = self.closure(&fr);
+        let s = self.slopes(&jac).unwrap_or([0.0; MAX_JOINTS]);
+        let mut qd = Dep::zeros();
+        let mut sd = Dep::zeros();
+        for i in 0..self.n_dep {
+            qd[i] = q[self.dep[i]];
+            sd[i] = s[self.dep[i]];
+        }
+        Ok((qd, sd))
+    }
+
+    /// One predictor–corrector continuation step of the input by `du`.
+    fn continue_step(&mut self, q: &mut Q, u: &mut f64, du: f64, cond: &mut f64) -> Result<(), StepFail> {
+        let fr = self.frames(q);
+        let (_, jac) = self.closure(&fr);
+        let s = self.slopes(&jac).ok_or(StepFail::Singular { input: *u })?;
+        let mut pred = *q;
+        for b in 0..self.n {
+            pred[b] += s[b] * du;
+        }
+        let mut next = pred;
+        let solved = self
+            .solve(&mut next, 20, f64::INFINITY)
+            .map_err(|residual_m| StepFail::Closure {
+                input: *u + du,
+                residual_m,
+            })?;
+        // A large corrector move means the predictor was far from any nearby solution: the
+        // branch ends (dead point) or another branch was reached.
+        let moved = (0..self.n)
+            .map(|b| (next[b] - pred[b]).abs())
+            .fold(0.0, f64::max);
+        if moved > 0.05 {
+            return Err(StepFail::Closure {
+                input: *u + du,
+                residual_m: solved.residual_m,
+            });
+        }
+        let c = self.cond_of(&solved.jac);
+        if c.abs() < 1e-9 || c.signum() != cond.signum() {
+            return Err(StepFail::Singular { input: *u + du });
+        }
+        self.min_conditioning = self.min_conditioning.min(c.abs());
+        *cond = c;
+        *q = next;
+        *u += du;
+        Ok(())
+    }
+
+    fn cond_of(&self, jac: &Jac) -> f64 {
+        if self.n_dep == 0 {
+            return 1.0;
+        }
+        conditioning(&self.dep_matrix(jac), self.n_dep)
+    }
+
+    /// Body poses at `q` (product of exponentials, root to leaf).
+    #[inline]
+    fn frames(&self, q: &Q) -> Frames {
+        let mut fr = Frames {
+            cos: [1.0; MAX_JOINTS],
+            sin: [0.0; MAX_JOINTS],
+            t: [V2::zeros(); MAX_JOINTS],
+            axis: [V2::zeros(); MAX_JOINTS],
+        };
+        let mut phi: Q = [0.0; MAX_JOINTS];
+        for k in 0..self.n {
+            let b = &self.bodies[k];
+            let (pphi, pc, ps, pt) = match b.parent {
+                GROUND => (0.0, 1.0, 0.0, V2::zeros()),
+                p => (phi[p], fr.cos[p], fr.sin[p], fr.t[p]),
+            };
+            if b.prismatic {
+                let d = rotate(pc, ps, b.axis0);
+                phi[k] = pphi;
+                fr.cos[k] = pc;
+                fr.sin[k] = ps;
+                fr.t[k] = pt + d * q[k];
+                fr.axis[k] = d;
+            } else {
+                let c = rotate(pc, ps, b.axis0) + pt;
+                phi[k] = pphi + b.sign * q[k];
+                let (s, co) = phi[k].sin_cos();
+                fr.cos[k] = co;
+                fr.sin[k] = s;
+                fr.t[k] = c - rotate(co, s, b.axis0);
+                fr.axis[k] = c;
+            }
+        }
+        fr
+    }
+
+    #[inline]
+    fn point(fr: &Frames, body: usize, p0: V2) -> V2 {
+        match body {
+            GROUND => p0,
+            b => rotate(fr.cos[b], fr.sin[b], p0) + fr.t[b],
+        }
+    }
+
+    /// ∂x/∂q_j of a point `x` (current position) on `body`, accumulated into `jac` rows
+    /// `row, row+1` with `sign`.
+    #[inline]
+    fn point_jacobian(&self, fr: &Frames, body: usize, x: V2, sign: f64, row: usize, jac: &mut Jac) {
+        if body == GROUND {
+            return;
+        }
+        let mask = self.bodies[body].ancestors;
+        for j in 0..self.n {
+            if mask & (1 << j) == 0 {
+                continue;
+            }
+            let b = &self.bodies[j];
+            let col = if b.prismatic {
+                fr.axis[j]
+            } else {
+                perp(x - fr.axis[j]) * b.sign
+            };
+            jac[(row, j)] += sign * col.x;
+            jac[(row + 1, j)] += sign * col.y;
+        }
+    }
+
+    /// Closure residuals g(q) (eq 2.54–2.56 in general form) and their Jacobian G = ∂g/∂q.
+    #[inline]
+    fn closure(&self, fr: &Frames) -> (Dep, Jac) {
+        let mut g = Dep::zeros();
+        let mut jac = Jac::zeros();
+        for (c, cl) in self.closures[..self.n_loops].iter().enumerate() {
+            let x1 = Self::point(fr, cl.body1, cl.p1);
+            let x2 = Self::point(fr, cl.body2, cl.p2);
+            let d = x1 - x2;
+            g[2 * c] = d.x;
+            g[2 * c + 1] = d.y;
+            self.point_jacobian(fr, cl.body1, x1, 1.0, 2 * c, &mut jac);
+            self.point_jacobian(fr, cl.body2, x2, -1.0, 2 * c, &mut jac);
+        }
+        (g, jac)
+    }
+
+    /// G_d padded with the identity to a fixed 4×4 so that a stack LU serves every size (the
+    /// identity block never takes part in pivoting: its columns are zero in the real rows).
+    #[inline]
+    fn dep_matrix(&self, jac: &Jac) -> DepMat {
+        let mut a = DepMat::identity();
+        for i in 0..self.n_dep {
+            for r in 0..MAX_DEP {
+                a[(r, i)] = jac[(r, self.dep[i])];
+            }
+        }
+        a
+    }
+
+    /// S = dq/dθ1 (eq 2.61): 1 at the input, −G_d⁻¹ G_i at the dependent joints.
+    #[inline]
+    fn slopes(&self, jac: &Jac) -> Option<Q> {
+        let mut s: Q = [0.0; MAX_JOINTS];
+        s[self.input] = 1.0;
+        if self.n_dep > 0 {
+            let rhs = -jac.column(self.input).into_owned();
+            let sd = self.dep_matrix(jac).lu().solve(&rhs)?;
+            for i in 0..self.n_dep {
+                s[self.dep[i]] = sd[i];
+            }
+        }
+        Some(s)
+    }
+
+    /// Newton on the dependent coordinates (input fixed). Once the residual is below the
+    /// tolerance one more step is taken: with quadratic convergence it leaves round-off only,
+    /// which a residual threshold at round-off level could not detect reliably.
+    /// `max_step` limits the update (assembly from a far configuration).
+    /// Returns the last residual on failure.
+    #[inline]
+    fn solve(&self, q: &mut Q, max_iter: usize, max_step: f64) -> Result<Solved, f64> {
+        let mut polish = self.n_dep == 0;
+        let mut iterations = 0u32;
+        loop {
+            let frames = self.frames(q);
+            let (g, jac) = self.closure(&frames);
+            let residual_m = g.amax();
+            if !residual_m.is_finite() {
+                return Err(residual_m);
+            }
+            if polish {
+                return if residual_m <= self.tol_m {
+                    Ok(Solved {
+                        frames,
+                        jac,
+                        residual_m,
+                        iterations,
+                    })
+                } else {
+                    Err(residual_m)
+                };
+            }
+            if iterations as usize >= max_iter {
+                return Err(residual_m);
+            }
+            let Some(mut delta) = self.dep_matrix(&jac).lu().solve(&g) else {
+                return Err(residual_m);
+            };
+            let big = delta.amax();
+            if big > max_step {
+                delta *= max_step / big;
+            }
+            for i in 0..self.n_dep {
+                q[self.dep[i]] -= delta[i];
+            }
+            iterations += 1;
+            polish = residual_m <= self.tol_m;
+        }
+    }
+
+    /// Velocities per unit input rate: ω_b and the velocity of each body's point `t_b`.
+    #[inline]
+    fn velocities(&self, fr: &Frames, qd: &Q) -> Motion {
+        let mut m = ZERO_MOTION;
+        for k in 0..self.n {
+            let b = &self.bodies[k];
+            let (wp, vp, tp) = match b.parent {
+                GROUND => (0.0, V2::zeros(), V2::zeros()),
+                p => (m.w[p], m.v[p], fr.t[p]),
+            };
+            if b.prismatic {
+                m.w[k] = wp;
+                m.v[k] = vp + perp(fr.t[k] - tp) * wp + fr.axis[k] * qd[k];
+            } else {
+                let c = fr.axis[k];
+                let vc = vp + perp(c - tp) * wp;
+                m.w[k] = wp + b.sign * qd[k];
+                m.v[k] = vc + perp(fr.t[k] - c) * m.w[k];
+            }
+        }
+        m
+    }
+
+    /// Accelerations (α_b and acceleration of `t_b`) for velocities `vel`, joint velocities
+    /// `qd` and joint accelerations `qdd`.
+    #[inline]
+    fn accelerations(&self, fr: &Frames, vel: &Motion, qd: &Q, qdd: &Q) -> Motion {
+        let mut a = ZERO_MOTION;
+        for k in 0..self.n {
+            let b = &self.bodies[k];
+            let (ap, aap, wp, tp) = match b.parent {
+                GROUND => (0.0, V2::zeros(), 0.0, V2::zeros()),
+                p => (a.w[p], a.v[p], vel.w[p], fr.t[p]),
+            };
+            if b.prismatic {
+                let r = fr.t[k] - tp;
+                a.w[k] = ap;
+                // Parent point acceleration + Coriolis 2ω×(u q̇) + relative u q̈.
+                a.v[k] = aap + perp(r) * ap - r * (wp * wp)
+                    + perp(fr.axis[k]) * (2.0 * wp * qd[k])
+                    + fr.axis[k] * qdd[k];
+            } else {
+                let c = fr.axis[k];
+                let rc = c - tp;
+                let ac = aap + perp(rc) * ap - rc * (wp * wp);
+                let w = vel.w[k];
+                a.w[k] = ap + b.sign * qdd[k];
+                let r = fr.t[k] - c;
+                a.v[k] = ac + perp(r) * a.w[k] - r * (w * w);
+            }
+        }
+        a
+    }
+
+    /// Acceleration of the current point `x` of `body`.
+    #[inline]
+    fn point_acc(fr: &Frames, vel: &Motion, acc: &Motion, body: usize, x: V2) -> V2 {
+        match body {
+            GROUND => V2::zeros(),
+            b => {
+                let r = x - fr.t[b];
+                acc.v[b] + perp(r) * acc.w[b] - r * (vel.w[b] * vel.w[b])
+            }
+        }
+    }
+
+    /// Evaluates positions (Newton), velocity and acceleration ratios and the reduced dynamics
+    /// at input position `input` (rad, or m) and rate `input_rate` (rad/s, or m/s).
+    /// Allocates nothing; at most [`MAX_NEWTON`] + 1 Newton steps.
+    ///
+    /// # Errors
+    /// [`ModelError::NonFinite`] for a non-finite state, [`ModelError::Unreachable`] outside
+    /// the input limits or if Newton fails, [`ModelError::Singular`] if the dependent
+    /// Jacobian is singular.
+    pub fn evaluate(&self, input: f64, input_rate: f64) -> Result<Evaluation, ModelError> {
+        if !(input.is_finite() && input_rate.is_finite()) {
+            return Err(ModelError::NonFinite);
+        }
+        let u = match self.range {
+            InputRange::FullTurn => {
+                let u = input.rem_euclid(TAU);
+                if u >= TAU { 0.0 } else { u }
+            }
+            InputRange::Limited { lower, upper } => {
+                let slack = 1e-12 * (upper - lower);
+                if input < lower - slack || input > upper + slack {
+                    return Err(ModelError::Unreachable { theta1_rad: input });
+                }
+                input
+            }
+        };
+        // Newton start: cubic Hermite interpolation of the continuation table.
+        let x = ((u - self.table_lo) / self.table_h).clamp(0.0, TABLE_NODES as f64);
+        let k = (x.floor() as usize).min(TABLE_NODES - 1);
+        let t = x - k as f64;
+        let (t2, t3) = (t * t, t * t * t);
+        let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
+        let h10 = (t3 - 2.0 * t2 + t) * self.table_h;
+        let h01 = -2.0 * t3 + 3.0 * t2;
+        let h11 = (t3 - t2) * self.table_h;
+        let (q0, q1) = (&self.table_q[k], &self.table_q[k + 1]);
+        let (s0, s1) = (&self.table_s[k], &self.table_s[k + 1]);
+        let mut q: Q = [0.0; MAX_JOINTS];
+        q[self.input] = u;
+        for i in 0..self.n_dep {
+            q[self.dep[i]] = h00 * q0[i] + h10 * s0[i] + h01 * q1[i] + h11 * s1[i];
+        }
+        let solved = self
+            .solve(&mut q, MAX_NEWTON, f64::INFINITY)
+            .map_err(|_| ModelError::Unreachable { theta1_rad: input })?;
+        let fr = &solved.frames;
+
+        // Velocities per unit θ̇1 (eq 2.61).
+        let singular = ModelError::Singular { theta1_rad: input };
+        let mut qd: Q = [0.0; MAX_JOINTS];
+        qd[self.input] = 1.0;
+        let lu = self.dep_matrix(&solved.jac).lu();
+        if self.n_dep > 0 {
+            let rhs = -solved.jac.column(self.input).into_owned();
+            let sd = lu.solve(&rhs).ok_or(singular)?;
+            for i in 0..self.n_dep {
+                qd[self.dep[i]] = sd[i];
+            }
+        }
+        let vel = self.velocities(fr, &qd);
+
+        // Ṡ θ̇1 per unit θ̇1²: closure-point accelerations with q̈ = 0, then G_d q̈_d = −γ.
+        let mut qdd: Q = [0.0; MAX_JOINTS];
+        if self.n_dep > 0 {
+            let acc0 = self.accelerations(fr, &vel, &qd, &qdd);
+            let mut gamma = Dep::zeros();
+            for (c, cl) in self.closures[..self.n_loops].iter().enumerate() {
+                let x1 = Self::point(fr, cl.body1, cl.p1);
+                let x2 = Self::point(fr, cl.body2, cl.p2);
+                let d = Self::point_acc(fr, &vel, &acc0, cl.body1, x1)
+                    - Self::point_acc(fr, &vel, &acc0, cl.body2, x2);
+                gamma[2 * c] = -d.x;
+                gamma[2 * c + 1] = -d.y;
+            }
+            let qdd_d = lu.solve(&gamma).ok_or(singular)?;
+            for i in 0..self.n_dep {
+                qdd[self.dep[i]] = qdd_d[i];
+            }
+        }
+        let acc = self.accelerations(fr, &vel, &qd, &qdd);
+
+        // Lagrange–d'Alembert projection (eq 2.62–2.64, corrected): per unit θ̇1.
+        let mut mass = 0.0;
+        let mut bias = 0.0;
+        let mut viscous = 0.0;
+        let mut coulomb = 0.0;
+        for k in 0..self.n {
+            let b = &self.bodies[k];
+            let g = Self::point(fr, k, b.com0_m);
+            let r = g - fr.t[k];
+            let w = vel.w[k];
+            let v = vel.v[k] + perp(r) * w;
+            let a = acc.v[k] + perp(r) * acc.w[k] - r * (w * w);
+            mass += b.mass_kg * v.norm_squared() + b.inertia_kgm2 * w * w;
+            bias += b.mass_kg * v.dot(&a) + b.inertia_kgm2 * w * acc.w[k];
+            // Joint rotor inertia, damping and friction mapped through the same virtual power:
+            // a joint term acting on q̇_j = S_j θ̇1 contributes S_j times itself.
+            mass += b.armature * qd[k] * qd[k];
+            bias += b.armature * qd[k] * qdd[k];
+            viscous += b.damping * qd[k] * qd[k];
+            coulomb += b.friction * qd[k].abs();
+        }
+        let direction = if input_rate > 0.0 {
+            1.0
+        } else if input_rate < 0.0 {
+            -1.0
+        } else {
+            0.0
+        };
+        let mut positions = q;
+        positions[self.input] = input;
+        Ok(Evaluation {
+            reduced: Reduced {
+                mass_kgm2: mass,
+                bias_nm: bias * input_rate * input_rate,
+                friction_nm: viscous * input_rate + coulomb * direction,
+            },
+            positions,
+            velocity_ratios: qd,
+            acceleration_ratios: qdd,
+            closure_residual_m: solved.residual_m,
+            newton_iterations: solved.iterations,
+        })
+    }
+
+    /// Movable joints (= moving bodies) in the model.
+    #[must_use]
+    pub fn joint_count(&self) -> usize {
+        self.n
+    }
+
+    /// Name of movable joint `i` (model order: parents before children), `None` past the end.
+    #[must_use]
+    pub fn joint_name(&self, i: usize) -> Option<&str> {
+        self.names.get(i).map(String::as_str)
+    }
+
+    /// Model index of the movable joint with this name.
+    #[must_use]
+    pub fn joint_index(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+
+    /// Name of the link (the first of its welded group as found in the file) carried by joint
+    /// `i`.
+    #[must_use]
+    pub fn body_name(&self, i: usize) -> Option<&str> {
+        self.body_names.get(i).map(String::as_str)
+    }
+
+    /// Model index of the input (actuated) joint.
+    #[must_use]
+    pub fn input_joint(&self) -> usize {
+        self.input
+    }
+
+    /// The input's range.
+    #[must_use]
+    pub fn input_range(&self) -> InputRange {
+        self.range
+    }
+
+    /// Joint positions of the assembled file configuration (input 0).
+    #[must_use]
+    pub fn reference_positions(&self) -> [f64; MAX_JOINTS] {
+        self.reference
+    }
+
+    /// Mass of the rigid body carried by joint `i` (merged subassembly), kg.
+    #[must_use]
+    pub fn body_mass_kg(&self, i: usize) -> Option<f64> {
+        (i < self.n).then(|| self.bodies[i].mass_kg)
+    }
+
+    /// Inertia about the plane normal at the centre of mass of body `i`, kg·m².
+    #[must_use]
+    pub fn body_inertia_kgm2(&self, i: usize) -> Option<f64> {
+        (i < self.n).then(|| self.bodies[i].inertia_kgm2)
+    }
+
+    /// Unit normal of the plane of motion, world frame.
+    #[must_use]
+    pub fn plane_normal(&self) -> [f64; 3] {
+        self.normal.into()
+    }
+
+    /// Smallest |det G_d| / Π‖columns‖ met over the input range at build time: 0 would be a
+    /// parallel singularity (for the four-bar, |sin| of the angle between links 2 and 3).
+    #[must_use]
+    pub fn min_conditioning(&self) -> f64 {
+        self.min_conditioning
+    }
+
+    /// Replaces the transmission ratio (motor turns per input turn).
+    ///
+    /// # Errors
+    /// `BadValue` if the ratio is not positive and finite; the model is unchanged.
+    pub fn set_transmission_ratio(&mut self, ratio: f64) -> Result<(), ErrorKind> {
+        if !(ratio.is_finite() && ratio > 0.0) {
+            return Err(ErrorKind::BadValue {
+                attribute: "transmission_ratio",
+                value: ratio.to_string(),
+                expected: "a positive number",
+            });
+        }
+        self.ratio = ratio;
+        Ok(())
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+enum StepFail {
+    Closure { input: f64, residual_m: f64 },
+    Singular { input: f64 },
+}
+
+impl Model for PlanarModel {
+    #[inline]
+    fn reduced(&self, theta1_rad: f64, theta1d_rad_s: f64) -> Result<Reduced, ModelError> {
+        Ok(self.evaluate(theta1_rad, theta1d_rad_s)?.reduced)
+    }
+
+    #[inline]
+    fn transmission_ratio(&self) -> f64 {
+        self.ratio
+    }
+}
