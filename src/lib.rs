@@ -3,3 +3,4 @@
 
 pub use fourbar_core as core;
 pub use ilc;
+pub mod log;

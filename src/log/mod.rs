@@ -1,0 +1,230 @@
+//! Run logs in MCAP: a writer thread behind a lock-free queue, a reader, and `fourbar report`.
+//!
+//! The control loop owns a [`LogSender`] and pushes `Copy` records ([`SampleRecord`],
+//! [`IterationRecord`], [`TimingRecord`], [`JitterHistogram`]) into a bounded single-producer
+//! single-consumer ring: a push never blocks, never allocates and never takes a lock; when the
+//! ring is full the record is dropped and counted. The [`Logger`] owns the thread that drains the
+//! ring, formats each record as JSON and writes it to an MCAP file (zstd-compressed chunks, JSON
+//! schemas that Foxglove can plot), with the run's configuration stored in the file.
+//!
+//! Crash safety: every flush period (0.5 s by default) the writer closes the current chunk and
+//! writes it, followed by a provisional end of file (a data-end record, a footer without
+//! summary, the closing magic), in a single positioned write; the next flush overwrites that
+//! provisional end with the next chunk. At every instant after the first flush the file on disk
+//! is therefore a complete MCAP file, so a run killed with SIGKILL loses at most one flush period
+//! of data and any MCAP reader opens the rest. [`Logger::finish`] writes the real summary and
+//! footer.
+//!
+//! ```
+//! use fourbar::log::{Logger, RunInfo, SampleRecord, IterationRecord, read};
+//! # fn main() -> Result<(), fourbar::log::LogError> {
+//! let path = std::env::temp_dir().join(format!("fourbar-doc-{}.mcap", std::process::id()));
+//! let (logger, mut tx) = Logger::create(&path, "[run]\niterations = 1\n", &RunInfo::new("doc"))?;
+//! for k in 0..3_u32 {
+//!     let queued = tx.send(SampleRecord { t_s: f64::from(k) * 1e-3, sample: k, error_rad: 0.5, ..Default::default() });
+//!     assert!(queued);
+//! }
+//! tx.send(IterationRecord { t_s: 3e-3, iteration: 1, rms_rad: 0.5, max_abs_rad: 0.5, ..Default::default() });
+//! let stats = logger.finish()?;
+//! assert_eq!((stats.messages, stats.dropped), (4, 0));
+//!
+//! let log = read::read_log(&path, &read::ReadOptions::default())?;
+//! assert_eq!(log.samples.len(), 3);
+//! assert_eq!(log.samples[2].sample, 2);
+//! assert_eq!(log.iterations[0].rms_rad, 0.5);
+//! assert_eq!(log.config_toml.as_deref(), Some("[run]\niterations = 1\n"));
+//! assert!(log.finished);
+//! # std::fs::remove_file(&path).ok();
+//! # Ok(()) }
+//! ```
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+
+pub mod read;
+pub mod records;
+pub mod report;
+pub mod selftest;
+mod tail_file;
+mod writer;
+
+pub use records::{
+    IterationRecord, JitterHistogram, LogRecord, LogStatus, SampleRecord, TimingRecord,
+    WatchdogEvent,
+};
+pub use writer::{LogSender, LogStats, Logger, LoggerOptions, RunInfo};
+
+/// Everything that can go wrong creating, writing or reading a run log.
+///
+/// Each variant names the file; [`Display`](fmt::Display) gives one line a user can act on.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum LogError {
+    /// An operating-system I/O call failed.
+    Io {
+        /// The log file.
+        path: PathBuf,
+        /// What we were doing ("create", "read", "write", ...).
+        op: &'static str,
+        /// The OS error kind.
+        kind: std::io::ErrorKind,
+        /// The OS error text.
+        message: String,
+    },
+    /// The file does not start with the MCAP magic bytes.
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+        /// Its length in bytes.
+        len: u64,
+    },
+    /// The MCAP library rejected the file (or a write).
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The byte offset where reading stopped, when known.
+        offset: Option<u64>,
+        /// The library's message.
+        message: String,
+    },
+    /// The file is a valid MCAP file but was not written by this logger.
+    NotFourbarLog {
+        /// The file.
+        path: PathBuf,
+    },
+    /// A message on one of our topics did not parse as its record type.
+    BadMessage {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// The message's sequence number on its channel.
+        sequence: u32,
+        /// What the JSON parser said.
+        message: String,
+    },
+    /// The writer thread panicked (a bug); the file may end at the last flush.
+    WriterPanicked {
+        /// The log file.
+        path: PathBuf,
+    },
+    /// The queue capacity or flush period is unusable.
+    BadOption {
+        /// Which option.
+        name: &'static str,
+        /// Its value, as text.
+        value: String,
+    },
+    /// Installing the SIGINT/SIGTERM handler failed.
+    Signal {
+        /// The OS error text.
+        message: String,
+    },
+}
+
+impl LogError {
+    pub(crate) fn io(path: &Path, op: &'static str, e: &std::io::Error) -> Self {
+        LogError::Io {
+            path: path.to_path_buf(),
+            op,
+            kind: e.kind(),
+            message: e.to_string(),
+        }
+    }
+
+    pub(crate) fn mcap(path: &Path, offset: Option<u64>, e: &mcap::McapError) -> Self {
+        LogError::Mcap {
+            path: path.to_path_buf(),
+            offset,
+            message: e.to_string(),
+        }
+    }
+}
+
+impl fmt::Display for LogError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LogError::Io {
+                path, op, message, ..
+            } => write!(f, "log {}: cannot {op}: {message}", path.display()),
+            LogError::NotMcap { path, len } => write!(
+                f,
+                "log {}: not an MCAP file ({len} bytes, no MCAP magic at the start)",
+                path.display()
+            ),
+            LogError::Mcap {
+                path,
+                offset: Some(offset),
+                message,
+            } => write!(
+                f,
+                "log {}: corrupt MCAP at byte {offset}: {message}",
+                path.display()
+            ),
+            LogError::Mcap {
+                path,
+                offset: None,
+                message,
+            } => write!(f, "log {}: MCAP error: {message}", path.display()),
+            LogError::NotFourbarLog { path } => write!(
+                f,
+                "log {}: an MCAP file but not a fourbar run log (no \"{}\" metadata)",
+                path.display(),
+                records::METADATA_RUN
+            ),
+            LogError::BadMessage {
+                path,
+                topic,
+                sequence,
+                message,
+            } => write!(
+                f,
+                "log {}: message {sequence} on {topic} does not parse: {message}",
+                path.display()
+            ),
+            LogError::WriterPanicked { path } => write!(
+                f,
+                "log {}: the writer thread panicked; the file ends at its last flush",
+                path.display()
+            ),
+            LogError::BadOption { name, value } => {
+                write!(f, "logger option {name} = {value} is unusable")
+            }
+            LogError::Signal { message } => {
+                write!(f, "cannot install the SIGINT/SIGTERM handler: {message}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for LogError {}
+
+/// Returns a flag that becomes `true` on SIGINT (Ctrl-C) or SIGTERM, for the run loop to poll
+/// so that it can stop at a clean point and [`Logger::finish`] writes a complete file.
+///
+/// A second signal while the flag is already set ends the process at once (exit code 130), so a
+/// stuck shutdown can still be interrupted. Calling this again returns the same flag.
+pub fn install_sigint_flag() -> Result<Arc<AtomicBool>, LogError> {
+    static FLAG: Mutex<Option<Arc<AtomicBool>>> = Mutex::new(None);
+    // A poisoned lock only means another caller panicked between the check and the store;
+    // the Option is still either empty or a registered flag.
+    let mut slot = FLAG
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(flag) = slot.as_ref() {
+        return Ok(Arc::clone(flag));
+    }
+    let flag = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        // Order matters: the conditional shutdown sees the flag as it was before this signal,
+        // so only a second signal terminates.
+        signal_hook::flag::register_conditional_shutdown(signal, 130, Arc::clone(&flag))
+            .and_then(|_| signal_hook::flag::register(signal, Arc::clone(&flag)))
+            .map_err(|e| LogError::Signal {
+                message: e.to_string(),
+            })?;
+    }
+    *slot = Some(Arc::clone(&flag));
+    Ok(flag)
+}

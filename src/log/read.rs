@@ -1,0 +1,266 @@
+//! Reading run logs back: iteration metrics, sample series, stored configuration.
+//!
+//! The reader scans the file from start to end (chunks decompressed on the way) rather than
+//! trusting the summary index, so the same code reads a finished log, a log whose run was
+//! killed (it ends at the provisional end of the last flush and has no index), and a log cut
+//! short by a copy or a full disk (reading stops at the first damaged record and
+//! [`RunLog::truncated`] says why; everything before it is kept).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use mcap::McapResult;
+use mcap::records::Record;
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use serde::de::DeserializeOwned;
+
+use super::LogError;
+use super::records::{
+    self as rec, IterationRecord, JitterHistogram, LogStatus, SampleRecord, TimingRecord,
+};
+
+/// MCAP magic bytes at the start of every file.
+const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+/// Which series to decode. Iteration metrics, status and metadata are always read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ReadOptions {
+    /// Decode `/fourbar/sample` messages into [`RunLog::samples`].
+    pub samples: bool,
+    /// Decode `/fourbar/timing` and `/fourbar/jitter` messages.
+    pub timing: bool,
+}
+
+impl Default for ReadOptions {
+    /// Everything.
+    fn default() -> Self {
+        Self {
+            samples: true,
+            timing: true,
+        }
+    }
+}
+
+impl ReadOptions {
+    /// Only metadata, iteration metrics and status: fast, small, what `fourbar report` needs.
+    pub const fn metrics_only() -> Self {
+        Self {
+            samples: false,
+            timing: false,
+        }
+    }
+}
+
+/// A run log read back.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunLog {
+    /// The file.
+    pub path: PathBuf,
+    /// The configuration text stored with the run (attachment `config.toml`, else metadata).
+    pub config_toml: Option<String>,
+    /// The `fourbar.run` metadata: `fourbar_version`, `log_format`, `command`, `started_unix_s`,
+    /// `config_toml` and the caller's [`RunInfo`](super::RunInfo) fields.
+    pub run: BTreeMap<String, String>,
+    /// The `fourbar.summary` metadata (`messages`, `dropped`, `wall_s`), present only when the
+    /// logger finished cleanly.
+    pub summary: Option<BTreeMap<String, String>>,
+    /// Per-iteration metrics, in file order.
+    pub iterations: Vec<IterationRecord>,
+    /// Samples (empty unless [`ReadOptions::samples`]).
+    pub samples: Vec<SampleRecord>,
+    /// Real-time cycle timings (empty unless [`ReadOptions::timing`]).
+    pub timing: Vec<TimingRecord>,
+    /// Wake-latency histograms (empty unless [`ReadOptions::timing`]).
+    pub jitter: Vec<JitterHistogram>,
+    /// The last status the logger wrote (every flush and at finish).
+    pub last_status: Option<LogStatus>,
+    /// Messages per topic, all topics, whether decoded or not.
+    pub message_counts: BTreeMap<String, u64>,
+    /// Whether the logger finished cleanly (wrote its summary).
+    pub finished: bool,
+    /// Why reading stopped before the end of the file, if it did.
+    pub truncated: Option<String>,
+}
+
+impl RunLog {
+    /// Records dropped by the queue: from the clean-finish summary, else from the last status
+    /// (a killed run), else `None`.
+    pub fn dropped(&self) -> Option<u64> {
+        self.summary
+            .as_ref()
+            .and_then(|s| s.get("dropped"))
+            .and_then(|d| d.parse().ok())
+            .or(self.last_status.map(|s| s.dropped))
+    }
+}
+
+/// Largest record or decompressed chunk the reader accepts, bytes. Our chunks are at most a few
+/// MiB; the limit stops a damaged length field from asking for an absurd allocation.
+const RECORD_LIMIT_BYTES: usize = 256 << 20;
+
+/// All records of a file in order, chunks decompressed and flattened, each chunk's CRC checked
+/// before any of its records is returned (so a damaged chunk yields nothing rather than
+/// altered numbers), and the closing magic optional.
+struct Records<'a> {
+    rest: &'a [u8],
+    reader: LinearReader,
+}
+
+impl<'a> Records<'a> {
+    fn new(bytes: &'a [u8]) -> Self {
+        let options = LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(RECORD_LIMIT_BYTES);
+        Self {
+            rest: bytes,
+            reader: LinearReader::new_with_options(options),
+        }
+    }
+
+    fn next(&mut self) -> Option<McapResult<Record<'static>>> {
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let len = need.min(self.rest.len());
+                    self.reader.insert(len).copy_from_slice(&self.rest[..len]);
+                    self.reader.notify_read(len);
+                    self.rest = &self.rest[len..];
+                }
+                Ok(LinearReadEvent::Record { data, opcode }) => {
+                    return Some(mcap::parse_record(opcode, data).map(Record::into_owned));
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+}
+
+fn decode<T: DeserializeOwned>(
+    path: &Path,
+    topic: &str,
+    sequence: u32,
+    data: &[u8],
+) -> Result<T, LogError> {
+    serde_json::from_slice(data).map_err(|e| LogError::BadMessage {
+        path: path.to_path_buf(),
+        topic: topic.into(),
+        sequence,
+        message: e.to_string(),
+    })
+}
+
+/// Reads a run log. See the [module documentation](self) for what is tolerated.
+///
+/// Errors: the file cannot be read, is not MCAP, is damaged before the run description, is an
+/// MCAP file of someone else, or holds a message on one of our topics that does not parse.
+pub fn read_log(path: impl AsRef<Path>, options: &ReadOptions) -> Result<RunLog, LogError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|e| LogError::io(path, "read", &e))?;
+    parse_log(path, &bytes, options)
+}
+
+/// [`read_log`] on bytes already in memory; `path` only names them in errors.
+pub fn parse_log(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<RunLog, LogError> {
+    if !bytes.starts_with(MAGIC) {
+        return Err(LogError::NotMcap {
+            path: path.to_path_buf(),
+            len: bytes.len() as u64,
+        });
+    }
+    let mut records = Records::new(bytes);
+    let mut log = RunLog {
+        path: path.to_path_buf(),
+        ..RunLog::default()
+    };
+    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let mut config_from_attachment = None;
+    let mut first_error = None;
+    let mut footer = false;
+    while let Some(record) = records.next() {
+        let record = match record {
+            Ok(r) => r,
+            Err(e) => {
+                first_error = Some(e);
+                break;
+            }
+        };
+        match record {
+            Record::Footer(_) => footer = true,
+            Record::Channel(c) => {
+                topics.insert(c.id, c.topic);
+            }
+            Record::Message { header, data } => {
+                let Some(topic) = topics.get(&header.channel_id) else {
+                    continue;
+                };
+                *log.message_counts.entry(topic.clone()).or_insert(0) += 1;
+                let seq = header.sequence;
+                match topic.as_str() {
+                    rec::TOPIC_ITERATION => {
+                        log.iterations.push(decode(path, topic, seq, &data)?);
+                    }
+                    rec::TOPIC_STATUS => {
+                        log.last_status = Some(decode(path, topic, seq, &data)?);
+                    }
+                    rec::TOPIC_SAMPLE if options.samples => {
+                        log.samples.push(decode(path, topic, seq, &data)?);
+                    }
+                    rec::TOPIC_TIMING if options.timing => {
+                        log.timing.push(decode(path, topic, seq, &data)?);
+                    }
+                    rec::TOPIC_JITTER if options.timing => {
+                        log.jitter.push(decode(path, topic, seq, &data)?);
+                    }
+                    _ => {}
+                }
+            }
+            Record::Metadata(m) if m.name == rec::METADATA_RUN => log.run = m.metadata,
+            Record::Metadata(m) if m.name == rec::METADATA_SUMMARY => {
+                log.summary = Some(m.metadata);
+            }
+            Record::Attachment { header, data, .. } if header.name == rec::ATTACHMENT_CONFIG => {
+                config_from_attachment = Some(String::from_utf8_lossy(&data).into_owned());
+            }
+            _ => {}
+        }
+    }
+    if log.run.is_empty() {
+        return Err(match first_error {
+            Some(e) => LogError::mcap(path, None, &e),
+            None => LogError::NotFourbarLog {
+                path: path.to_path_buf(),
+            },
+        });
+    }
+    log.config_toml = config_from_attachment.or_else(|| log.run.get("config_toml").cloned());
+    log.finished = log.summary.is_some();
+    log.truncated = match first_error {
+        Some(e) => Some(e.to_string()),
+        None if !footer => Some("the file ends without a footer".into()),
+        None if !bytes.ends_with(MAGIC) => Some("the file ends inside its closing magic".into()),
+        None => None,
+    };
+    Ok(log)
+}
+
+/// Only the per-iteration metrics of a log.
+pub fn read_iterations(path: impl AsRef<Path>) -> Result<Vec<IterationRecord>, LogError> {
+    Ok(read_log(path, &ReadOptions::metrics_only())?.iterations)
+}
+
+/// Only the samples of a log.
+pub fn read_samples(path: impl AsRef<Path>) -> Result<Vec<SampleRecord>, LogError> {
+    let options = ReadOptions {
+        samples: true,
+        timing: false,
+    };
+    Ok(read_log(path, &options)?.samples)
+}
+
+/// Only the configuration text stored in a log.
+pub fn read_config(path: impl AsRef<Path>) -> Result<Option<String>, LogError> {
+    Ok(read_log(path, &ReadOptions::metrics_only())?.config_toml)
+}

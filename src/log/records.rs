@@ -1,0 +1,365 @@
+//! The records a run logs, their MCAP topics and their JSON schemas.
+//!
+//! Every record is a small `Copy` struct without heap data, so the control loop can hand one to
+//! the lock-free queue without allocating. The writer thread turns each into one JSON message on
+//! its topic; the JSON schemas below let Foxglove list and plot every numeric field
+//! (`/fourbar/sample.error_rad`, say).
+//!
+//! Times: `t_s` is the time since the start of the run in seconds (simulated time in an offline
+//! run, loop time in a real-time run) and becomes the message's MCAP `log_time` in nanoseconds,
+//! so it must not decrease on a topic.
+
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// Topic of [`SampleRecord`] messages: one per controller sample.
+pub const TOPIC_SAMPLE: &str = "/fourbar/sample";
+/// Topic of [`IterationRecord`] messages: one per learning iteration (cycle).
+pub const TOPIC_ITERATION: &str = "/fourbar/iteration";
+/// Topic of [`TimingRecord`] messages: one per real-time loop cycle.
+pub const TOPIC_TIMING: &str = "/fourbar/timing";
+/// Topic of [`JitterHistogram`] messages: wake-latency histograms of the real-time loop.
+pub const TOPIC_JITTER: &str = "/fourbar/jitter";
+/// Topic of [`LogStatus`] messages, written by the logger itself at every flush.
+pub const TOPIC_STATUS: &str = "/fourbar/log_status";
+
+/// Name of the MCAP metadata record that describes the run (version, command, the TOML text).
+pub const METADATA_RUN: &str = "fourbar.run";
+/// Name of the MCAP metadata record written by a clean finish (message and drop counts).
+pub const METADATA_SUMMARY: &str = "fourbar.summary";
+/// Name of the attachment holding the run's configuration file verbatim.
+pub const ATTACHMENT_CONFIG: &str = "config.toml";
+/// Version of the layout described in this module; stored in [`METADATA_RUN`] as `log_format`.
+pub const LOG_FORMAT_VERSION: u32 = 1;
+
+/// Accepts `null` (how JSON spells a non-finite number) as NaN, so a log that recorded a NaN
+/// still reads back.
+fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// One controller sample: the reference chain, the measurement and every computed-torque term.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SampleRecord {
+    /// Time since the start of the run, s.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub t_s: f64,
+    /// Learning iteration (cycle) number, starting at 1.
+    pub iteration: u32,
+    /// Sample index inside the cycle, starting at 0.
+    pub sample: u32,
+    /// Desired crank angle θ1 from the trajectory, rad.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub desired_rad: f64,
+    /// Desired crank velocity, rad/s.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub desired_vel_rad_s: f64,
+    /// Reference handed to computed torque (desired plus the learned correction in the serial
+    /// structure), rad.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub reference_rad: f64,
+    /// Measured crank angle, rad.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub measured_rad: f64,
+    /// Measured crank velocity, rad/s.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub measured_vel_rad_s: f64,
+    /// Tracking error desired − measured, rad.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub error_rad: f64,
+    /// Commanded link-side torque after saturation, N·m.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub tau_link_nm: f64,
+    /// Commanded motor-side torque (link torque over the transmission ratio), N·m.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub tau_motor_nm: f64,
+    /// Learned correction at this sample (rad in the serial structure, N·m in the parallel one).
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub correction: f64,
+    /// Computed-torque acceleration feedforward, rad/s².
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub acc_ff_rad_s2: f64,
+    /// Proportional term of the outer PID loop, rad/s².
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub p_rad_s2: f64,
+    /// Integral term, rad/s².
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub i_rad_s2: f64,
+    /// Derivative term, rad/s².
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub d_rad_s2: f64,
+    /// Commanded acceleration u = feedforward + P + I + D, rad/s².
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub u_rad_s2: f64,
+    /// Whether the torque hit the motor's limit at this sample.
+    pub saturated: bool,
+}
+
+/// What the convergence watchdog did at the end of an iteration.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WatchdogEvent {
+    /// Nothing: learning goes on.
+    #[default]
+    None,
+    /// Growth of the error was detected; no action taken yet.
+    Growth,
+    /// Learning was frozen: the correction is kept but no longer updated.
+    Frozen,
+    /// The correction was rolled back to the best one seen.
+    RolledBack,
+}
+
+impl WatchdogEvent {
+    /// The name used in the JSON messages and in reports.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            WatchdogEvent::None => "none",
+            WatchdogEvent::Growth => "growth",
+            WatchdogEvent::Frozen => "frozen",
+            WatchdogEvent::RolledBack => "rolled_back",
+        }
+    }
+}
+
+/// Metrics of one learning iteration (thesis eq 5.1 for the RMS).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct IterationRecord {
+    /// Time at the end of the iteration since the start of the run, s.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub t_s: f64,
+    /// Iteration number, starting at 1.
+    pub iteration: u32,
+    /// RMS of the tracking error over the cycle, rad.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub rms_rad: f64,
+    /// Largest absolute tracking error over the cycle, rad.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub max_abs_rad: f64,
+    /// RMS divided by the first iteration's RMS.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub rms_ratio: f64,
+    /// Max |e| divided by the first iteration's max |e|.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub max_ratio: f64,
+    /// What the convergence watchdog did after this iteration.
+    pub watchdog_event: WatchdogEvent,
+}
+
+/// Timing of one real-time loop cycle.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TimingRecord {
+    /// Time since the start of the loop, ns (the message's log time).
+    pub t_ns: u64,
+    /// Cycle counter, starting at 0.
+    pub cycle: u64,
+    /// Wake-up time minus the scheduled wake-up time, ns (negative: woke early).
+    pub wake_latency_ns: i64,
+    /// Time spent computing the cycle (receive, control step, send), ns.
+    pub compute_ns: u64,
+    /// Whether the cycle missed its deadline.
+    pub overrun: bool,
+}
+
+/// Number of buckets in a [`JitterHistogram`].
+pub const JITTER_BUCKETS: usize = 32;
+
+/// Histogram of the real-time loop's wake latency over a span of cycles.
+///
+/// Bucket `k` counts cycles with `k·bucket_width_ns <= latency < (k+1)·bucket_width_ns`; negative
+/// latencies count in bucket 0, latencies past the last bucket in `overflow`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JitterHistogram {
+    /// Time since the start of the loop at the end of the span, ns (the message's log time).
+    pub t_ns: u64,
+    /// Cycles counted.
+    pub cycles: u64,
+    /// Width of each bucket, ns.
+    pub bucket_width_ns: u32,
+    /// Counts per bucket.
+    pub counts: [u32; JITTER_BUCKETS],
+    /// Cycles whose latency was past the last bucket.
+    pub overflow: u32,
+    /// Smallest latency seen, ns.
+    pub min_latency_ns: i64,
+    /// Largest latency seen, ns.
+    pub max_latency_ns: i64,
+}
+
+impl JitterHistogram {
+    /// An empty histogram with the given bucket width (ns, at least 1).
+    pub const fn new(bucket_width_ns: u32) -> Self {
+        Self {
+            t_ns: 0,
+            cycles: 0,
+            bucket_width_ns: if bucket_width_ns == 0 {
+                1
+            } else {
+                bucket_width_ns
+            },
+            counts: [0; JITTER_BUCKETS],
+            overflow: 0,
+            min_latency_ns: i64::MAX,
+            max_latency_ns: i64::MIN,
+        }
+    }
+
+    /// Counts one cycle's wake latency (ns). Constant time, no allocation.
+    pub fn record(&mut self, latency_ns: i64) {
+        self.cycles += 1;
+        self.min_latency_ns = self.min_latency_ns.min(latency_ns);
+        self.max_latency_ns = self.max_latency_ns.max(latency_ns);
+        let k = latency_ns.max(0) as u64 / u64::from(self.bucket_width_ns.max(1));
+        match usize::try_from(k) {
+            Ok(k) if k < JITTER_BUCKETS => self.counts[k] = self.counts[k].saturating_add(1),
+            _ => self.overflow = self.overflow.saturating_add(1),
+        }
+    }
+}
+
+/// Written by the logger at every flush so that even a killed run tells how much it lost.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LogStatus {
+    /// Wall-clock time since the logger started, s.
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub wall_s: f64,
+    /// Records written so far (status messages not counted).
+    pub written: u64,
+    /// Records dropped so far because the queue was full.
+    pub dropped: u64,
+    /// Records waiting in the queue when this status was written.
+    pub queued: u64,
+}
+
+/// Any record the control loop can send to the logger.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LogRecord {
+    /// A controller sample.
+    Sample(SampleRecord),
+    /// Metrics at the end of an iteration.
+    Iteration(IterationRecord),
+    /// Timing of a real-time cycle.
+    Timing(TimingRecord),
+    /// A wake-latency histogram.
+    Jitter(JitterHistogram),
+}
+
+impl From<SampleRecord> for LogRecord {
+    fn from(r: SampleRecord) -> Self {
+        LogRecord::Sample(r)
+    }
+}
+impl From<IterationRecord> for LogRecord {
+    fn from(r: IterationRecord) -> Self {
+        LogRecord::Iteration(r)
+    }
+}
+impl From<TimingRecord> for LogRecord {
+    fn from(r: TimingRecord) -> Self {
+        LogRecord::Timing(r)
+    }
+}
+impl From<JitterHistogram> for LogRecord {
+    fn from(r: JitterHistogram) -> Self {
+        LogRecord::Jitter(r)
+    }
+}
+
+/// JSON schema (draft 2020-12, schema encoding `jsonschema`) of [`SampleRecord`].
+pub const SCHEMA_SAMPLE: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "fourbar.SampleRecord",
+  "description": "One controller sample of the four-bar robot: reference chain, measurement, computed-torque terms",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number", "description": "time since the start of the run, s"},
+    "iteration": {"type": "integer", "description": "learning iteration, from 1"},
+    "sample": {"type": "integer", "description": "sample index in the cycle, from 0"},
+    "desired_rad": {"type": "number", "description": "desired crank angle, rad"},
+    "desired_vel_rad_s": {"type": "number", "description": "desired crank velocity, rad/s"},
+    "reference_rad": {"type": "number", "description": "reference handed to computed torque, rad"},
+    "measured_rad": {"type": "number", "description": "measured crank angle, rad"},
+    "measured_vel_rad_s": {"type": "number", "description": "measured crank velocity, rad/s"},
+    "error_rad": {"type": "number", "description": "desired minus measured, rad"},
+    "tau_link_nm": {"type": "number", "description": "link-side torque after saturation, N m"},
+    "tau_motor_nm": {"type": "number", "description": "motor-side torque, N m"},
+    "correction": {"type": "number", "description": "learned correction (rad serial, N m parallel)"},
+    "acc_ff_rad_s2": {"type": "number", "description": "acceleration feedforward, rad/s^2"},
+    "p_rad_s2": {"type": "number", "description": "proportional term, rad/s^2"},
+    "i_rad_s2": {"type": "number", "description": "integral term, rad/s^2"},
+    "d_rad_s2": {"type": "number", "description": "derivative term, rad/s^2"},
+    "u_rad_s2": {"type": "number", "description": "commanded acceleration, rad/s^2"},
+    "saturated": {"type": "boolean", "description": "torque at the motor limit"}
+  },
+  "required": ["t_s", "iteration", "sample", "desired_rad", "desired_vel_rad_s", "reference_rad",
+    "measured_rad", "measured_vel_rad_s", "error_rad", "tau_link_nm", "tau_motor_nm", "correction",
+    "acc_ff_rad_s2", "p_rad_s2", "i_rad_s2", "d_rad_s2", "u_rad_s2", "saturated"]
+}"#;
+
+/// JSON schema of [`IterationRecord`].
+pub const SCHEMA_ITERATION: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "fourbar.IterationRecord",
+  "description": "Tracking-error metrics of one learning iteration",
+  "type": "object",
+  "properties": {
+    "t_s": {"type": "number", "description": "end of the iteration since the start of the run, s"},
+    "iteration": {"type": "integer", "description": "iteration, from 1"},
+    "rms_rad": {"type": "number", "description": "RMS tracking error (thesis eq 5.1), rad"},
+    "max_abs_rad": {"type": "number", "description": "largest absolute tracking error, rad"},
+    "rms_ratio": {"type": "number", "description": "RMS over the first iteration's RMS"},
+    "max_ratio": {"type": "number", "description": "max |e| over the first iteration's max |e|"},
+    "watchdog_event": {"type": "string", "enum": ["none", "growth", "frozen", "rolled_back"],
+      "description": "what the convergence watchdog did"}
+  },
+  "required": ["t_s", "iteration", "rms_rad", "max_abs_rad", "rms_ratio", "max_ratio", "watchdog_event"]
+}"#;
+
+/// JSON schema of [`TimingRecord`].
+pub const SCHEMA_TIMING: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "fourbar.TimingRecord",
+  "description": "Timing of one real-time loop cycle",
+  "type": "object",
+  "properties": {
+    "t_ns": {"type": "integer", "description": "time since the start of the loop, ns"},
+    "cycle": {"type": "integer", "description": "cycle counter, from 0"},
+    "wake_latency_ns": {"type": "integer", "description": "actual minus scheduled wake-up, ns"},
+    "compute_ns": {"type": "integer", "description": "time computing the cycle, ns"},
+    "overrun": {"type": "boolean", "description": "the cycle missed its deadline"}
+  },
+  "required": ["t_ns", "cycle", "wake_latency_ns", "compute_ns", "overrun"]
+}"#;
+
+/// JSON schema of [`JitterHistogram`].
+pub const SCHEMA_JITTER: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "fourbar.JitterHistogram",
+  "description": "Histogram of the real-time loop's wake latency",
+  "type": "object",
+  "properties": {
+    "t_ns": {"type": "integer", "description": "end of the span since the start of the loop, ns"},
+    "cycles": {"type": "integer", "description": "cycles counted"},
+    "bucket_width_ns": {"type": "integer", "description": "bucket width, ns"},
+    "counts": {"type": "array", "items": {"type": "integer"}, "minItems": 32, "maxItems": 32,
+      "description": "bucket k counts latencies in [k w, (k+1) w)"},
+    "overflow": {"type": "integer", "description": "latencies past the last bucket"},
+    "min_latency_ns": {"type": "integer", "description": "smallest latency, ns"},
+    "max_latency_ns": {"type": "integer", "description": "largest latency, ns"}
+  },
+  "required": ["t_ns", "cycles", "bucket_width_ns", "counts", "overflow", "min_latency_ns", "max_latency_ns"]
+}"#;
+
+/// JSON schema of [`LogStatus`].
+pub const SCHEMA_STATUS: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "fourbar.LogStatus",
+  "description": "Logger progress, written at every flush",
+  "type": "object",
+  "properties": {
+    "wall_s": {"type": "number", "description": "wall-clock time since the logger started, s"},
+    "written": {"type": "integer", "description": "records written so far (status messages not counted)"},
+    "dropped": {"type": "integer", "description": "records dropped because the queue was full"},
+    "queued": {"type": "integer", "description": "records waiting in the queue"}
+  },
+  "required": ["wall_s", "written", "dropped", "queued"]
+}"#;

@@ -1,0 +1,213 @@
+//! `fourbar report FILE.mcap`: the per-iteration summary of a run log, printed back.
+
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+use super::LogError;
+use super::read::{ReadOptions, RunLog, read_log};
+use super::records::IterationRecord;
+
+/// What `fourbar report` prints, gathered from one log.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Report {
+    /// The log read (metrics only: no samples or timing).
+    pub log: RunLog,
+}
+
+/// Reads the metadata and iteration metrics of `path`.
+pub fn summarize(path: impl AsRef<Path>) -> Result<Report, LogError> {
+    Ok(Report {
+        log: read_log(path, &ReadOptions::metrics_only())?,
+    })
+}
+
+/// The iterations the short table shows: 1, 2, 5, 10, 20, 50, … and the last one.
+pub fn is_headline_iteration(iteration: u32, last: u32) -> bool {
+    if iteration == last {
+        return true;
+    }
+    let mut decade = 1_u32;
+    loop {
+        if [decade, 2 * decade, 5 * decade].contains(&iteration) {
+            return true;
+        }
+        match decade.checked_mul(10) {
+            Some(d) if d <= iteration => decade = d,
+            _ => return false,
+        }
+    }
+}
+
+/// Days since 1970-01-01 to a civil date (H. Hinnant's `civil_from_days`), for a UTC stamp
+/// without a date library.
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (y, m, d)
+}
+
+/// Unix seconds as `YYYY-MM-DDTHH:MM:SSZ`.
+pub fn utc_stamp(unix_s: i64) -> String {
+    let (y, mo, d) = civil_from_days(unix_s.div_euclid(86_400));
+    let s = unix_s.rem_euclid(86_400);
+    format!(
+        "{y:04}-{mo:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        s / 3600,
+        s / 60 % 60,
+        s % 60
+    )
+}
+
+fn config_summary(text: &str) -> String {
+    let lines = text.lines().count();
+    match text.parse::<toml::Table>() {
+        Ok(table) => {
+            let keys: Vec<String> = table
+                .iter()
+                .map(|(k, v)| {
+                    if v.is_table() {
+                        format!("[{k}]")
+                    } else {
+                        k.clone()
+                    }
+                })
+                .collect();
+            if keys.is_empty() {
+                format!("{lines} lines, empty")
+            } else {
+                format!("{lines} lines: {}", keys.join(" "))
+            }
+        }
+        Err(_) => format!("{lines} lines (not valid TOML)"),
+    }
+}
+
+fn row(out: &mut impl Write, r: &IterationRecord) -> io::Result<()> {
+    writeln!(
+        out,
+        "{:>9}  {:>12.4e}  {:>12.4e}  {:>10.3e}  {:>10.3e}  {}",
+        r.iteration,
+        r.rms_rad,
+        r.max_abs_rad,
+        r.rms_ratio,
+        r.max_ratio,
+        r.watchdog_event.as_str()
+    )
+}
+
+impl Report {
+    /// The log file.
+    pub fn path(&self) -> &PathBuf {
+        &self.log.path
+    }
+
+    /// Prints the report: run description, completeness and drops, configuration summary, message
+    /// counts, then the iteration table (headline iterations, or every one with `all`; any
+    /// iteration where the watchdog acted is always shown).
+    pub fn print(&self, out: &mut impl Write, all: bool) -> io::Result<()> {
+        let log = &self.log;
+        let get = |k: &str| log.run.get(k).map(String::as_str).unwrap_or("?");
+        writeln!(out, "log {}", log.path.display())?;
+        let started = log
+            .run
+            .get("started_unix_s")
+            .and_then(|s| s.parse::<i64>().ok())
+            .map_or_else(|| "?".to_string(), utc_stamp);
+        writeln!(
+            out,
+            "  run: `{}`, fourbar {}, log format {}, started {started}",
+            get("command"),
+            get("fourbar_version"),
+            get("log_format")
+        )?;
+        match (&log.summary, log.dropped()) {
+            (Some(s), dropped) => writeln!(
+                out,
+                "  finished cleanly: {} messages, {} dropped, {} s of logging",
+                s.get("messages").map(String::as_str).unwrap_or("?"),
+                dropped.map_or_else(|| "?".to_string(), |d| d.to_string()),
+                s.get("wall_s").map(String::as_str).unwrap_or("?"),
+            )?,
+            (None, dropped) => writeln!(
+                out,
+                "  NOT finished (the run was killed or is still running): data up to the last \
+                 flush; {} dropped as of then",
+                dropped.map_or_else(|| "?".to_string(), |d| d.to_string()),
+            )?,
+        }
+        if let Some(reason) = &log.truncated {
+            writeln!(
+                out,
+                "  warning: the file is damaged past some point ({reason}); shown: what precedes it"
+            )?;
+        }
+        match &log.config_toml {
+            Some(text) => writeln!(out, "  config: {}", config_summary(text))?,
+            None => writeln!(out, "  config: none stored")?,
+        }
+        let counts: Vec<String> = log
+            .message_counts
+            .iter()
+            .map(|(t, n)| format!("{t} {n}"))
+            .collect();
+        writeln!(out, "  messages: {}", counts.join(", "))?;
+        if log.iterations.is_empty() {
+            writeln!(out, "  no iterations logged")?;
+            return Ok(());
+        }
+        writeln!(
+            out,
+            "{:>9}  {:>12}  {:>12}  {:>10}  {:>10}  watchdog",
+            "iteration", "rms_rad", "max_abs_rad", "rms_ratio", "max_ratio"
+        )?;
+        let last = log.iterations.last().map_or(0, |r| r.iteration);
+        for r in &log.iterations {
+            if all
+                || is_headline_iteration(r.iteration, last)
+                || r.watchdog_event != super::WatchdogEvent::None
+            {
+                row(out, r)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn headline_iterations() {
+        let shown: Vec<u32> = (1..=1000)
+            .filter(|&i| is_headline_iteration(i, 1000))
+            .collect();
+        assert_eq!(shown, [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000].to_vec());
+        let shown: Vec<u32> = (1..=37).filter(|&i| is_headline_iteration(i, 37)).collect();
+        assert_eq!(shown, [1, 2, 5, 10, 20, 37].to_vec());
+    }
+
+    #[test]
+    fn utc_stamps() {
+        // Known instants: the epoch, 2000-02-29 (leap day), 2026-12-13 11:49:13.
+        assert_eq!(utc_stamp(0), "1970-01-01T00:00:00Z");
+        assert_eq!(utc_stamp(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(utc_stamp(1_797_162_553), "2026-12-13T11:49:13Z");
+    }
+
+    #[test]
+    fn config_summaries() {
+        assert_eq!(
+            config_summary("seed = 3\n[robot]\nm1_kg = 1.0\n"),
+            "3 lines: [robot] seed"
+        );
+        assert_eq!(config_summary("= nope"), "1 lines (not valid TOML)");
+    }
+}

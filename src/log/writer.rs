@@ -1,0 +1,535 @@
+//! The logger: producer handle, queue, writer thread, MCAP layout.
+
+use std::collections::BTreeMap;
+use std::fs::OpenOptions;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::thread::{self, JoinHandle};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, Compression, WriteOptions, Writer};
+use rtrb::{Consumer, Producer, PushError, RingBuffer};
+use serde::Serialize;
+
+use super::LogError;
+use super::records::{self as rec, LogRecord, LogStatus};
+use super::tail_file::TailFile;
+
+/// Describes the run for the file's `fourbar.run` metadata record.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RunInfo {
+    /// What produced the log (`"simulate"`, `"run --drive ethercat"`, ...).
+    pub command: String,
+    /// Further key/value pairs to store (seed, git revision, host, ...).
+    pub fields: Vec<(String, String)>,
+}
+
+impl RunInfo {
+    /// A run description with only the command.
+    pub fn new(command: impl Into<String>) -> Self {
+        Self {
+            command: command.into(),
+            fields: Vec::new(),
+        }
+    }
+
+    /// Adds one key/value pair.
+    #[must_use]
+    pub fn with(mut self, key: impl Into<String>, value: impl Into<String>) -> Self {
+        self.fields.push((key.into(), value.into()));
+        self
+    }
+}
+
+/// Tuning of the logger; [`Default`] suits a 1 kHz loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoggerOptions {
+    /// Records the queue holds (16 384 by default: 16 s of samples at 1 kHz, about 2.6 MB).
+    pub queue_capacity: usize,
+    /// How often the writer closes a chunk and makes the file complete on disk (0.5 s): the
+    /// most data a SIGKILL can lose.
+    pub flush_period: Duration,
+    /// Compress chunks with zstd (on by default; JSON compresses about tenfold).
+    pub compress: bool,
+    /// Uncompressed size at which a chunk is closed even before the flush period, bytes.
+    pub chunk_size_bytes: u64,
+}
+
+impl Default for LoggerOptions {
+    fn default() -> Self {
+        Self {
+            queue_capacity: 16_384,
+            flush_period: Duration::from_millis(500),
+            compress: true,
+            chunk_size_bytes: 4 << 20,
+        }
+    }
+}
+
+/// What a finished log holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LogStats {
+    /// Records written (everything sent and not dropped); the logger's own status messages on
+    /// `/fourbar/log_status` are not counted.
+    pub messages: u64,
+    /// Records dropped because the queue was full (or the writer had stopped).
+    pub dropped: u64,
+    /// Size of the file, bytes.
+    pub bytes: u64,
+    /// Wall-clock time from creation to finish, s.
+    pub wall_s: f64,
+}
+
+/// State shared by the producer handle, the logger and the writer thread.
+#[derive(Debug)]
+struct Shared {
+    dropped: AtomicU64,
+    stop: AtomicBool,
+}
+
+/// The control loop's end of the queue. Not `Clone`: the queue has a single producer.
+pub struct LogSender {
+    producer: Producer<LogRecord>,
+    shared: Arc<Shared>,
+}
+
+impl LogSender {
+    /// Queues one record. Never blocks, never allocates, takes no lock: a full queue drops the
+    /// record, counts it and returns `false`.
+    #[inline]
+    pub fn send(&mut self, record: impl Into<LogRecord>) -> bool {
+        match self.producer.push(record.into()) {
+            Ok(()) => true,
+            Err(PushError::Full(_)) => {
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+        }
+    }
+
+    /// Queues one record, waiting (yielding the thread) while the queue is full. For offline
+    /// runs that produce records faster than real time and must not lose any; never use it in a
+    /// real-time loop. Returns `false` (and counts a drop) only if the writer thread has ended.
+    pub fn send_wait(&mut self, record: impl Into<LogRecord>) -> bool {
+        let mut record = record.into();
+        loop {
+            match self.producer.push(record) {
+                Ok(()) => return true,
+                Err(PushError::Full(back)) => {
+                    if self.producer.is_abandoned() || self.shared.stop.load(Ordering::Relaxed) {
+                        self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+                        return false;
+                    }
+                    record = back;
+                    thread::yield_now();
+                }
+            }
+        }
+    }
+
+    /// Records dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.shared.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Free places in the queue right now.
+    pub fn free_slots(&self) -> usize {
+        self.producer.slots()
+    }
+}
+
+impl std::fmt::Debug for LogSender {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LogSender")
+            .field("free_slots", &self.producer.slots())
+            .field("dropped", &self.dropped())
+            .finish()
+    }
+}
+
+/// Owns the writer thread of one MCAP run log. See the [module documentation](super).
+///
+/// Dropping a `Logger` without calling [`finish`](Self::finish) still finishes the file (and
+/// ignores any error); call `finish` to learn the counts and errors.
+#[derive(Debug)]
+pub struct Logger {
+    path: PathBuf,
+    shared: Arc<Shared>,
+    thread: Option<JoinHandle<Result<LogStats, LogError>>>,
+}
+
+impl Logger {
+    /// Creates (or truncates) `path`, stores the configuration text and run description in it,
+    /// makes it a complete MCAP file on disk, and starts the writer thread with
+    /// [`LoggerOptions::default`].
+    pub fn create(
+        path: impl AsRef<Path>,
+        config_toml: &str,
+        run_info: &RunInfo,
+    ) -> Result<(Logger, LogSender), LogError> {
+        Self::create_with(path, config_toml, run_info, LoggerOptions::default())
+    }
+
+    /// [`create`](Self::create) with explicit options.
+    pub fn create_with(
+        path: impl AsRef<Path>,
+        config_toml: &str,
+        run_info: &RunInfo,
+        options: LoggerOptions,
+    ) -> Result<(Logger, LogSender), LogError> {
+        let path = path.as_ref().to_path_buf();
+        if options.queue_capacity == 0 {
+            return Err(LogError::BadOption {
+                name: "queue_capacity",
+                value: "0".into(),
+            });
+        }
+        if options.flush_period < Duration::from_millis(1)
+            || options.flush_period > Duration::from_secs(60)
+        {
+            return Err(LogError::BadOption {
+                name: "flush_period",
+                value: format!("{:?} (allowed 1 ms to 60 s)", options.flush_period),
+            });
+        }
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&path)
+            .map_err(|e| LogError::io(&path, "create", &e))?;
+        let started = Instant::now();
+        let mut writer = RecordWriter::new(&path, TailFile::new(file), &options)?;
+        writer.write_header(config_toml, run_info)?;
+
+        let (producer, consumer) = RingBuffer::new(options.queue_capacity);
+        let shared = Arc::new(Shared {
+            dropped: AtomicU64::new(0),
+            stop: AtomicBool::new(false),
+        });
+        let thread_shared = Arc::clone(&shared);
+        let thread = thread::Builder::new()
+            .name("fourbar-log".into())
+            .spawn(move || writer_loop(writer, consumer, &thread_shared, options, started))
+            .map_err(|e| LogError::io(&path, "start the writer thread for", &e))?;
+        Ok((
+            Logger {
+                path,
+                shared: Arc::clone(&shared),
+                thread: Some(thread),
+            },
+            LogSender { producer, shared },
+        ))
+    }
+
+    /// The log file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Records dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.shared.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Writes everything still queued, then the summary and footer; returns the counts.
+    ///
+    /// Records sent after this call are dropped (and not reported).
+    pub fn finish(mut self) -> Result<LogStats, LogError> {
+        self.stop_and_join()
+    }
+
+    fn stop_and_join(&mut self) -> Result<LogStats, LogError> {
+        self.shared.stop.store(true, Ordering::Release);
+        match self.thread.take() {
+            Some(handle) => {
+                handle.thread().unpark();
+                handle.join().map_err(|_| LogError::WriterPanicked {
+                    path: self.path.clone(),
+                })?
+            }
+            None => Err(LogError::WriterPanicked {
+                path: self.path.clone(),
+            }),
+        }
+    }
+}
+
+impl Drop for Logger {
+    fn drop(&mut self) {
+        if self.thread.is_some() {
+            let _ = self.stop_and_join();
+        }
+    }
+}
+
+/// Converts seconds since the start of the run to an MCAP log time (ns), clamping nonsense
+/// (negative, non-finite) to 0 rather than failing the log.
+fn log_time_ns(t_s: f64) -> u64 {
+    if t_s.is_finite() && t_s > 0.0 {
+        // `as` saturates at u64::MAX for huge values.
+        (t_s * 1e9).round() as u64
+    } else {
+        0
+    }
+}
+
+fn unix_now() -> Duration {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
+}
+
+/// One channel with its own sequence counter.
+struct Channel {
+    id: u16,
+    sequence: u32,
+}
+
+/// The writer thread's MCAP side: channels, a reused JSON buffer, counters.
+struct RecordWriter {
+    path: PathBuf,
+    mcap: Writer<TailFile>,
+    sample: Channel,
+    iteration: Channel,
+    timing: Channel,
+    jitter: Channel,
+    status: Channel,
+    json: Vec<u8>,
+    messages: u64,
+    last_log_time: u64,
+}
+
+impl RecordWriter {
+    fn new(path: &Path, sink: TailFile, options: &LoggerOptions) -> Result<Self, LogError> {
+        let err = |e: mcap::McapError| LogError::mcap(path, None, &e);
+        let mut mcap = WriteOptions::new()
+            .compression(options.compress.then_some(Compression::Zstd))
+            // One thread: the machine's cores belong to the control loop and the simulation.
+            .compression_threads(0)
+            .chunk_size(Some(options.chunk_size_bytes))
+            // Chunks are built in memory and reach the sink whole (see tail_file.rs).
+            .disable_seeking(true)
+            .profile("")
+            .library(concat!("fourbar ", env!("CARGO_PKG_VERSION"), " (mcap-rs)"))
+            .create(sink)
+            .map_err(err)?;
+        let no_meta = BTreeMap::new();
+        let mut channel = |topic: &str, schema_name: &str, schema: &str| -> Result<Channel, _> {
+            let schema_id = mcap.add_schema(schema_name, "jsonschema", schema.as_bytes())?;
+            let id = mcap.add_channel(schema_id, topic, "json", &no_meta)?;
+            Ok(Channel { id, sequence: 0 })
+        };
+        let sample = channel(
+            rec::TOPIC_SAMPLE,
+            "fourbar.SampleRecord",
+            rec::SCHEMA_SAMPLE,
+        )
+        .map_err(err)?;
+        let iteration = channel(
+            rec::TOPIC_ITERATION,
+            "fourbar.IterationRecord",
+            rec::SCHEMA_ITERATION,
+        )
+        .map_err(err)?;
+        let timing = channel(
+            rec::TOPIC_TIMING,
+            "fourbar.TimingRecord",
+            rec::SCHEMA_TIMING,
+        )
+        .map_err(err)?;
+        let jitter = channel(
+            rec::TOPIC_JITTER,
+            "fourbar.JitterHistogram",
+            rec::SCHEMA_JITTER,
+        )
+        .map_err(err)?;
+        let status =
+            channel(rec::TOPIC_STATUS, "fourbar.LogStatus", rec::SCHEMA_STATUS).map_err(err)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            mcap,
+            sample,
+            iteration,
+            timing,
+            jitter,
+            status,
+            json: Vec::with_capacity(1024),
+            messages: 0,
+            last_log_time: 0,
+        })
+    }
+
+    fn mcap_err(&self, e: &mcap::McapError) -> LogError {
+        LogError::mcap(&self.path, None, e)
+    }
+
+    /// Stores the run description and configuration, then flushes so the file is complete.
+    fn write_header(&mut self, config_toml: &str, run: &RunInfo) -> Result<(), LogError> {
+        let now = unix_now();
+        let mut meta = BTreeMap::new();
+        for (k, v) in &run.fields {
+            meta.insert(k.clone(), v.clone());
+        }
+        // Our own keys win over caller fields of the same name.
+        meta.insert("fourbar_version".into(), env!("CARGO_PKG_VERSION").into());
+        meta.insert("log_format".into(), rec::LOG_FORMAT_VERSION.to_string());
+        meta.insert("command".into(), run.command.clone());
+        meta.insert("started_unix_s".into(), now.as_secs().to_string());
+        meta.insert("config_toml".into(), config_toml.into());
+        self.mcap
+            .write_metadata(&Metadata {
+                name: rec::METADATA_RUN.into(),
+                metadata: meta,
+            })
+            .map_err(|e| self.mcap_err(&e))?;
+        self.mcap
+            .attach(&Attachment {
+                log_time: 0,
+                create_time: u64::try_from(now.as_nanos()).unwrap_or(u64::MAX),
+                name: rec::ATTACHMENT_CONFIG.into(),
+                media_type: "application/toml".into(),
+                data: std::borrow::Cow::Borrowed(config_toml.as_bytes()),
+            })
+            .map_err(|e| self.mcap_err(&e))?;
+        self.flush()
+    }
+
+    fn write_json<T: Serialize>(
+        &mut self,
+        which: Which,
+        log_time: u64,
+        value: &T,
+    ) -> Result<(), LogError> {
+        self.json.clear();
+        serde_json::to_writer(&mut self.json, value).map_err(|e| LogError::Mcap {
+            path: self.path.clone(),
+            offset: None,
+            message: format!("cannot encode a record as JSON: {e}"),
+        })?;
+        let channel = match which {
+            Which::Sample => &mut self.sample,
+            Which::Iteration => &mut self.iteration,
+            Which::Timing => &mut self.timing,
+            Which::Jitter => &mut self.jitter,
+            Which::Status => &mut self.status,
+        };
+        let header = MessageHeader {
+            channel_id: channel.id,
+            sequence: channel.sequence,
+            log_time,
+            publish_time: log_time,
+        };
+        channel.sequence = channel.sequence.wrapping_add(1);
+        self.mcap
+            .write_to_known_channel(&header, &self.json)
+            .map_err(|e| LogError::mcap(&self.path, None, &e))?;
+        if !matches!(which, Which::Status) {
+            self.messages += 1;
+        }
+        self.last_log_time = self.last_log_time.max(log_time);
+        Ok(())
+    }
+
+    fn write_record(&mut self, record: &LogRecord) -> Result<(), LogError> {
+        match record {
+            LogRecord::Sample(r) => self.write_json(Which::Sample, log_time_ns(r.t_s), r),
+            LogRecord::Iteration(r) => self.write_json(Which::Iteration, log_time_ns(r.t_s), r),
+            LogRecord::Timing(r) => self.write_json(Which::Timing, r.t_ns, r),
+            LogRecord::Jitter(r) => self.write_json(Which::Jitter, r.t_ns, r),
+        }
+    }
+
+    fn write_status(&mut self, status: &LogStatus) -> Result<(), LogError> {
+        self.write_json(Which::Status, self.last_log_time, status)
+    }
+
+    /// Closes the current chunk and makes the file complete on disk.
+    fn flush(&mut self) -> Result<(), LogError> {
+        self.mcap.flush().map_err(|e| self.mcap_err(&e))
+    }
+
+    fn finish(mut self, dropped: u64, wall_s: f64) -> Result<LogStats, LogError> {
+        let mut meta = BTreeMap::new();
+        meta.insert("messages".into(), self.messages.to_string());
+        meta.insert("dropped".into(), dropped.to_string());
+        meta.insert("wall_s".into(), format!("{wall_s:.3}"));
+        meta.insert("finished_unix_s".into(), unix_now().as_secs().to_string());
+        self.mcap
+            .write_metadata(&Metadata {
+                name: rec::METADATA_SUMMARY.into(),
+                metadata: meta,
+            })
+            .map_err(|e| self.mcap_err(&e))?;
+        self.mcap.finish().map_err(|e| self.mcap_err(&e))?;
+        let sink = self.mcap.into_inner();
+        let bytes = sink
+            .close()
+            .map_err(|e| LogError::io(&self.path, "finish", &e))?;
+        Ok(LogStats {
+            messages: self.messages,
+            dropped,
+            bytes,
+            wall_s,
+        })
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Which {
+    Sample,
+    Iteration,
+    Timing,
+    Jitter,
+    Status,
+}
+
+/// Drains the queue, flushes on the timer, finishes when told to stop and the queue is empty.
+fn writer_loop(
+    mut w: RecordWriter,
+    mut queue: Consumer<LogRecord>,
+    shared: &Shared,
+    options: LoggerOptions,
+    started: Instant,
+) -> Result<LogStats, LogError> {
+    // Idle wait: short enough that a 1 kHz producer refills at most a few slots meanwhile.
+    const IDLE: Duration = Duration::from_millis(2);
+    let status = |w: &RecordWriter, queue: &Consumer<LogRecord>| LogStatus {
+        wall_s: started.elapsed().as_secs_f64(),
+        written: w.messages,
+        dropped: shared.dropped.load(Ordering::Relaxed),
+        queued: queue.slots() as u64,
+    };
+    let mut next_flush = Instant::now() + options.flush_period;
+    loop {
+        // Read the stop flag before draining: everything queued before it was set is written.
+        let stopping = shared.stop.load(Ordering::Acquire);
+        let mut drained = 0_u32;
+        while let Ok(record) = queue.pop() {
+            w.write_record(&record)?;
+            drained += 1;
+            // Under a flood, still flush on time.
+            if drained % 1024 == 0 && Instant::now() >= next_flush {
+                break;
+            }
+        }
+        let now = Instant::now();
+        if stopping && queue.is_empty() {
+            break;
+        }
+        if now >= next_flush {
+            w.write_status(&status(&w, &queue))?;
+            w.flush()?;
+            next_flush = now + options.flush_period;
+        }
+        if drained == 0 {
+            thread::park_timeout(IDLE.min(next_flush.saturating_duration_since(now)));
+        }
+    }
+    w.write_status(&status(&w, &queue))?;
+    let wall_s = started.elapsed().as_secs_f64();
+    w.finish(shared.dropped.load(Ordering::Relaxed), wall_s)
+}
