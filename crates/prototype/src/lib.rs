@@ -1,10 +1,12 @@
 #![doc = include_str!("../README.md")]
 
+pub mod cli;
 pub mod description;
 pub mod error;
 pub mod mjcf;
 pub mod planar;
 pub mod urdf;
+pub mod validate;
 
 use std::path::Path;
 

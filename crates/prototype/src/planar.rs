@@ -1075,6 +1075,25 @@ impl PlanarModel {
         self.min_conditioning
     }
 
+    /// The model with `d_kgm2` added to the inertia of the body the input joint carries (the
+    /// thesis's controller-model error: +0.001 kg·m² on link 1, chapter 5).
+    ///
+    /// # Errors
+    /// `BadValue` if the result would not be positive and finite.
+    pub fn with_input_link_inertia_offset(mut self, d_kgm2: f64) -> Result<Self, ErrorKind> {
+        let b = &mut self.bodies[self.input];
+        let new = b.inertia_kgm2 + d_kgm2;
+        if !(new.is_finite() && new > 0.0) {
+            return Err(ErrorKind::BadValue {
+                attribute: "link inertia offset",
+                value: d_kgm2.to_string(),
+                expected: "an offset leaving the inertia positive",
+            });
+        }
+        b.inertia_kgm2 = new;
+        Ok(self)
+    }
+
     /// Replaces the transmission ratio (motor turns per input turn).
     ///
     /// # Errors
