@@ -237,6 +237,49 @@ pub enum Error {
         /// Its value.
         value: f64,
     },
+    /// More consecutive bad process-data cycles than the fault policy tolerates.
+    #[cfg(feature = "std")]
+    TooManyBadCycles {
+        /// Length of the run of bad cycles.
+        consecutive: u32,
+        /// Run length the policy tolerates.
+        tolerated: u32,
+        /// What the last bad cycle was.
+        last: crate::master::BadCycleKind,
+    },
+    /// An SDO transfer failed.
+    #[cfg(feature = "std")]
+    Sdo {
+        /// Object index.
+        index: u16,
+        /// Subindex.
+        subindex: u8,
+        /// What ethercrab reported (an abort code, a timeout, …).
+        error: ethercrab::error::Error,
+    },
+    /// The drive left "operation enabled" on its own.
+    PowerStateLost {
+        /// State it reports now.
+        state: PowerState,
+        /// Statusword 0x6041.
+        statusword: u16,
+    },
+    /// The network interface cannot be used.
+    InvalidInterface {
+        /// Why.
+        reason: &'static str,
+    },
+    /// The device on the bus is not the one expected.
+    Identity {
+        /// Which identity field.
+        field: &'static str,
+        /// Value expected.
+        expected: u32,
+        /// Value found.
+        found: u32,
+    },
+    /// The TX/RX thread ended unexpectedly (its message is in the stop report).
+    TransportEnded,
     /// An error from the ethercrab master.
     #[cfg(feature = "std")]
     EtherCat(ethercrab::error::Error),
@@ -299,6 +342,35 @@ impl fmt::Display for Error {
             Error::InvalidConfig { field, value } => {
                 write!(f, "invalid setting {field} = {value}")
             }
+            #[cfg(feature = "std")]
+            Error::TooManyBadCycles {
+                consecutive,
+                tolerated,
+                last,
+            } => write!(
+                f,
+                "{consecutive} consecutive bad process-data cycles (tolerated: {tolerated}); last: {last}"
+            ),
+            #[cfg(feature = "std")]
+            Error::Sdo {
+                index,
+                subindex,
+                error,
+            } => write!(f, "SDO {index:#06x}:{subindex:02x}: {error}"),
+            Error::PowerStateLost { state, statusword } => write!(
+                f,
+                "drive left 'operation enabled': now '{state}' (statusword {statusword:#06x})"
+            ),
+            Error::InvalidInterface { reason } => write!(f, "network interface: {reason}"),
+            Error::Identity {
+                field,
+                expected,
+                found,
+            } => write!(
+                f,
+                "device {field} is {found:#010x}, expected {expected:#010x}"
+            ),
+            Error::TransportEnded => f.write_str("the EtherCAT TX/RX thread ended"),
             #[cfg(feature = "std")]
             Error::EtherCat(e) => write!(f, "EtherCAT: {e}"),
             #[cfg(feature = "std")]

@@ -18,6 +18,8 @@
 
 pub mod cia402;
 pub mod error;
+#[cfg(feature = "std")]
+pub mod master;
 pub mod pdo;
 pub mod units;
 
