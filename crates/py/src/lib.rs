@@ -1,1 +1,30 @@
-//! Python bindings of fourbar (filled by the Python issue).
+#![doc = include_str!("../README.md")]
+
+mod convert;
+mod error;
+mod robot;
+mod trajectory;
+pub mod vectorize;
+
+pub use error::Error;
+
+use pyo3::prelude::*;
+
+/// The native module `fourbar._fourbar`; the public API is re-exported by the pure-Python
+/// package `fourbar`.
+#[pymodule]
+#[pyo3(name = "_fourbar")]
+fn fourbar_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<robot::PyRobot>()?;
+    m.add_class::<robot::Kinematics>()?;
+    m.add_class::<trajectory::PyPoly7>()?;
+    m.add_class::<trajectory::PyIlcCycle>()?;
+    m.add_class::<trajectory::Setpoints>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add(
+        "FourbarModelError",
+        m.py().get_type::<error::FourbarModelError>(),
+    )?;
+    m.add("ConfigError", m.py().get_type::<error::ConfigError>())?;
+    Ok(())
+}

@@ -1,0 +1,186 @@
+//! The binding's one error type, converted to a Python exception only at the edge
+//! (`impl From<Error> for PyErr`). Each variant names what was wrong and, where it helps, what
+//! to do about it.
+
+use core::fmt;
+
+use fourbar_core::ModelError;
+use pyo3::PyErr;
+use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
+
+pyo3::create_exception!(
+    fourbar,
+    FourbarModelError,
+    PyValueError,
+    "The model cannot be evaluated at a given state (the linkage cannot close, a singular \
+     configuration, a non-finite value). A subclass of ValueError."
+);
+
+pyo3::create_exception!(
+    fourbar,
+    ConfigError,
+    PyValueError,
+    "A parameter set or experiment configuration is invalid (unknown key, wrong type, value out \
+     of range). A subclass of ValueError."
+);
+
+/// Everything that can go wrong in the binding.
+///
+/// Not `Copy`: configuration errors carry the parser's message, array errors the offending
+/// multi-index.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Error {
+    /// The model failed at one element of a vectorised call.
+    Model {
+        /// The model's error.
+        source: ModelError,
+        /// Multi-index of the failing element in the broadcast shape.
+        index: Vec<usize>,
+    },
+    /// An input element was NaN or infinite.
+    NonFinite {
+        /// The argument's name.
+        name: &'static str,
+        /// Multi-index of the element in the argument's broadcast shape.
+        index: Vec<usize>,
+        /// The value found.
+        value: f64,
+    },
+    /// Input shapes that numpy's broadcasting rules cannot combine.
+    Broadcast {
+        /// The argument shapes, in call order.
+        shapes: Vec<Vec<usize>>,
+    },
+    /// A parameter set or configuration was rejected.
+    Config {
+        /// What was wrong, including the key or field.
+        message: String,
+    },
+    /// A file named by the caller does not exist.
+    FileNotFound {
+        /// The path as given.
+        path: String,
+    },
+    /// Any other I/O error on a file named by the caller.
+    Io {
+        /// The path as given.
+        path: String,
+        /// The operating system's message.
+        message: String,
+    },
+    /// A Rust panic caught at the binding's edge: a bug in fourbar, never a user error.
+    Internal {
+        /// The panic message, if it was a string.
+        message: String,
+    },
+}
+
+fn fmt_index(f: &mut fmt::Formatter<'_>, index: &[usize]) -> fmt::Result {
+    f.write_str("[")?;
+    for (i, k) in index.iter().enumerate() {
+        if i > 0 {
+            f.write_str(", ")?;
+        }
+        write!(f, "{k}")?;
+    }
+    f.write_str("]")
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Model { source, index } => {
+                write!(f, "{source}")?;
+                if !index.is_empty() {
+                    f.write_str(" (at element ")?;
+                    fmt_index(f, index)?;
+                    f.write_str(" of the broadcast inputs)")?;
+                }
+                if matches!(source, ModelError::Unreachable { .. }) {
+                    f.write_str(
+                        "; check the link lengths or keep theta1 inside the reachable range",
+                    )?;
+                }
+                Ok(())
+            }
+            Self::NonFinite { name, index, value } => {
+                write!(f, "{name}")?;
+                if !index.is_empty() {
+                    fmt_index(f, index)?;
+                }
+                write!(
+                    f,
+                    " is {value}: inputs must be finite (drop or fill NaN/inf first)"
+                )
+            }
+            Self::Broadcast { shapes } => {
+                f.write_str("input shapes ")?;
+                for (i, s) in shapes.iter().enumerate() {
+                    if i > 0 {
+                        f.write_str(", ")?;
+                    }
+                    write!(f, "{s:?}")?;
+                }
+                f.write_str(
+                    " cannot be broadcast together (numpy rules: trailing axes must be equal or 1)",
+                )
+            }
+            Self::Config { message } => f.write_str(message),
+            Self::FileNotFound { path } => write!(f, "no such file: {path:?}"),
+            Self::Io { path, message } => write!(f, "cannot read {path:?}: {message}"),
+            Self::Internal { message } => write!(
+                f,
+                "internal error in fourbar (a bug, please report it): {message}"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+impl From<Error> for PyErr {
+    fn from(e: Error) -> Self {
+        let msg = e.to_string();
+        match e {
+            Error::Model { .. } | Error::NonFinite { .. } => FourbarModelError::new_err(msg),
+            Error::Broadcast { .. } => PyValueError::new_err(msg),
+            Error::Config { .. } => ConfigError::new_err(msg),
+            Error::FileNotFound { .. } => PyFileNotFoundError::new_err(msg),
+            Error::Io { .. } => PyOSError::new_err(msg),
+            Error::Internal { .. } => PyRuntimeError::new_err(msg),
+        }
+    }
+}
+
+impl Error {
+    /// Wraps an I/O error on `path`, keeping "not found" distinct so Python raises
+    /// `FileNotFoundError`.
+    pub(crate) fn io(path: &str, e: &std::io::Error) -> Self {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            Self::FileNotFound {
+                path: path.to_owned(),
+            }
+        } else {
+            Self::Io {
+                path: path.to_owned(),
+                message: e.to_string(),
+            }
+        }
+    }
+}
+
+/// Runs `f`, turning a panic into [`Error::Internal`] so that no Rust panic reaches Python as a
+/// `PanicException` (which derives from `BaseException` and escapes `except Exception`).
+pub(crate) fn no_panic<T>(f: impl FnOnce() -> Result<T, Error>) -> Result<T, Error> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(payload) => {
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_owned())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "non-string panic payload".to_owned());
+            Err(Error::Internal { message })
+        }
+    }
+}
