@@ -59,7 +59,7 @@ const MAX_DEP: usize = 2 * MAX_LOOPS;
 /// Intervals of the continuation table over the input range.
 pub const TABLE_NODES: usize = 256;
 /// Continuation substeps per table interval at build time.
-const SUBSTEPS: usize = 8;
+const SUBSTEPS: usize = 2;
 /// Cap on Newton iterations in one evaluation (plus one polishing step).
 pub const MAX_NEWTON: usize = 8;
 /// Tolerance on joint axes being parallel to the plane normal (sine of the angle): CAD
@@ -523,7 +523,8 @@ impl PlanarModel {
             .solve(&mut q, 60, 0.2)
             .map_err(|r| closure_err(0.0, r))?;
         self.reference = q;
-        let mut cond = self.cond_of(&solved.jac);
+        let mut jac = solved.jac;
+        let mut cond = self.cond_of(&jac);
         if cond.abs() < 1e-9 {
             return Err(desc.joint_error(input_desc, ErrorKind::ParallelSingularity { input: 0.0 }));
         }
@@ -540,7 +541,7 @@ impl PlanarModel {
         let dh = (lo - u) / walk_steps as f64;
         if dh != 0.0 {
             for _ in 0..walk_steps {
-                self.continue_step(&mut q, &mut u, dh, &mut cond)
+                self.continue_step(&mut q, &mut u, dh, &mut jac, &mut cond)
                     .map_err(|e| self.step_error(desc, input_desc, e))?;
             }
         }
@@ -558,7 +559,7 @@ impl PlanarModel {
                 // Land exactly on the node coordinate to keep the table grid exact.
                 let target = lo + h * (node * SUBSTEPS + sub + 1) as f64;
                 let du = target - u;
-                self.continue_step(&mut q, &mut u, du, &mut cond)
+                self.continue_step(&mut q, &mut u, du, &mut jac, &mut cond)
                     .map_err(|e| self.step_error(desc, input_desc, e))?;
             }
         }
@@ -615,10 +616,16 @@ impl PlanarModel {
     }
 
     /// One predictor–corrector continuation step of the input by `du`.
-    fn continue_step(&mut self, q: &mut Q, u: &mut f64, du: f64, cond: &mut f64) -> Result<(), StepFail> {
-        let fr = self.frames(q);
-        let (_, jac) = self.closure(&fr);
-        let s = self.slopes(&jac).ok_or(StepFail::Singular { input: *u })?;
+    /// `jac` is the closure Jacobian at `q` on entry and at the new `q` on return.
+    fn continue_step(
+        &mut self,
+        q: &mut Q,
+        u: &mut f64,
+        du: f64,
+        jac: &mut Jac,
+        cond: &mut f64,
+    ) -> Result<(), StepFail> {
+        let s = self.slopes(jac).ok_or(StepFail::Singular { input: *u })?;
         let mut pred = *q;
         for b in 0..self.n {
             pred[b] += s[b] * du;
@@ -647,6 +654,7 @@ impl PlanarModel {
         }
         self.min_conditioning = self.min_conditioning.min(c.abs());
         *cond = c;
+        *jac = solved.jac;
         *q = next;
         *u += du;
         Ok(())

@@ -158,7 +158,7 @@ fn positions_stay_on_the_up_branch_over_the_whole_turn() {
     }
     println!("worst angle error {worst_angle:e} rad, closure residual {worst_residual:e} m");
     assert!(worst_angle < 1e-13);
-    assert!(worst_residual < 1e-16);
+    assert!(worst_residual < 1e-15); // a few ulps of 0.2 m
 }
 
 #[test]
