@@ -42,6 +42,10 @@ pub struct FourBarModel {
     pub(crate) d2_sq_minus_d3_sq: f64,
     pub(crate) inv_d2: f64,
     pub(crate) inv_d3: f64,
+    pub(crate) d1_over_d2: f64,
+    pub(crate) d1_over_d3: f64,
+    pub(crate) d3_over_d2: f64,
+    pub(crate) d2_over_d3: f64,
     /// J1 + m2 d1² + A2: the constant part of M11.
     m11_const: f64,
     /// A2 = m2 Lc2² + I2 (M22, constant part of M12).
@@ -84,6 +88,10 @@ impl FourBarModel {
             d2_sq_minus_d3_sq: p.d2_m * p.d2_m - p.d3_m * p.d3_m,
             inv_d2: 1.0 / p.d2_m,
             inv_d3: 1.0 / p.d3_m,
+            d1_over_d2: p.d1_m / p.d2_m,
+            d1_over_d3: p.d1_m / p.d3_m,
+            d3_over_d2: p.d3_m / p.d2_m,
+            d2_over_d3: p.d2_m / p.d3_m,
             m11_const: j1 + p.m2_kg * p.d1_m * p.d1_m + a2,
             a2,
             k: p.m2_kg * p.d1_m * p.lc2_m,

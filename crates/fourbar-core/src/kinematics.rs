@@ -93,6 +93,8 @@ pub(crate) struct Chain {
     pub c2: f64,
     /// sin(φ2 − θ3) = e3 × e2.
     pub s23: f64,
+    /// 1 / sin(φ2 − θ3).
+    pub inv_s23: f64,
     /// cos(φ2 − θ3) = e2 · e3.
     pub c23: f64,
 }
@@ -137,22 +139,27 @@ impl FourBarModel {
         let rho2 = dx * dx + dy * dy;
         // C = B + α·D + β·σ·n with n = (Dy, −Dx) the clockwise normal of D (|n| = ρ) and
         // σ = ±1 the branch: α·ρ is the foot of C on B→P and β·ρ its height above that line.
-        let alpha = 0.5 * (self.d2_sq_minus_d3_sq / rho2 + 1.0);
-        let beta2 = self.d2_sq / rho2 - alpha * alpha;
+        let inv_rho2 = 1.0 / rho2;
+        let alpha = 0.5 * (self.d2_sq_minus_d3_sq * inv_rho2 + 1.0);
+        let beta2 = self.d2_sq * inv_rho2 - alpha * alpha;
         // ρ = 0 (B on P) makes β² NaN.
         if rho2 <= 0.0 || beta2.is_nan() || beta2 < 0.0 {
             return Err(ModelError::Unreachable { theta1_rad });
         }
         let beta = self.branch_sign * libm::sqrt(beta2);
+        // sin(φ2 − θ3) = e3 × e2 = ((C − B) − D) × (C − B) / (d2 d3) = β ρ² / (d2 d3): twice
+        // the area of triangle B C P over d2 d3. Formed from β directly so that the division
+        // by it starts as soon as the square root is done.
+        let s23 = beta * rho2 * self.inv_d2 * self.inv_d3;
+        if s23.abs() < PARALLEL_SINGULAR_SIN {
+            return Err(ModelError::Singular { theta1_rad });
+        }
+        let inv_s23 = 1.0 / s23;
         let bc = [alpha * dx + beta * dy, alpha * dy - beta * dx];
         let c = [b[0] + bc[0], b[1] + bc[1]];
         let e1 = [c1, s1];
         let e2 = [bc[0] * self.inv_d2, bc[1] * self.inv_d2];
         let e3 = [(c[0] + p.l_m) * self.inv_d3, c[1] * self.inv_d3];
-        let s23 = cross(e3, e2);
-        if s23.abs() < PARALLEL_SINGULAR_SIN {
-            return Err(ModelError::Singular { theta1_rad });
-        }
         Ok(Chain {
             e1,
             e3,
@@ -161,6 +168,7 @@ impl FourBarModel {
             s2: cross(e1, e2),
             c2: dot(e1, e2),
             s23,
+            inv_s23,
             c23: dot(e2, e3),
         })
     }
@@ -168,24 +176,22 @@ impl FourBarModel {
     /// The derivatives of φ2 and θ3 with respect to θ1 (module doc for the derivation).
     #[inline]
     pub(crate) fn rates(&self, ch: &Chain) -> Rates {
-        let p = &self.params;
-        let inv_s23 = 1.0 / ch.s23;
+        let inv_s23 = ch.inv_s23;
         // First order, projected on e(θ3) and e(φ2):
         //   φ2′ = d1 sin(θ3 − θ1) / (d2 sin(φ2 − θ3)),  θ3′ = d1 sin θ2 / (d3 sin(φ2 − θ3)).
         let s31 = cross(ch.e1, ch.e3);
         let c31 = dot(ch.e1, ch.e3);
-        let phi2_d = p.d1_m * s31 * self.inv_d2 * inv_s23;
-        let theta3_d = p.d1_m * ch.s2 * self.inv_d3 * inv_s23;
+        let phi2_d = self.d1_over_d2 * s31 * inv_s23;
+        let theta3_d = self.d1_over_d3 * ch.s2 * inv_s23;
         // Second order, same projections:
         //   φ2″ = −(d1 cos(θ1 − θ3) + d2 cos(φ2 − θ3) φ2′² − d3 θ3′²) / (d2 sin(φ2 − θ3))
         //   θ3″ = (−d1 cos θ2 − d2 φ2′² + d3 cos(φ2 − θ3) θ3′²) / (d3 sin(φ2 − θ3))
         let phi2_d_sq = phi2_d * phi2_d;
         let theta3_d_sq = theta3_d * theta3_d;
-        let phi2_dd = -(p.d1_m * c31 + p.d2_m * ch.c23 * phi2_d_sq - p.d3_m * theta3_d_sq)
-            * self.inv_d2
-            * inv_s23;
-        let theta3_dd = (-p.d1_m * ch.c2 - p.d2_m * phi2_d_sq + p.d3_m * ch.c23 * theta3_d_sq)
-            * self.inv_d3
+        let phi2_dd =
+            -(self.d1_over_d2 * c31 + ch.c23 * phi2_d_sq - self.d3_over_d2 * theta3_d_sq) * inv_s23;
+        let theta3_dd = (-self.d1_over_d3 * ch.c2 - self.d2_over_d3 * phi2_d_sq
+            + ch.c23 * theta3_d_sq)
             * inv_s23;
         Rates {
             phi2_d,
