@@ -32,7 +32,7 @@ use crate::params::{ParamError, RobotParams};
 ///
 /// Construct with [`FourBarModel::new`], which validates the parameters and precomputes the
 /// constant inertia combinations, so that one evaluation costs one `sincos`, one `sqrt`
-/// and four divisions, with no further trigonometry.
+/// and two divisions (1/ρ² and 1/sin(φ2 − θ3)), with no further trigonometry.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FourBarModel {
     pub(crate) params: RobotParams,
