@@ -21,6 +21,8 @@ pub mod error;
 #[cfg(feature = "std")]
 pub mod master;
 pub mod pdo;
+#[cfg(feature = "std")]
+pub mod slave;
 pub mod units;
 
 pub use error::Error;
