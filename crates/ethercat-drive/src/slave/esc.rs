@@ -620,7 +620,11 @@ impl Esc {
                 }
             }
         }
-        u16::from(read_hit) + 2 * u16::from(write_hit)
+        match cmd {
+            C::Lrd => u16::from(read_hit),
+            C::Lwr => u16::from(write_hit),
+            _ => u16::from(read_hit) + 2 * u16::from(write_hit),
+        }
     }
 
     /// Resets all SMs' mailbox state (used when leaving PRE-OP towards INIT).

@@ -697,8 +697,8 @@ impl App {
                     esc.set_pdi_deactivated(2, false);
                     esc.set_pdi_deactivated(3, false);
                     self.drive.publish_initial(&mut self.od);
-                    self.write_inputs(esc);
                     self.set_al(esc, AlState::SafeOp, None);
+                    self.write_inputs(esc);
                 }
                 Err(code) => self.set_al(esc, current, Some(code)),
             },

@@ -460,12 +460,19 @@ impl Od {
                 return Err(abort::DEVICE_STATE);
             }
             return match kind {
+                // A zero entry clears it; anything else must be valid now.
                 Special::RxMapping | Special::TxMapping => {
                     let raw = u32::from_le_bytes([value[0], value[1], value[2], value[3]]);
+                    if raw == 0 {
+                        return Ok(());
+                    }
                     self.check_mapping_entry(kind, raw)
                 }
                 _ => {
                     let pdo = u16::from_le_bytes([value[0], value[1]]);
+                    if pdo == 0 {
+                        return Ok(());
+                    }
                     self.check_assign_entry(kind, pdo)
                 }
             };
