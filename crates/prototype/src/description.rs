@@ -205,7 +205,10 @@ pub(crate) mod xml {
             None => {
                 // An unnamed element (<origin>, <inertia>) is shown under its nearest named
                 // ancestor so that the reader knows which joint or link is meant.
-                let owner = node.ancestors().skip(1).find(|a| a.attribute("name").is_some());
+                let owner = node
+                    .ancestors()
+                    .skip(1)
+                    .find(|a| a.attribute("name").is_some());
                 match owner {
                     Some(a) if a.parent_element().is_some() => format!(
                         "<{} name=\"{}\">/<{tag}>",

@@ -196,7 +196,10 @@ impl fmt::Display for ErrorKind {
                 attribute,
                 value,
                 expected,
-            } => write!(f, "attribute \"{attribute}\" = \"{value}\": expected {expected}"),
+            } => write!(
+                f,
+                "attribute \"{attribute}\" = \"{value}\": expected {expected}"
+            ),
             Self::DuplicateName { name } => write!(f, "the name \"{name}\" is used twice"),
             Self::UnknownName { name } => write!(f, "refers to \"{name}\", which does not exist"),
             Self::BadTree { reason } => write!(f, "the joints do not form a tree: {reason}"),
@@ -208,7 +211,10 @@ impl fmt::Display for ErrorKind {
                 write!(f, "mass {mass_kg} kg is not positive and finite")
             }
             Self::InertiaNotPositiveDefinite { principal_kgm2 } => {
-                write!(f, "inertia tensor is not positive definite: principal moments ")?;
+                write!(
+                    f,
+                    "inertia tensor is not positive definite: principal moments "
+                )?;
                 v3(f, principal_kgm2)?;
                 write!(f, " kg·m²")
             }
@@ -224,7 +230,10 @@ impl fmt::Display for ErrorKind {
             Self::NotPlanar { axis, normal } => {
                 write!(f, "joint axis ")?;
                 v3(f, axis)?;
-                write!(f, " is not perpendicular to the plane of motion with normal ")?;
+                write!(
+                    f,
+                    " is not perpendicular to the plane of motion with normal "
+                )?;
                 v3(f, normal)?;
                 write!(
                     f,

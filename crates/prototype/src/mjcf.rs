@@ -159,8 +159,7 @@ impl Reader<'_> {
             }
         };
         check_inertial(mass, &tensor).map_err(|k| ctx.err(node, k))?;
-        let frame = world
-            * Isometry3::from_parts(Translation3::from(pos), self.orientation(node)?);
+        let frame = world * Isometry3::from_parts(Translation3::from(pos), self.orientation(node)?);
         let r = frame.rotation.to_rotation_matrix();
         Ok(Some(Inertial {
             mass_kg: mass,
@@ -269,7 +268,11 @@ impl Reader<'_> {
     ) -> Result<JointDesc, ImportError> {
         let ctx = self.ctx;
         if j.attribute("class").is_some() {
-            return Err(unsupported(ctx, j, "joint classes (write the attributes on the joint)"));
+            return Err(unsupported(
+                ctx,
+                j,
+                "joint classes (write the attributes on the joint)",
+            ));
         }
         let ty = j.attribute("type").unwrap_or("hinge");
         let kind = match ty {
@@ -372,14 +375,10 @@ impl Reader<'_> {
             .map_or_else(|| format!("connect{n}"), str::to_owned);
         let site = |attribute: &'static str| {
             let s = ctx.req(c, attribute)?;
-            self.sites.get(s).copied().ok_or_else(|| {
-                ctx.err(
-                    c,
-                    ErrorKind::UnknownName {
-                        name: s.to_owned(),
-                    },
-                )
-            })
+            self.sites
+                .get(s)
+                .copied()
+                .ok_or_else(|| ctx.err(c, ErrorKind::UnknownName { name: s.to_owned() }))
         };
         let (link1, point1_m, link2, point2_m) = if c.attribute("site1").is_some() {
             let (l1, p1) = site("site1")?;
@@ -425,7 +424,10 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
     if let Some(i) = first_child(root, "include") {
         return Err(unsupported(ctx, i, "<include> (merge the files into one)"));
     }
-    for d in root.descendants().filter(|d| d.tag_name().name() == "default") {
+    for d in root
+        .descendants()
+        .filter(|d| d.tag_name().name() == "default")
+    {
         if let Some(j) = first_child(d, "joint") {
             return Err(unsupported(
                 ctx,

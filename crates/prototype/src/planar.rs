@@ -42,6 +42,9 @@
 //! or meets a parallel singularity, so no evaluation inside the range can fail for those
 //! reasons.
 
+// The recursions walk parallel per-body arrays (poses, velocities, joint values) by index.
+#![allow(clippy::needless_range_loop)]
+
 use std::f64::consts::TAU;
 
 use fourbar_core::{Model, ModelError, Reduced};
@@ -242,7 +245,11 @@ impl PlanarModel {
             let (a, b) = (find(&mut group, j.parent), find(&mut group, j.child));
             if a != b {
                 // Keep the ground's representative as the ground's.
-                let (keep, drop) = if a == find(&mut group, 0) { (a, b) } else { (b, a) };
+                let (keep, drop) = if a == find(&mut group, 0) {
+                    (a, b)
+                } else {
+                    (b, a)
+                };
                 group[drop] = keep;
             }
         }
@@ -347,7 +354,11 @@ impl PlanarModel {
         let normal = normal.normalize();
         let e1 = {
             let x = Vector3::x();
-            let cand = if normal.cross(&x).norm() > 0.5 { x } else { Vector3::y() };
+            let cand = if normal.cross(&x).norm() > 0.5 {
+                x
+            } else {
+                Vector3::y()
+            };
             (cand - normal * normal.dot(&cand)).normalize()
         };
         let e2 = normal.cross(&e1);
@@ -373,10 +384,8 @@ impl PlanarModel {
                     },
                 ));
             }
-            let parent = match body_of_group[gr[j.parent]] {
-                GROUND => GROUND,
-                p => p,
-            };
+            // GROUND when the parent is the ground group.
+            let parent = body_of_group[gr[j.parent]];
             let g = gr[j.child];
             let members: Vec<usize> = (0..nl).filter(|&l| gr[l] == g).collect();
             let mut mass = 0.0;
@@ -401,8 +410,8 @@ impl PlanarModel {
                 if let Some(i) = &desc.links[l].inertial {
                     let r = i.com_m - com;
                     let r_perp = r - normal * r.dot(&normal);
-                    inertia_n += normal.dot(&(i.inertia_kgm2 * normal))
-                        + i.mass_kg * r_perp.norm_squared();
+                    inertia_n +=
+                        normal.dot(&(i.inertia_kgm2 * normal)) + i.mass_kg * r_perp.norm_squared();
                 }
             }
             let axis0 = match j.kind {
@@ -458,7 +467,11 @@ impl PlanarModel {
             .iter()
             .filter(|b| !b.prismatic)
             .map(|b| b.axis0)
-            .chain(closures[..desc.closures.len()].iter().flat_map(|c| [c.p1, c.p2]))
+            .chain(
+                closures[..desc.closures.len()]
+                    .iter()
+                    .flat_map(|c| [c.p1, c.p2]),
+            )
         {
             lo = lo.inf(&p);
             hi = hi.sup(&p);
@@ -478,10 +491,9 @@ impl PlanarModel {
             (Some((lower, upper)), _) => InputRange::Limited { lower, upper },
             (None, false) => InputRange::FullTurn,
             (None, true) => {
-                return Err(desc.joint_error(
-                    input_desc,
-                    ErrorKind::MissingElement { name: "limit" },
-                ));
+                return Err(
+                    desc.joint_error(input_desc, ErrorKind::MissingElement { name: "limit" })
+                );
             }
         };
         let mut model = Self {
@@ -714,7 +726,15 @@ impl PlanarModel {
     /// ∂x/∂q_j of a point `x` (current position) on `body`, accumulated into `jac` rows
     /// `row, row+1` with `sign`.
     #[inline]
-    fn point_jacobian(&self, fr: &Frames, body: usize, x: V2, sign: f64, row: usize, jac: &mut Jac) {
+    fn point_jacobian(
+        &self,
+        fr: &Frames,
+        body: usize,
+        x: V2,
+        sign: f64,
+        row: usize,
+        jac: &mut Jac,
+    ) {
         if body == GROUND {
             return;
         }

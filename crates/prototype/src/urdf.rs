@@ -46,7 +46,7 @@ struct RawLink {
     name: String,
     node_index: usize,
     /// Centre of mass frame in the link frame, mass, inertia in that frame.
-    inertial: Option<(Isometry3<f64>, f64, Matrix3<f64>)>,
+    inertial: Option<LocalInertial>,
 }
 
 struct RawJoint {
@@ -61,10 +61,10 @@ struct RawJoint {
     friction: f64,
 }
 
-fn read_inertial(
-    ctx: Ctx<'_>,
-    link: Node<'_, '_>,
-) -> Result<Option<(Isometry3<f64>, f64, Matrix3<f64>)>, ImportError> {
+/// Centre-of-mass frame in the link frame, mass, inertia in that frame.
+type LocalInertial = (Isometry3<f64>, f64, Matrix3<f64>);
+
+fn read_inertial(ctx: Ctx<'_>, link: Node<'_, '_>) -> Result<Option<LocalInertial>, ImportError> {
     let Some(inertial) = first_child(link, "inertial") else {
         return Ok(None);
     };
@@ -73,10 +73,7 @@ fn read_inertial(
     let [mass] = ctx.numbers::<1>(mass_node, "value", ctx.req(mass_node, "value")?)?;
     let inertia = ctx.child(inertial, "inertia")?;
     let mut c = [0.0; 6];
-    for (slot, name) in c
-        .iter_mut()
-        .zip(["ixx", "ixy", "ixz", "iyy", "iyz", "izz"])
-    {
+    for (slot, name) in c.iter_mut().zip(["ixx", "ixy", "ixz", "iyy", "iyz", "izz"]) {
         let [v] = ctx.numbers::<1>(inertia, name, ctx.req(inertia, name)?)?;
         *slot = v;
     }
@@ -439,9 +436,9 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
 
     let (input_joint, transmission_ratio) = match read_transmission(ctx, robot)? {
         Some((t, name, ratio)) => {
-            let k = *joint_names.get(&name).ok_or_else(|| {
-                ctx.err(t, ErrorKind::UnknownName { name: name.clone() })
-            })?;
+            let k = *joint_names
+                .get(&name)
+                .ok_or_else(|| ctx.err(t, ErrorKind::UnknownName { name: name.clone() }))?;
             if raw_joints[k].kind == JointKind::Fixed {
                 return Err(ctx.err(
                     t,

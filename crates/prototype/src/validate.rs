@@ -191,8 +191,8 @@ pub fn compare<A: Model, B: Model>(
         report.peak_imported_nm = report.peak_imported_nm.max(a.abs());
         report.peak_hand_nm = report.peak_hand_nm.max(b.abs());
         let d = s.difference_nm().abs();
-        // A NaN difference must fail, so compare with `!(d <= max)`.
-        if !(d <= report.max_abs_difference_nm) {
+        // A NaN difference must fail the validation, so it wins over any number.
+        if d.is_nan() || d > report.max_abs_difference_nm {
             report.max_abs_difference_nm = d;
             report.at_t_s = t_s;
         }

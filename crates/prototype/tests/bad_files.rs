@@ -101,7 +101,11 @@ fn inertial_without_mass_or_inertia_is_refused() {
     let e = refuse(&text, "bad.urdf");
     assert_eq!(e.kind, ErrorKind::MissingElement { name: "mass" });
     assert!(e.location.element.starts_with(r#"<link name="link2">"#));
-    let text = edit(&thesis_urdf(), r#"iyy="4.3985e-4" iyz="0" izz="4.63e-4""#, r#"iyy="4.3985e-4" iyz="0""#);
+    let text = edit(
+        &thesis_urdf(),
+        r#"iyy="4.3985e-4" iyz="0" izz="4.63e-4""#,
+        r#"iyy="4.3985e-4" iyz="0""#,
+    );
     let e = refuse(&text, "bad.urdf");
     assert_eq!(e.kind, ErrorKind::MissingAttribute { name: "izz" });
     assert_eq!(e.location.element, r#"<link name="link2">/<inertia>"#);
@@ -109,7 +113,11 @@ fn inertial_without_mass_or_inertia_is_refused() {
 
 #[test]
 fn non_positive_mass_is_refused() {
-    let text = edit(&thesis_urdf(), r#"<mass value="0.166"/>"#, r#"<mass value="-0.166"/>"#);
+    let text = edit(
+        &thesis_urdf(),
+        r#"<mass value="0.166"/>"#,
+        r#"<mass value="-0.166"/>"#,
+    );
     let e = refuse(&text, "bad.urdf");
     assert_eq!(e.kind, ErrorKind::NonPositiveMass { mass_kg: -0.166 });
     assert_eq!(e.location.line, line_of(&text, r#"<mass value="-0.166"/>"#));
@@ -245,7 +253,11 @@ fn more_than_one_degree_of_freedom_is_refused() {
 
 #[test]
 fn malformed_xml_gives_the_line() {
-    let text = edit(&thesis_urdf(), r#"<mass value="0.166"/>"#, r#"<mass value="0.166">"#);
+    let text = edit(
+        &thesis_urdf(),
+        r#"<mass value="0.166"/>"#,
+        r#"<mass value="0.166">"#,
+    );
     let e = refuse(&text, "bad.urdf");
     assert!(matches!(e.kind, ErrorKind::Xml { .. }), "{:?}", e.kind);
     assert!(e.location.line > line_of(&text, r#"<mass value="0.166">"#) - 1);
@@ -262,11 +274,21 @@ fn bad_numbers_and_references_are_refused() {
         r#"<origin xyz="-0.149225 zero 0.012""#,
     );
     let e = refuse(&text, "bad.urdf");
-    assert!(matches!(e.kind, ErrorKind::BadValue { attribute: "xyz", .. }));
+    assert!(matches!(
+        e.kind,
+        ErrorKind::BadValue {
+            attribute: "xyz",
+            ..
+        }
+    ));
     assert_eq!(e.location.element, r#"<joint name="joint3">/<origin>"#);
-    let text = edit(&thesis_urdf(), r#"<child link="link3"/>
-    <parent_origin"#, r#"<child link="link4"/>
-    <parent_origin"#);
+    let text = edit(
+        &thesis_urdf(),
+        r#"<child link="link3"/>
+    <parent_origin"#,
+        r#"<child link="link4"/>
+    <parent_origin"#,
+    );
     let e = refuse(&text, "bad.urdf");
     assert_eq!(
         e.kind,
@@ -274,7 +296,11 @@ fn bad_numbers_and_references_are_refused() {
             name: "link4".to_owned()
         }
     );
-    let text = edit(&thesis_urdf(), "<mechanicalReduction>4<", "<mechanicalReduction>-4<");
+    let text = edit(
+        &thesis_urdf(),
+        "<mechanicalReduction>4<",
+        "<mechanicalReduction>-4<",
+    );
     assert!(matches!(
         refuse(&text, "bad.urdf").kind,
         ErrorKind::BadValue {
@@ -296,7 +322,11 @@ fn links_that_are_not_one_tree_are_refused() {
     let e = refuse(&text, "bad.urdf");
     assert!(matches!(e.kind, ErrorKind::BadTree { .. }));
     assert!(e.to_string().contains("stray"));
-    let text = edit(&thesis_urdf(), r#"<link name="link3">"#, r#"<link name="link2">"#);
+    let text = edit(
+        &thesis_urdf(),
+        r#"<link name="link3">"#,
+        r#"<link name="link2">"#,
+    );
     assert!(matches!(
         refuse(&text, "bad.urdf").kind,
         ErrorKind::DuplicateName { .. }

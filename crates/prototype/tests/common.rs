@@ -1,7 +1,13 @@
 //! Shared by the integration tests: an independent closed-form model of the thesis four-bar
 //! in absolute link angles (circle intersection for C, Cramer's rule for velocities and
 //! accelerations), written from MODEL.md's conventions without using the crate's code.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(
+    dead_code,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    missing_docs
+)]
 
 /// Table 2.1 in SI (MODEL.md).
 pub const D1: f64 = 0.06858;
@@ -81,10 +87,7 @@ pub fn hand(theta1: f64) -> Hand {
     // Velocity loop: d1 J e1 + d2 w2 J e2 = d3 w3 J e3 (θ̇1 = 1).
     let (w2, w3) = cramer(sc(D2, jp(e2)), sc(-D3, jp(e3)), sc(-D1, jp(e1)));
     // Acceleration loop with θ̈1 = 0.
-    let r = add(
-        add(sc(D1, e1), sc(D2 * w2 * w2, e2)),
-        sc(-D3 * w3 * w3, e3),
-    );
+    let r = add(add(sc(D1, e1), sc(D2 * w2 * w2, e2)), sc(-D3 * w3 * w3, e3));
     let (a2, a3) = cramer(sc(D2, jp(e2)), sc(-D3, jp(e3)), r);
     let v1 = sc(LC1, jp(e1));
     let v2 = add(sc(D1, jp(e1)), sc(LC2 * w2, jp(e2)));
@@ -95,13 +98,10 @@ pub fn hand(theta1: f64) -> Hand {
         sc(-LC2 * w2 * w2, e2),
     );
     let acc3 = add(sc(LC3 * a3, jp(e3)), sc(-LC3 * w3 * w3, e3));
-    let mass = M1 * dot(v1, v1) + I1 + M2 * dot(v2, v2) + I2 * w2 * w2 + M3 * dot(v3, v3)
-        + I3 * w3 * w3;
-    let bias = M1 * dot(v1, acc1)
-        + M2 * dot(v2, acc2)
-        + I2 * w2 * a2
-        + M3 * dot(v3, acc3)
-        + I3 * w3 * a3;
+    let mass =
+        M1 * dot(v1, v1) + I1 + M2 * dot(v2, v2) + I2 * w2 * w2 + M3 * dot(v3, v3) + I3 * w3 * w3;
+    let bias =
+        M1 * dot(v1, acc1) + M2 * dot(v2, acc2) + I2 * w2 * a2 + M3 * dot(v3, acc3) + I3 * w3 * a3;
     Hand {
         phi2,
         theta3,

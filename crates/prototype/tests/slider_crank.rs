@@ -75,7 +75,10 @@ fn check(m: &PlanarModel) {
         assert!((ev.positions[slide] - (x - x0)).abs() < 1e-14, "θ = {th}");
         let rel = ev.positions[pin] - (psi - th - psi0);
         assert!((rel - TAU * (rel / TAU).round()).abs() < 1e-13, "θ = {th}");
-        assert!((ev.reduced.mass_kgm2 - mass).abs() < 1e-12 * mass, "θ = {th}");
+        assert!(
+            (ev.reduced.mass_kgm2 - mass).abs() < 1e-12 * mass,
+            "θ = {th}"
+        );
         assert!(
             (ev.reduced.bias_nm - bias * w * w).abs() < 1e-12 * scale * w * w,
             "θ = {th}: {} vs {}",

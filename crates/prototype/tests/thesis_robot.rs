@@ -55,7 +55,10 @@ fn five_subassemblies_become_three_moving_bodies() {
         let i = m.joint_index(name).unwrap();
         assert_eq!(m.body_mass_kg(i), Some(mass));
         // Izz survives the rotations of the inertial frames to round-off.
-        assert!((m.body_inertia_kgm2(i).unwrap() - inertia).abs() < 1e-18, "{name}");
+        assert!(
+            (m.body_inertia_kgm2(i).unwrap() - inertia).abs() < 1e-18,
+            "{name}"
+        );
     }
     // No parallel singularity over the turn: |sin| of the link 2–3 angle stays well above 0.
     assert!(m.min_conditioning() > 0.3, "{}", m.min_conditioning());
@@ -137,7 +140,10 @@ fn torque_along_the_thesis_cycle_matches_the_closed_form() {
 #[test]
 fn positions_stay_on_the_up_branch_over_the_whole_turn() {
     let m = urdf();
-    let (j2, j3) = (m.joint_index("joint2").unwrap(), m.joint_index("joint3").unwrap());
+    let (j2, j3) = (
+        m.joint_index("joint2").unwrap(),
+        m.joint_index("joint3").unwrap(),
+    );
     let h0 = hand(0.0);
     let mut worst_residual = 0.0f64;
     let mut worst_angle = 0.0f64;
@@ -174,7 +180,11 @@ fn bias_is_half_the_derivative_of_the_reduced_inertia() {
             - m.reduced(th - h, 0.0).unwrap().mass_kgm2)
             / (2.0 * h);
         let f = m.reduced(th, 1.0).unwrap().bias_nm;
-        assert!((f - 0.5 * dm).abs() < 1e-8 * scale, "θ1 = {th}: {f} vs {}", 0.5 * dm);
+        assert!(
+            (f - 0.5 * dm).abs() < 1e-8 * scale,
+            "θ1 = {th}: {f} vs {}",
+            0.5 * dm
+        );
     }
 }
 
@@ -200,7 +210,10 @@ fn power_balance_along_the_cycle() {
     }
     let (th, w, _) = poly7(0.0, PI, 0.5, n as f64 * dt);
     let kinetic = 0.5 * m.reduced(th, w).unwrap().mass_kgm2 * w * w;
-    assert!((work - kinetic).abs() < 1e-9 * kinetic, "{work} vs {kinetic}");
+    assert!(
+        (work - kinetic).abs() < 1e-9 * kinetic,
+        "{work} vs {kinetic}"
+    );
 }
 
 #[test]
@@ -230,7 +243,11 @@ fn mjcf_and_urdf_give_the_same_model() {
         assert!((a.bias_nm - b.bias_nm).abs() < 1e-12 * bias_scale() * 6.25);
     }
     let report = against_thesis_robot(&x, &ValidateOptions::default()).unwrap();
-    assert!(report.max_abs_difference_nm < 1e-9, "{}", report.max_abs_difference_nm);
+    assert!(
+        report.max_abs_difference_nm < 1e-9,
+        "{}",
+        report.max_abs_difference_nm
+    );
 }
 
 #[test]
@@ -246,7 +263,10 @@ fn transmission_ratio_and_inertia_offset_can_be_changed() {
     let base = urdf();
     let off = urdf().with_input_link_inertia_offset(1e-3).unwrap();
     for th in [0.0, 1.0, 2.5] {
-        let (a, b) = (base.reduced(th, 4.0).unwrap(), off.reduced(th, 4.0).unwrap());
+        let (a, b) = (
+            base.reduced(th, 4.0).unwrap(),
+            off.reduced(th, 4.0).unwrap(),
+        );
         assert!((b.mass_kgm2 - a.mass_kgm2 - 1e-3).abs() < 1e-15);
         assert!((b.bias_nm - a.bias_nm).abs() < 1e-15);
     }
