@@ -81,7 +81,10 @@ pub struct MasterConfig {
     pub distributed_clocks: bool,
     /// SYNC0 shift relative to the cycle start, s.
     pub sync0_shift_s: f64,
-    /// How long one frame may take to come back, s.
+    /// How long one frame may take to come back, s. ethercrab has one PDU timeout for the
+    /// bring-up (SII, mailbox) and the cyclic exchange, so it must cover a loaded machine's
+    /// worst case; a lost frame then delays that cycle by this much (counted as bad, and the
+    /// loop re-anchors its schedule).
     pub pdu_timeout_s: f64,
     /// AL state transition timeout, s.
     pub state_timeout_s: f64,
@@ -109,7 +112,7 @@ impl Default for MasterConfig {
             max_consecutive_bad_cycles: 5,
             distributed_clocks: false,
             sync0_shift_s: 0.0,
-            pdu_timeout_s: 0.005,
+            pdu_timeout_s: 0.02,
             state_timeout_s: 5.0,
             mailbox_timeout_s: 1.0,
             enable_timeout_s: 2.0,
@@ -228,7 +231,13 @@ pub struct StopReport {
 impl StopReport {
     /// The drive is in a safe state: power stage off or at least quick-stopped.
     pub fn safe(&self) -> bool {
-        self.disabled || !self.final_power_state.torque_possible()
+        // Below OP a drive keeps its outputs in the safe state (ETG.1000.6 §6.4.1): no torque
+        // whatever the CiA 402 state.
+        let below_op = matches!(
+            self.final_al_state,
+            Some(AlState::Init | AlState::PreOp | AlState::SafeOp)
+        );
+        self.disabled || below_op || !self.final_power_state.torque_possible()
     }
 }
 
@@ -385,8 +394,9 @@ impl Master {
         let md_config = MainDeviceConfig {
             // Static drift compensation only when DC is wanted: it costs thousands of frames.
             dc_static_sync_iterations: if config.distributed_clocks { 1000 } else { 0 },
-            // Bring-up tolerates a lost frame; the cyclic exchange applies its own policy.
-            retry_behaviour: RetryBehaviour::Count(2),
+            // No resends: a resent process-data frame would arrive late; the cyclic exchange
+            // counts a lost frame and applies its own policy instead.
+            retry_behaviour: RetryBehaviour::None,
         };
         let maindevice = MainDevice::new(pdu_loop, timeouts, md_config);
         let mut master = Self {
@@ -906,12 +916,24 @@ impl Master {
                     block_on(async {
                         let g = g.into_safe_op(md).await?;
                         let g = g.into_pre_op(md).await?;
-                        g.into_init(md).await
+                        // The statusword by SDO: after a watchdog expiry the process data
+                        // could not confirm the drive's state.
+                        let sw = match g.subdevice(md, 0) {
+                            Ok(sd) => sd.sdo_read::<u16>(object::STATUSWORD, 0).await.ok(),
+                            Err(_) => None,
+                        };
+                        g.into_init(md).await.map(|_| sw)
                     })
-                    .map(|_| ())
                 });
                 match r {
-                    Ok(()) => last_al = Some(AlState::Init),
+                    Ok(sw) => {
+                        last_al = Some(AlState::Init);
+                        if let Some(sw) = sw {
+                            report.final_power_state = crate::cia402::Statusword(sw).state();
+                            report.disabled |=
+                                report.final_power_state == PowerState::SwitchOnDisabled;
+                        }
+                    }
                     Err(e) => report.stop_errors.push(Error::EtherCat(e)),
                 }
             }
@@ -925,11 +947,17 @@ impl Master {
             let _pdu_loop = unsafe { md.release_all() };
         }
         if let Some(t) = self.txrx.take() {
-            report.transport_message = t.early_error();
-            report.transport_ended = match report.transport_message {
-                Some(_) => true,
-                None => t.join(Duration::from_millis(200)),
-            };
+            match t.join(Duration::from_millis(200)) {
+                Ok(()) => report.transport_ended = true,
+                Err(Some(m)) => {
+                    report.transport_ended = true;
+                    report.transport_message = Some(m);
+                }
+                Err(None) => {
+                    report.transport_message =
+                        Some("the TX/RX thread did not end (blocked on a lost frame)".into());
+                }
+            }
         }
         report.counters = self.policy.counters();
         report

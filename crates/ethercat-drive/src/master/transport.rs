@@ -126,26 +126,34 @@ pub(crate) struct TxRxThread {
 }
 
 impl TxRxThread {
-    /// An early failure of the thread (socket could not be opened, …), if it already ended.
+    /// The thread's result if it has already ended: `Some(Ok)` after a clean release,
+    /// `Some(Err(message))` when it failed (socket could not be opened, …).
+    pub(crate) fn poll(&self) -> Option<Result<(), String>> {
+        self.done.try_recv().ok()
+    }
+
+    /// An early failure of the thread, if it already ended.
     pub(crate) fn early_error(&self) -> Option<String> {
-        match self.done.try_recv() {
-            Ok(Err(e)) => Some(e),
-            Ok(Ok(())) => Some("the TX/RX thread ended".into()),
-            Err(_) => None,
+        match self.poll() {
+            Some(Err(e)) => Some(e),
+            Some(Ok(())) => Some("the TX/RX thread ended".into()),
+            None => None,
         }
     }
 
-    /// Waits up to `timeout` for the thread to end after the PDU loop was released. Returns
-    /// whether it ended; a thread blocked on a frame that never comes back (link loss) is left
+    /// Waits up to `timeout` for the thread to end after the PDU loop was released: `Ok` when
+    /// it ended cleanly, `Err(Some(message))` when it failed, `Err(None)` when it did not end
+    /// in time — a thread blocked on a frame that never comes back (link loss) is left
     /// detached — it holds only leaked, static storage.
-    pub(crate) fn join(mut self, timeout: Duration) -> bool {
-        let ended = self.done.recv_timeout(timeout).is_ok();
-        if ended {
-            if let Some(h) = self.handle.take() {
-                let _ = h.join();
-            }
+    pub(crate) fn join(mut self, timeout: Duration) -> Result<(), Option<String>> {
+        let r = match self.done.recv_timeout(timeout) {
+            Ok(r) => r.map_err(Some),
+            Err(_) => return Err(None),
+        };
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
         }
-        ended
+        r
     }
 }
 
