@@ -42,6 +42,10 @@ impl Edge {
     #[inline]
     pub(crate) fn index(self, i: isize, n: usize) -> usize {
         let n_i = n as isize;
+        // Interior samples (nearly all) skip the division of rem_euclid.
+        if (0..n_i).contains(&i) {
+            return i as usize;
+        }
         match self {
             Self::Periodic => i.rem_euclid(n_i) as usize,
             Self::Hold => i.clamp(0, n_i - 1) as usize,
