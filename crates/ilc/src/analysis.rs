@@ -145,8 +145,9 @@ pub struct Design {
 /// picks the lead m that pushes the first frequency where |1 − kp·z^m·T| exceeds 1 − margin
 /// as high as possible, then the highest Butterworth cutoff (starting at 0.9 × Nyquist,
 /// lowered in 10 % steps) for which max |Q(1 − L·T)| ≤ 1 − margin on the grid. `t_of(f)` gives
-/// T(e^{j2πfTs}) at any frequency in Hz. Fails with [`crate::IlcError::InvalidParameter`] naming
-/// the spec field if the inputs are out of range or no cutoff above one grid step works.
+/// T(e^{j2πfTs}) at any frequency in Hz. Fails with [`crate::IlcError::InvalidParameter`]
+/// naming the spec field if an input is out of range, or [`crate::IlcError::NoRobustDesign`]
+/// if no cutoff above one grid step meets the margin.
 ///
 /// The verdict holds on the grid; pick `freq_step_hz` no coarser than the resonances of T.
 pub fn design_lead_and_q(
@@ -217,8 +218,8 @@ pub fn design_lead_and_q(
         }
         cutoff *= 0.9;
     }
-    Err(IlcError::InvalidParameter {
-        name: "margin",
-        value: spec.margin,
+    Err(IlcError::NoRobustDesign {
+        learnable_hz: best_f,
+        margin: spec.margin,
     })
 }

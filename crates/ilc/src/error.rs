@@ -49,6 +49,14 @@ pub enum IlcError {
         /// Length of the slice given.
         got: usize,
     },
+    /// [`crate::analysis::design_lead_and_q`] found no Q cutoff above one grid step meeting
+    /// the margin.
+    NoRobustDesign {
+        /// First frequency where |1 − L·T| exceeds 1 − margin with the best lead, Hz.
+        learnable_hz: f64,
+        /// The margin asked for.
+        margin: f64,
+    },
     /// The learner was built with [`crate::Learner::empty`] and never configured.
     NotConfigured,
 }
@@ -84,6 +92,14 @@ impl fmt::Display for IlcError {
             Self::LengthMismatch { expected, got } => write!(
                 f,
                 "slice of {got} samples given where the cycle has {expected}"
+            ),
+            Self::NoRobustDesign {
+                learnable_hz,
+                margin,
+            } => write!(
+                f,
+                "no lead/Q design meets margin {margin}: learning contracts only below \
+                 {learnable_hz} Hz; lower kp or check T"
             ),
             Self::NotConfigured => write!(f, "ILC learner used before configure()"),
         }

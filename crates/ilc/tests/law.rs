@@ -259,3 +259,96 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn complex_arithmetic_by_hand() {
+    let a = Complex::new(1.0, 2.0);
+    let b = Complex::new(3.0, -1.0);
+    assert_eq!(a * b, Complex::new(5.0, 5.0));
+    assert_eq!(Complex::new(5.0, 5.0) / b, a);
+    assert_eq!(a + b, Complex::new(4.0, 1.0));
+    assert_eq!(a - b, Complex::new(-2.0, 3.0));
+    assert_eq!(-a, Complex::new(-1.0, -2.0));
+    assert_eq!(a.conj(), Complex::new(1.0, -2.0));
+    assert_eq!(Complex::new(3.0, 4.0).abs(), 5.0);
+    assert!((Complex::new(0.0, 1.0).arg() - PI / 2.0).abs() < 1e-15);
+    assert!(close(
+        Complex::from_polar(2.0, PI / 2.0),
+        Complex::new(0.0, 2.0),
+        1e-15
+    ));
+}
+
+#[test]
+fn current_term_map_by_hand() {
+    // At Nyquist z⁻¹ = −1: with one sample of delay T' = T/(1 − kc T); without, T/(1 + kc T).
+    let t = Complex::new(0.5, -0.25);
+    let kc = 0.4;
+    let nyq = 0.5 / TS;
+    let d1 = ilc::analysis::with_current_term(t, kc, nyq, TS, 1);
+    let d0 = ilc::analysis::with_current_term(t, kc, nyq, TS, 0);
+    assert!(close(d1, t / (Complex::ONE - t * kc), 1e-12));
+    assert!(close(d0, t / (Complex::ONE + t * kc), 1e-15));
+}
+
+#[test]
+fn design_spec_is_validated() {
+    use ilc::{
+        IlcError,
+        analysis::{DesignSpec, design_lead_and_q},
+    };
+    let t = |_f: f64| Complex::ONE;
+    for (spec, name, value) in [
+        (
+            DesignSpec {
+                kp: 0.0,
+                ..DesignSpec::default()
+            },
+            "kp",
+            0.0,
+        ),
+        (
+            DesignSpec {
+                margin: 1.0,
+                ..DesignSpec::default()
+            },
+            "margin",
+            1.0,
+        ),
+        (
+            DesignSpec {
+                freq_step_hz: 600.0,
+                ..DesignSpec::default()
+            },
+            "freq_step_hz",
+            600.0,
+        ),
+    ] {
+        assert_eq!(
+            design_lead_and_q(&spec, TS, t).unwrap_err(),
+            IlcError::InvalidParameter { name, value }
+        );
+    }
+    // T = 1 everywhere: P-type with kp = 0.5 contracts every frequency by 0.5 without lead or
+    // Q; the highest cutoff tried (0.9 × Nyquist) is accepted.
+    let d = design_lead_and_q(&DesignSpec::default(), TS, t).unwrap();
+    assert_eq!(d.law, LawConfig::p_type(0.5));
+    assert_eq!(d.learnable_hz, 500.0);
+    assert!(d.worst.learning_gain <= 0.5 + 1e-12);
+    // A plant that inverts sign at every frequency cannot be learned with any lead: refused.
+    let bad = design_lead_and_q(
+        &DesignSpec {
+            max_lead_samples: 3,
+            ..DesignSpec::default()
+        },
+        TS,
+        |_| Complex::real(-1.0),
+    );
+    assert_eq!(
+        bad.unwrap_err(),
+        IlcError::NoRobustDesign {
+            learnable_hz: 0.5,
+            margin: 0.05
+        }
+    );
+}
