@@ -87,7 +87,14 @@ impl CoeServer {
     }
 
     fn sdo(&mut self, cmd: u8, index: u16, sub: u8, payload: &[u8]) -> Vec<u8> {
-        let mut body = (SERVICE_SDO_RESPONSE << 12).to_le_bytes().to_vec();
+        // An abort is an "Abort SDO Transfer *Request*" (ETG.1000.6 §5.6.2.7.1): CoE service
+        // 2 even from the server. SOEM relies on it; ethercrab only looks at the command.
+        let service = if cmd == 0x80 {
+            SERVICE_SDO_REQUEST
+        } else {
+            SERVICE_SDO_RESPONSE
+        };
+        let mut body = (service << 12).to_le_bytes().to_vec();
         body.push(cmd);
         body.extend_from_slice(&index.to_le_bytes());
         body.push(sub);

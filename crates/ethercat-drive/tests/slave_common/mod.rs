@@ -254,10 +254,12 @@ impl Bench {
 pub fn sdo_reply(m: &[u8]) -> (u8, u16, u8, Vec<u8>) {
     let len = usize::from(u16::from_le_bytes([m[0], m[1]]));
     assert_eq!(m[5] & 0x0F, 3, "CoE reply");
+    // SDO response (3); an abort is sent as an abort *request* (service 2).
+    let service = if m[8] == 0x80 { 2 } else { 3 };
     assert_eq!(
         u16::from_le_bytes([m[6], m[7]]) >> 12,
-        3,
-        "SDO response service"
+        service,
+        "CoE service"
     );
     (
         m[8],

@@ -1,0 +1,197 @@
+//! Interoperability: SOEM (the widely used C master, through the `pysoem` package) finds the
+//! virtual drive over real Ethernet frames on a veth pair, maps its PDOs, brings it to OP
+//! and runs CST. The drive's end of the pair lives in a network namespace the test makes
+//! (and removes). Needs root, `ip` and `pysoem`; otherwise the test prints why it is
+//! skipped and passes.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use ethercat_drive::slave::testing::InertiaPlant;
+use ethercat_drive::slave::{DriveConfig, DriveHandle, PlantClock, VirtualDrive, raw};
+use std::process::Command;
+
+fn sh(args: &[&str]) -> bool {
+    Command::new(args[0])
+        .args(&args[1..])
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// Why the test cannot run here, if it cannot.
+fn skip_reason() -> Option<&'static str> {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        return Some("not root (veth and raw sockets need CAP_NET_ADMIN/CAP_NET_RAW)");
+    }
+    if !sh(&["ip", "-V"]) {
+        return Some("the `ip` tool is missing");
+    }
+    if !sh(&["python3", "-c", "import pysoem"]) {
+        return Some("python3 with pysoem is missing (pip install pysoem)");
+    }
+    None
+}
+
+/// A veth pair with one end in a fresh namespace; removed on drop.
+struct Veth {
+    ns: String,
+    master_end: String,
+    drive_end: String,
+}
+
+impl Veth {
+    fn new(tag: &str) -> Option<Self> {
+        let id = std::process::id() % 100_000;
+        let v = Self {
+            ns: format!("fbecat{tag}{id}"),
+            master_end: format!("fbm{tag}{id}"),
+            drive_end: format!("fbd{tag}{id}"),
+        };
+        let ok = sh(&["ip", "netns", "add", &v.ns])
+            && sh(&[
+                "ip",
+                "link",
+                "add",
+                &v.master_end,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                &v.drive_end,
+            ])
+            && sh(&["ip", "link", "set", &v.drive_end, "netns", &v.ns])
+            && sh(&["ip", "link", "set", &v.master_end, "up"])
+            && sh(&[
+                "ip",
+                "netns",
+                "exec",
+                &v.ns,
+                "ip",
+                "link",
+                "set",
+                &v.drive_end,
+                "up",
+            ]);
+        if ok { Some(v) } else { None }
+    }
+}
+
+impl Drop for Veth {
+    fn drop(&mut self) {
+        sh(&["ip", "link", "del", &self.master_end]);
+        sh(&["ip", "netns", "del", &self.ns]);
+    }
+}
+
+/// Serves `drive` on the namespace's veth end from a thread that joined the namespace.
+fn serve_in_namespace(
+    veth: &Veth,
+    drive: DriveHandle,
+) -> std::thread::JoinHandle<Result<u64, String>> {
+    let ns_path = format!("/var/run/netns/{}", veth.ns);
+    let iface = veth.drive_end.clone();
+    std::thread::spawn(move || {
+        let f = std::fs::File::open(&ns_path).map_err(|e| format!("open {ns_path}: {e}"))?;
+        // SAFETY: setns on a valid namespace fd; affects only this thread.
+        let rc = unsafe { libc::setns(std::os::fd::AsRawFd::as_raw_fd(&f), libc::CLONE_NEWNET) };
+        if rc != 0 {
+            return Err(format!("setns: {}", std::io::Error::last_os_error()));
+        }
+        // SOEM waits only 2 ms for most replies; on a loaded machine the server thread must
+        // not queue behind compilers. Best effort: ignore a refusal.
+        let param = libc::sched_param { sched_priority: 20 };
+        // SAFETY: valid policy and parameter for the calling thread.
+        let _ =
+            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        let socket = raw::RawSocket::open(&iface).map_err(|e| e.to_string())?;
+        raw::serve_socket(&socket, &[drive]).map_err(|e| e.to_string())
+    })
+}
+
+/// One SOEM session against a fresh drive; `Err` carries everything needed to diagnose it.
+fn soem_session(veth: &Veth, dc: bool) -> Result<(String, u64), String> {
+    let config = DriveConfig {
+        distributed_clocks: dc,
+        // SOEM runs at its own pace; the drive runs on its own clock.
+        clock: PlantClock::RealTime { max_step_s: 1e-3 },
+        ..DriveConfig::default()
+    };
+    let drive = DriveHandle::new(
+        VirtualDrive::new(config, Box::new(InertiaPlant::new(2e-3, 4.0))).unwrap(),
+    );
+    let server = serve_in_namespace(veth, drive.clone());
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/slave_soem.py");
+    let mut cmd = if sh(&["chrt", "--help"]) {
+        // Same reason as the server thread: SOEM's 2 ms reply timeouts.
+        let mut c = Command::new("chrt");
+        c.args(["-f", "20", "python3"]);
+        c
+    } else {
+        Command::new("python3")
+    };
+    cmd.arg(script).arg(&veth.master_end);
+    if dc {
+        cmd.arg("dc");
+    }
+    let out = cmd.output().map_err(|e| format!("run python3: {e}"))?;
+    drive.stop();
+    let answered = server.join().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if !out.status.success() {
+        return Err(format!(
+            "SOEM run failed: {stdout}\n{stderr}\nserver: {answered:?}\ndrive: {:?}",
+            drive.status()
+        ));
+    }
+    let line = stdout.lines().last().unwrap_or_default().to_string();
+    Ok((line, answered?))
+}
+
+fn run_soem(dc: bool) {
+    if let Some(why) = skip_reason() {
+        eprintln!("SKIPPED slave_soem: {why}");
+        return;
+    }
+    let tag = if dc { "d" } else { "n" };
+    let veth = Veth::new(tag).expect("create veth pair and namespace");
+    // SOEM gives most replies 2 ms; on a heavily loaded CI box a reply can miss that. One
+    // retry with a fresh drive; a real incompatibility fails both times.
+    let (line, answered) = match soem_session(&veth, dc) {
+        Ok(r) => r,
+        Err(first) => {
+            eprintln!("slave_soem: first attempt failed, retrying once:\n{first}");
+            soem_session(&veth, dc).unwrap_or_else(|e| panic!("{e}"))
+        }
+    };
+    assert!(answered > 500, "frames answered: {answered}");
+    // The JSON line, checked field by field.
+    for want in [
+        "\"slaves\": 1",
+        "\"man\": 154",
+        "\"id\": 15729666",
+        "\"name\": \"fourbar virtual servo\"",
+        "\"outputs\": 6",
+        "\"inputs\": 14",
+        "\"device_type\": 131474",
+        "\"rated_torque\": 128",
+        "\"abort\": 100794368",
+        "\"op\": true",
+        "\"expected_wkc\": 3",
+        "\"mode\": 10",
+        "\"torque\": 400",
+        "\"init\": true",
+    ] {
+        assert!(line.contains(want), "{want} not in {line}");
+    }
+    eprintln!("SOEM summary: {line}, frames answered {answered}");
+}
+
+#[test]
+fn soem_brings_virtual_drive_to_op_over_veth() {
+    run_soem(false);
+}
+
+#[test]
+fn soem_with_distributed_clocks() {
+    run_soem(true);
+}
