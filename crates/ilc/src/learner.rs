@@ -1,7 +1,9 @@
 //! The learner: buffers for one cycle, the per-sample path and the between-cycle update.
 
 use crate::IlcError;
+use crate::analysis::{self, FrequencyPoint};
 use crate::buffer::CycleBuffer;
+use crate::complex::Complex;
 use crate::filter::{Edge, QFilter, ZeroPhaseFilter};
 use crate::law::{Derivative, LawConfig};
 use crate::metrics::CycleMetrics;
@@ -228,6 +230,27 @@ impl<const N: usize> Learner<N> {
     /// The designed Q filter (for [`crate::analysis`]).
     pub fn filter(&self) -> &ZeroPhaseFilter {
         &self.filter
+    }
+
+    /// [`analysis::analyse`] with this learner's law, Q filter and Ts against the caller's
+    /// closed-loop `t` = T(e^{j2πf·Ts}).
+    pub fn analyse(&self, freq_hz: f64, t: Complex) -> FrequencyPoint {
+        analysis::analyse(&self.config.law, &self.filter, self.config.ts_s, freq_hz, t)
+    }
+
+    /// [`analysis::worst_case`] with this learner's law, Q filter and Ts.
+    pub fn analyse_worst(
+        &self,
+        freqs_hz: impl IntoIterator<Item = f64>,
+        t_of: impl FnMut(f64) -> Complex,
+    ) -> Option<FrequencyPoint> {
+        analysis::worst_case(
+            &self.config.law,
+            &self.filter,
+            self.config.ts_s,
+            freqs_hz,
+            t_of,
+        )
     }
 
     /// Samples per cycle (0 if unconfigured).

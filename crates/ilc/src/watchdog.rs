@@ -62,7 +62,10 @@ pub struct WatchdogConfig {
     pub watched: Watched,
     /// W: compare with the value W iterations earlier, 1..=64. Default 10.
     pub window_iterations: u32,
-    /// Trigger if metric_k > window_growth · metric_{k−W}; > 1. Default 1.25.
+    /// Trigger if metric_k > window_growth · metric_{k−W}; > 1. Default 1.5: a converging
+    /// law can undershoot its error floor and climb back to it (the Gaussian-Q case in
+    /// `tests/plant.rs` climbs 31 % in peak over 10 iterations), which 1.25 would mistake for
+    /// divergence.
     pub window_growth: f64,
     /// Trigger if metric_k > best_factor · min_{j<k} metric_j; > 1. Default 2.0.
     pub best_factor: f64,
@@ -85,7 +88,7 @@ impl WatchdogConfig {
         enabled: true,
         watched: Watched::Both,
         window_iterations: 10,
-        window_growth: 1.25,
+        window_growth: 1.5,
         best_factor: 2.0,
         floor: 0.0,
         action: WatchdogAction::Rollback,

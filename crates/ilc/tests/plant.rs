@@ -232,6 +232,18 @@ fn predicted_floor(
     fc: f64,
     order: u8,
 ) -> f64 {
+    predicted_floor_with(r, plant, kp, lead, kc, |f| butterworth_q(f, fc, order))
+}
+
+/// As [`predicted_floor`] with any zero-phase Q given by its magnitude `q_of(f)`.
+fn predicted_floor_with(
+    r: &[f64],
+    plant: &SecondOrder,
+    kp: f64,
+    lead: u32,
+    kc: f64,
+    q_of: impl Fn(f64) -> f64,
+) -> f64 {
     let rs = dft(r);
     let n = r.len();
     let mut sum = 0.0;
@@ -243,7 +255,7 @@ fn predicted_floor(
         let t_eff = t / one_plus;
         let e0 = (Complex::ONE - t) * *rk / one_plus;
         let l = Complex::new((w * f64::from(lead)).cos(), (w * f64::from(lead)).sin()) * kp;
-        let q = butterworth_q(f, fc, order);
+        let q = q_of(f);
         let ratio = Complex::real(1.0 - q) / (Complex::ONE - (Complex::ONE - l * t_eff) * q);
         sum += (ratio * e0).abs().powi(2);
     }
@@ -372,4 +384,69 @@ fn designed_lead_and_q_converge_monotonically_on_the_plant() {
         "design {design:?}\nrms {:.3e} -> {:.3e} (floor {floor:.3e}), peak {:.3e} -> {:.3e}",
         rms[0], rms[149], peak[0], peak[149]
     );
+}
+
+#[test]
+fn gaussian_q_with_lead_converges_to_the_predicted_floor() {
+    let r = reference();
+    let mut plant = SecondOrder::new(5.0, 0.7);
+    settle(&mut plant, &r, 3);
+    let (kp, lead, fc) = (0.8, 30, 15.0);
+    let cfg = IlcConfig {
+        q_filter: QFilter::Gaussian { cutoff_hz: fc },
+        ..IlcConfig::with_law(LawConfig::p_type(kp).with_lead(lead))
+    };
+    let run = |cfg: IlcConfig, plant: &mut SecondOrder| {
+        let mut l: Learner<N> = Learner::new(cfg, N).unwrap();
+        let worst = l
+            .analyse_worst((1..=500).map(f64::from), |f| plant.response(f))
+            .unwrap();
+        assert!(worst.learning_gain < 0.75, "{worst:?}");
+        let reports: Vec<_> = (0..100)
+            .map(|_| {
+                let _ = run_cycle(plant, &mut l, &r);
+                l.end_cycle().unwrap()
+            })
+            .collect();
+        reports
+    };
+    let reports = run(cfg, &mut plant.clone());
+    assert!(reports.iter().all(|r| r.event.is_none()));
+    let rms: Vec<f64> = reports.iter().map(|r| r.metrics.rms_error).collect();
+    // Gaussian response from its formula, exp(−(ln 2/2)(f/fc)²).
+    let q_of = |f: f64| (-(2f64.ln() / 2.0) * (f / fc).powi(2)).exp();
+    let floor = predicted_floor_with(&r, &plant, kp, lead, 0.0, q_of);
+    let rel = (rms[99] - floor).abs() / floor;
+    assert!(rel < 1e-3, "final {} vs predicted {floor}", rms[99]);
+    assert!(rms[99] < 2e-2 * rms[0]);
+    // The approach is not monotonic: the error undershoots the floor (around iteration 7)
+    // and climbs back to it, its peak by about 31 % over 10 iterations.
+    let (k_min, min) = rms
+        .iter()
+        .copied()
+        .enumerate()
+        .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+    assert!(
+        min < 0.9 * floor && k_min < 20,
+        "min {min} at {k_min}, floor {floor}"
+    );
+    // A tighter window rule (1.25) mistakes that climb for divergence and rolls back to the
+    // undershooting cycle's correction, which then holds an error below the floor.
+    let tight = IlcConfig {
+        watchdog: WatchdogConfig {
+            window_growth: 1.25,
+            ..WatchdogConfig::DEFAULT
+        },
+        ..cfg
+    };
+    let reports = run(tight, &mut plant);
+    let ev = reports.iter().find_map(|r| r.event).unwrap();
+    assert!(matches!(
+        ev.trigger,
+        Trigger::WindowGrowth {
+            measure: Measure::Peak,
+            ..
+        }
+    ));
+    assert!(reports[99].metrics.rms_error < floor);
 }
