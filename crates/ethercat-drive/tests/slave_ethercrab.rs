@@ -189,3 +189,89 @@ fn ethercrab_brings_virtual_drive_to_op_and_runs_cst() {
     drive.stop();
     bus.join().unwrap().unwrap();
 }
+
+static PDU_STORAGE_DC: PduStorage<MAX_FRAMES, MAX_PDU_DATA> = PduStorage::new();
+
+/// Distributed clocks: ethercrab's static drift compensation (FRMW 0x0910), SYNC0
+/// configuration (0x0981/0x0990/0x09A0) and `tx_rx_dc` cycles against the virtual drive.
+#[test]
+fn ethercrab_with_dc_sync0() {
+    use ethercrab::DcSync;
+    use ethercrab::subdevice_group::DcConfiguration;
+    let (tx, rx, pdu_loop) = PDU_STORAGE_DC.try_split().expect("split once");
+    let drive = DriveHandle::new(
+        VirtualDrive::new(
+            DriveConfig::default(),
+            Box::new(InertiaPlant::new(J, RATIO)),
+        )
+        .unwrap(),
+    );
+    let bus = inprocess::spawn(tx, rx, vec![drive.clone()]).unwrap();
+    let maindevice = MainDevice::new(
+        pdu_loop,
+        Timeouts::default(),
+        MainDeviceConfig {
+            dc_static_sync_iterations: 1000,
+            retry_behaviour: RetryBehaviour::Count(3),
+        },
+    );
+    block_on(async {
+        let mut group = maindevice
+            .init_single_group::<2, 64>(ethercat_now)
+            .await
+            .expect("init");
+        for mut sd in group.iter_mut(&maindevice) {
+            assert_eq!(sd.sdo_read::<u32>(0x1C32, 5).await.unwrap(), 250_000);
+            sd.sdo_write(0x1C32, 1, 2u16).await.unwrap(); // sync mode: DC SYNC0
+            sd.sdo_write(0x1C32, 2, 1_000_000u32).await.unwrap();
+            sd.set_dc_sync(DcSync::Sync0);
+        }
+        let group = group.into_pre_op_pdi(&maindevice).await.expect("PDI");
+        // Drift compensation loop: the reference clock reports no difference.
+        for _ in 0..10 {
+            group.tx_rx_sync_system_time(&maindevice).await.unwrap();
+        }
+        let diff = group
+            .subdevice(&maindevice, 0)
+            .unwrap()
+            .register_read::<u32>(0x092Cu16)
+            .await
+            .unwrap();
+        assert_eq!(diff & 0x7FFF_FFFF, 0);
+        let group = group
+            .configure_dc_sync(
+                &maindevice,
+                DcConfiguration {
+                    start_delay: Duration::from_millis(10),
+                    sync0_period: Duration::from_millis(1),
+                    sync0_shift: Duration::ZERO,
+                },
+            )
+            .await
+            .expect("DC sync");
+        let group = group.into_safe_op(&maindevice).await.expect("SAFE-OP");
+        let group = group
+            .request_into_op(&maindevice)
+            .await
+            .expect("OP request");
+        let mut op = false;
+        let mut times = Vec::new();
+        for _ in 0..100 {
+            let resp = group.tx_rx_dc(&maindevice).await.expect("tx_rx_dc");
+            times.push(resp.extra.dc_system_time);
+            if resp.all_op() {
+                op = true;
+                break;
+            }
+        }
+        assert!(op, "reached OP with DC");
+        // The drive's system time advances between cycles.
+        assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
+        // SYNC0 registers as ethercrab wrote them: cyclic unit + SYNC0 active, 1 ms.
+        let sd = group.subdevice(&maindevice, 0).unwrap();
+        assert_eq!(sd.register_read::<u8>(0x0981u16).await.unwrap(), 0x03);
+        assert_eq!(sd.register_read::<u32>(0x09A0u16).await.unwrap(), 1_000_000);
+    });
+    drive.stop();
+    bus.join().unwrap().unwrap();
+}

@@ -100,6 +100,8 @@ pub enum SlaveError {
     Poisoned,
     /// The ethercrab PDU loop rejected a frame.
     EtherCrab(ethercrab::error::Error),
+    /// The robot parameters do not describe a valid four-bar.
+    Params(fourbar_core::ParamError),
 }
 
 impl fmt::Display for SlaveError {
@@ -123,6 +125,7 @@ impl fmt::Display for SlaveError {
             ),
             Self::Poisoned => f.write_str("virtual drive: a thread panicked while holding it"),
             Self::EtherCrab(e) => write!(f, "virtual drive: ethercrab PDU loop: {e}"),
+            Self::Params(e) => write!(f, "virtual drive: plant parameters: {e}"),
         }
     }
 }
@@ -754,6 +757,16 @@ impl App {
         if !check(esc.sm(3), self.layout.inputs, self.tx_bytes, 0x00) {
             return Err(AlStatusCode::INVALID_INPUT_CONFIG);
         }
+        // DC SYNC0 (0x0981 bits 0 and 1) needs a cycle time the drive can follow.
+        if esc.dc && esc.mem[0x0981] & 0x03 == 0x03 {
+            let cycle = esc.u32_at(0x09A0);
+            if cycle == 0 {
+                return Err(AlStatusCode::INVALID_DC_SYNC_CONFIG);
+            }
+            if cycle < od::MIN_CYCLE_NS {
+                return Err(AlStatusCode(0x0036)); // DC SYNC0 cycle time
+            }
+        }
         Ok(())
     }
 
@@ -980,4 +993,41 @@ impl DriveHandle {
     pub fn stop_requested(&self) -> bool {
         self.shared.stop.load(Ordering::Acquire)
     }
+}
+
+/// Runs `drive` on the network interface `iface` until its handle is stopped: what
+/// `fourbar virtual-drive --iface IF` does. The socket is opened first, so a missing
+/// privilege is reported before anything else; `on_start` receives the handle (to install a
+/// Ctrl-C handler that calls [`DriveHandle::stop`], or to watch the drive). Returns the
+/// drive's final status.
+///
+/// # Errors
+/// [`SlaveError::NotPermitted`] without CAP_NET_RAW, [`SlaveError::NoSuchInterface`], other
+/// socket errors.
+pub fn run_virtual_drive(
+    iface: &str,
+    drive: VirtualDrive,
+    on_start: impl FnOnce(&DriveHandle),
+) -> Result<DriveStatus, SlaveError> {
+    let socket = raw::RawSocket::open(iface)?;
+    let handle = DriveHandle::new(drive);
+    on_start(&handle);
+    raw::serve_socket(&socket, std::slice::from_ref(&handle))?;
+    handle.status()
+}
+
+/// The four-bar of `params` as the drive's plant, at rest at `theta1_rad`, integrated with
+/// `integrator` (the same plant the offline simulation uses).
+///
+/// # Errors
+/// [`SlaveError::Params`] when the parameters do not describe a valid four-bar.
+pub fn four_bar_plant(
+    params: fourbar_core::RobotParams,
+    theta1_rad: f64,
+    integrator: fourbar_core::Integrator,
+) -> Result<Box<dyn PlantModel>, SlaveError> {
+    let model = fourbar_core::FourBarModel::new(params).map_err(SlaveError::Params)?;
+    Ok(Box::new(fourbar_core::Plant::new(
+        model, theta1_rad, integrator,
+    )))
 }

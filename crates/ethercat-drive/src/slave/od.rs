@@ -110,6 +110,9 @@ fn special(index: u16) -> Special {
     }
 }
 
+/// Shortest process-data cycle the drive accepts (0x1C32:05), ns: 250 µs = 4 kHz.
+pub(crate) const MIN_CYCLE_NS: u32 = 250_000;
+
 /// Maximum number of entries in one PDO mapping object.
 const MAX_MAPPING_ENTRIES: u8 = 8;
 /// Maximum number of PDOs assigned to one SM.
@@ -281,6 +284,51 @@ impl Od {
                 let v = if s == 1 { default } else { 0 };
                 var(index, s, T::U16, RwPreOp, M::No, v.to_le_bytes().to_vec());
             }
+        }
+
+        // 0x1C32 / 0x1C33: SM2 / SM3 synchronisation parameters (ETG.1020 §21.1): free run,
+        // SM2 event and DC SYNC0 supported, 250 µs minimum cycle (4 kHz).
+        for index in [0x1C32u16, 0x1C33] {
+            var(index, 0, T::U8, Ro, M::No, vec![32]);
+            var(index, 1, T::U16, Rw, M::No, 1u16.to_le_bytes().to_vec()); // sync type
+            var(
+                index,
+                2,
+                T::U32,
+                Rw,
+                M::No,
+                1_000_000u32.to_le_bytes().to_vec(),
+            ); // cycle ns
+            var(index, 3, T::U32, Rw, M::No, 0u32.to_le_bytes().to_vec()); // shift ns
+            var(
+                index,
+                4,
+                T::U16,
+                Ro,
+                M::No,
+                0x0007u16.to_le_bytes().to_vec(),
+            ); // supported
+            var(
+                index,
+                5,
+                T::U32,
+                Ro,
+                M::No,
+                MIN_CYCLE_NS.to_le_bytes().to_vec(),
+            );
+            var(
+                index,
+                6,
+                T::U32,
+                Ro,
+                M::No,
+                10_000u32.to_le_bytes().to_vec(),
+            ); // copy ns
+            var(index, 9, T::U32, Ro, M::No, 0u32.to_le_bytes().to_vec()); // delay ns
+            var(index, 10, T::U32, Rw, M::No, 0u32.to_le_bytes().to_vec()); // SYNC0 cycle
+            var(index, 11, T::U16, Ro, M::No, 0u16.to_le_bytes().to_vec()); // SM events missed
+            var(index, 12, T::U16, Ro, M::No, 0u16.to_le_bytes().to_vec()); // cycle too small
+            var(index, 32, T::U8, Ro, M::No, vec![0]); // sync error
         }
 
         var(idx::ERROR_CODE, 0, T::U16, Ro, M::Tx, vec![0, 0]);

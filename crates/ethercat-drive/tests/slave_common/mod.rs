@@ -274,3 +274,72 @@ pub fn abort_code(m: &[u8]) -> Option<u32> {
     let (cmd, _, _, rest) = sdo_reply(m);
     (cmd == 0x80).then(|| u32::from_le_bytes([rest[0], rest[1], rest[2], rest[3]]))
 }
+
+/// The CST inputs (0x1A02 + 0x1A11), decoded by hand from the byte layout of ETHERCAT.md.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CstIn {
+    pub position: i32,
+    pub torque: i16,
+    pub statusword: u16,
+    pub mode: i8,
+    pub velocity: i32,
+}
+
+impl Bench {
+    /// SDO download, expedited, asserting success.
+    pub fn sdo_write(&mut self, index: u16, sub: u8, data: &[u8]) {
+        let n = data.len() as u8;
+        let cmd = 0x23 | ((4 - n) << 2);
+        let r = self.mailbox(&Self::sdo_request(cmd, index, sub, data), 128);
+        assert_eq!(abort_code(&r), None, "SDO write {index:#06x}:{sub}");
+    }
+
+    /// PRE-OP → CST PDO assignment → SAFE-OP → OP, with FMMU0 outputs at logical 0..6 and
+    /// FMMU1 inputs at logical 6..20.
+    pub fn enter_op_cst(&mut self) {
+        self.enter_pre_op(128);
+        self.sdo_write(0x1C12, 0, &[0]);
+        self.sdo_write(0x1C12, 1, &0x1602u16.to_le_bytes());
+        self.sdo_write(0x1C12, 2, &0x160Bu16.to_le_bytes());
+        self.sdo_write(0x1C12, 0, &[2]);
+        self.sdo_write(0x1C13, 0, &[0]);
+        self.sdo_write(0x1C13, 1, &0x1A02u16.to_le_bytes());
+        self.sdo_write(0x1C13, 2, &0x1A11u16.to_le_bytes());
+        self.sdo_write(0x1C13, 0, &[2]);
+        self.write_sm(2, 0x1100, 6, 0x64, true);
+        self.write_sm(3, 0x1200, 14, 0x20, true);
+        self.write_fmmu(0, 0, 6, 0x1100, 0x02);
+        self.write_fmmu(1, 6, 14, 0x1200, 0x01);
+        assert_eq!(self.request_state(0x04), (4, false, 0));
+        assert_eq!(self.request_state(0x08), (8, false, 0));
+    }
+
+    /// One LRW cycle: torque (‰), controlword, mode out; CST inputs back.
+    pub fn cst(&mut self, torque: i16, cw: u16, mode: i8) -> CstIn {
+        let mut d = vec![0u8; 20];
+        d[0..2].copy_from_slice(&torque.to_le_bytes());
+        d[2..4].copy_from_slice(&cw.to_le_bytes());
+        d[4] = mode as u8;
+        let r = self.one(Dg::logical(LRW, 0, d));
+        assert_eq!(r.wkc, 3);
+        let i = &r.data[6..];
+        CstIn {
+            position: i32::from_le_bytes([i[0], i[1], i[2], i[3]]),
+            torque: i16::from_le_bytes([i[4], i[5]]),
+            statusword: u16::from_le_bytes([i[6], i[7]]),
+            mode: i[8] as i8,
+            velocity: i32::from_le_bytes([i[10], i[11], i[12], i[13]]),
+        }
+    }
+
+    /// Shutdown, switch on, enable operation in CST; returns after the drive reports
+    /// operation enabled.
+    pub fn enable_cst(&mut self) {
+        for cw in [0x0006, 0x0007, 0x000F] {
+            self.cst(0, cw, 10);
+        }
+        let s = self.cst(0, 0x000F, 10);
+        assert_eq!(s.statusword & 0x006F, 0x0027, "operation enabled: {s:?}");
+        assert_eq!(s.mode, 10);
+    }
+}
