@@ -2,6 +2,8 @@
 //! byte by byte from ETG.1000.4 (independently of the drive's parser) and reads replies.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+pub mod net;
+
 use ethercat_drive::slave::testing::InertiaPlant;
 use ethercat_drive::slave::{DriveConfig, FrameOutcome, VirtualDrive};
 
