@@ -397,3 +397,44 @@ fn watchdog_disabled_by_zero_time() {
         ethercat_drive::error::AlState::Op
     );
 }
+
+mod robustness {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+        /// Whatever a frame holds, the drive answers, drops or ignores it; it never panics,
+        /// and a reply keeps the frame length.
+        #[test]
+        fn arbitrary_frames_never_panic(
+            dgs in proptest::collection::vec(
+                (0u8..16, any::<u16>(), 0u16..0x1400, proptest::collection::vec(any::<u8>(), 0..64)),
+                1..6,
+            ),
+            garbage in proptest::collection::vec(any::<u8>(), 0..40),
+            cut in 0usize..200,
+        ) {
+            let mut b = Bench::new(DriveConfig::default());
+            let list: Vec<Dg> = dgs
+                .into_iter()
+                .map(|(cmd, adp, ado, data)| Dg::phys(cmd, adp, ado, data))
+                .collect();
+            let mut f = frame(&list);
+            f.extend_from_slice(&garbage);
+            let len = f.len();
+            let _ = b.drive.process_frame(&mut f, 1);
+            prop_assert_eq!(f.len(), len);
+            // Truncated or corrupted headers are ignored, not trusted.
+            let mut t = frame(&list);
+            t.truncate(cut.min(t.len()));
+            let _ = b.drive.process_frame(&mut t, 2);
+            let mut g = frame(&list);
+            if g.len() > 16 {
+                g[14] = garbage.first().copied().unwrap_or(0xFF);
+                g[15] = 0x17;
+            }
+            let _ = b.drive.process_frame(&mut g, 3);
+        }
+    }
+}

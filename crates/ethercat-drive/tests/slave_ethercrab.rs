@@ -16,6 +16,18 @@ const MAX_PDU_DATA: usize = PduStorage::element_size(1100);
 
 static PDU_STORAGE: PduStorage<MAX_FRAMES, MAX_PDU_DATA> = PduStorage::new();
 
+/// ethercrab's defaults (PDU 30 ms, EEPROM 10 ms) assume a master thread that is never
+/// descheduled for long; CI machines running many test binaries on 2 cores break that even
+/// in process. The drive answers at once; only the master side needs the slack.
+fn test_timeouts() -> Timeouts {
+    Timeouts {
+        wait_loop_delay: Duration::from_millis(1),
+        pdu: Duration::from_millis(500),
+        eeprom: Duration::from_millis(500),
+        ..Timeouts::default()
+    }
+}
+
 /// Link inertia of the test plant, kg·m².
 const J: f64 = 2e-3;
 /// Pulley ratio.
@@ -33,10 +45,7 @@ fn ethercrab_brings_virtual_drive_to_op_and_runs_cst() {
     let bus = inprocess::spawn(tx, rx, vec![drive.clone()]).unwrap();
     let maindevice = MainDevice::new(
         pdu_loop,
-        Timeouts {
-            wait_loop_delay: Duration::from_millis(1),
-            ..Timeouts::default()
-        },
+        test_timeouts(),
         MainDeviceConfig {
             dc_static_sync_iterations: 200,
             retry_behaviour: RetryBehaviour::Count(3),
@@ -209,7 +218,7 @@ fn ethercrab_with_dc_sync0() {
     let bus = inprocess::spawn(tx, rx, vec![drive.clone()]).unwrap();
     let maindevice = MainDevice::new(
         pdu_loop,
-        Timeouts::default(),
+        test_timeouts(),
         MainDeviceConfig {
             dc_static_sync_iterations: 1000,
             retry_behaviour: RetryBehaviour::Count(3),
@@ -273,5 +282,65 @@ fn ethercrab_with_dc_sync0() {
         assert_eq!(sd.register_read::<u32>(0x09A0u16).await.unwrap(), 1_000_000);
     });
     drive.stop();
+    bus.join().unwrap().unwrap();
+}
+
+static PDU_STORAGE_CHAIN: PduStorage<MAX_FRAMES, MAX_PDU_DATA> = PduStorage::new();
+
+/// Two virtual drives on one in-process bus, with DC: ethercrab finds both in cable order,
+/// works out the topology from DL status, and the LRW working counter is 3 per drive.
+#[test]
+fn ethercrab_two_drives_in_a_chain() {
+    let (tx, rx, pdu_loop) = PDU_STORAGE_CHAIN.try_split().expect("split once");
+    let make = |serial| {
+        DriveHandle::new(
+            VirtualDrive::new(
+                DriveConfig {
+                    identity: Identity {
+                        serial,
+                        ..Identity::VIRTUAL_ELMO
+                    },
+                    ..DriveConfig::default()
+                },
+                Box::new(InertiaPlant::new(J, RATIO)),
+            )
+            .unwrap(),
+        )
+    };
+    let drives = vec![make(11), make(22)];
+    let bus = inprocess::spawn(tx, rx, drives.clone()).unwrap();
+    let maindevice = MainDevice::new(
+        pdu_loop,
+        test_timeouts(),
+        MainDeviceConfig {
+            dc_static_sync_iterations: 100,
+            ..MainDeviceConfig::default()
+        },
+    );
+    block_on(async {
+        let group = maindevice
+            .init_single_group::<2, 64>(ethercat_now)
+            .await
+            .expect("init");
+        assert_eq!(group.len(), 2);
+        let serials: Vec<u32> = group
+            .iter(&maindevice)
+            .map(|s| s.identity().serial)
+            .collect();
+        assert_eq!(serials, vec![11, 22]);
+        // Propagation delay of the second device: half of the 1 µs round trip behind the first.
+        let delays: Vec<u32> = group
+            .iter(&maindevice)
+            .map(|s| s.propagation_delay())
+            .collect();
+        assert_eq!(delays, vec![0, 500]);
+        let group = group.into_op(&maindevice).await.expect("OP");
+        // Default PDOs: 6 bytes out, 10 in, per drive.
+        let resp = group.tx_rx(&maindevice).await.unwrap();
+        assert_eq!(resp.working_counter, 6);
+    });
+    assert_eq!(drives[0].status().unwrap().station_address, 0x1000);
+    assert_eq!(drives[1].status().unwrap().station_address, 0x1001);
+    drives[0].stop();
     bus.join().unwrap().unwrap();
 }

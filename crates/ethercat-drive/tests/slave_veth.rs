@@ -42,7 +42,12 @@ fn ethercrab_over_veth_reaches_op_and_cycles() {
     });
     let maindevice = MainDevice::new(
         pdu_loop,
-        Timeouts::default(),
+        // Slack for a loaded CI machine (defaults: PDU 30 ms, EEPROM 10 ms).
+        Timeouts {
+            pdu: Duration::from_millis(500),
+            eeprom: Duration::from_millis(500),
+            ..Timeouts::default()
+        },
         MainDeviceConfig {
             dc_static_sync_iterations: 100,
             retry_behaviour: RetryBehaviour::Count(3),

@@ -50,6 +50,10 @@ pub(crate) mod reg {
     pub const DC_END: u16 = 0x09FF;
 }
 
+/// DL status 0x0110 of the last device on a line: PDI operational (bit 0), link (bit 4) and
+/// communication (bit 9) on port 0, loops closed on ports 1–3 (bits 10, 12, 14).
+pub(crate) const DL_STATUS_LAST: u16 = 0x0001 | 0x0010 | 0x0200 | 0x0400 | 0x1000 | 0x4000;
+
 /// EtherCAT command codes (ETG.1000.4 Table 22).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CommandCode {
@@ -226,11 +230,7 @@ impl Esc {
         self.set_u16(reg::FEATURES, if self.dc { 0x010C } else { 0x0000 });
         // DL control: forwarding rule on, loops auto.
         self.set_u32(reg::DL_CONTROL, 0x0000_0001);
-        // DL status: PDI operational, link + communication on port 0; ports 1–3 closed.
-        self.set_u16(
-            reg::DL_STATUS,
-            0x0001 | 0x0010 | 0x0200 | 0x0400 | 0x1000 | 0x4000,
-        );
+        self.set_u16(reg::DL_STATUS, DL_STATUS_LAST);
         self.mem[reg::AL_STATUS as usize] = 0x01;
         // PDI: 0x05 = SPI slave, as an ET1100 configured for a host microcontroller.
         self.mem[reg::PDI_CONTROL as usize] = 0x05;

@@ -54,6 +54,9 @@ pub fn run<'sto>(
     mut rx: PduRx<'sto>,
     drives: &[DriveHandle],
 ) -> Result<Released<'sto>, SlaveError> {
+    for (i, d) in drives.iter().enumerate() {
+        d.with(|v| v.set_downstream_devices(drives.len() - 1 - i))?;
+    }
     let waker = Waker::from(Arc::new(Unpark(thread::current())));
     let mut buf: Vec<u8> = Vec::with_capacity(1514);
     loop {

@@ -320,6 +320,8 @@ struct App {
     last_step_ns: Option<u64>,
     now_ns: u64,
     stats: Stats,
+    /// Devices after this one on the cable.
+    downstream: usize,
 }
 
 type CoeServerBox = coe::CoeServer;
@@ -414,6 +416,7 @@ impl VirtualDrive {
                 last_step_ns: None,
                 now_ns: 0,
                 stats: Stats::default(),
+                downstream: 0,
             },
             drop_frames: 0,
             drop_replies: 0,
@@ -520,6 +523,21 @@ impl VirtualDrive {
     pub fn eeprom(&self) -> &[u8] {
         &self.app.eeprom
     }
+
+    /// Tells the drive how many devices follow it on the cable (0 = last). A device with
+    /// devices behind it reports a link and communication on port 1 in DL status 0x0110,
+    /// which masters use to work out the topology, and latches a DC receive time on port 1
+    /// that is 1 µs per following device later than on port 0 (the frame's way there and
+    /// back). The transports call this from the order of the drives they are given.
+    pub fn set_downstream_devices(&mut self, devices: usize) {
+        self.app.downstream = devices;
+        let mut dl = esc::DL_STATUS_LAST;
+        if devices > 0 {
+            // Port 1: link (bit 5), loop open (bit 10 clear), communication (bit 11).
+            dl = (dl | 0x0020 | 0x0800) & !0x0400;
+        }
+        self.esc.set_u16(reg::DL_STATUS, dl);
+    }
 }
 
 /// Puts the incoming working counters back, removing this drive's contribution.
@@ -555,9 +573,10 @@ impl App {
         }
         if ev.dc_latch {
             let t = esc.local_time_ns;
-            // Port 0 receives, the frame turns around in this (last) device.
+            // Port 0 receives; port 1 sees the frame come back from the devices behind.
+            let back = t.wrapping_add(1000 * self.downstream as u64);
             esc.set_u32(reg::DC_RECV_TIME_P0, t as u32);
-            esc.set_u32(reg::DC_RECV_TIME_P0 + 4, t as u32);
+            esc.set_u32(reg::DC_RECV_TIME_P0 + 4, back as u32);
             esc.set_u32(reg::DC_RECV_TIME_P0 + 8, 0);
             esc.set_u32(reg::DC_RECV_TIME_P0 + 12, 0);
             esc.set_u64(reg::DC_RECV_TIME_ECAT, t);

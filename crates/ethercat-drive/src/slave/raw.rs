@@ -172,6 +172,9 @@ pub fn serve(iface: &str, drives: &[DriveHandle]) -> Result<u64, SlaveError> {
 /// # Errors
 /// As [`serve`].
 pub fn serve_socket(socket: &RawSocket, drives: &[DriveHandle]) -> Result<u64, SlaveError> {
+    for (i, d) in drives.iter().enumerate() {
+        d.with(|v| v.set_downstream_devices(drives.len() - 1 - i))?;
+    }
     let mut buf = vec![0u8; 9018];
     let mut answered = 0u64;
     loop {

@@ -77,13 +77,15 @@ impl Drop for Veth {
 }
 
 /// Serves `drive` on the namespace's veth end from a thread that joined the namespace.
+/// Returns once the socket is open, so the master's first frame is not lost.
 pub fn serve_in_namespace(
     veth: &Veth,
     drive: DriveHandle,
 ) -> std::thread::JoinHandle<Result<u64, String>> {
     let ns_path = format!("/var/run/netns/{}", veth.ns);
     let iface = veth.drive_end.clone();
-    std::thread::spawn(move || {
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<()>();
+    let handle = std::thread::spawn(move || {
         let f = std::fs::File::open(&ns_path).map_err(|e| format!("open {ns_path}: {e}"))?;
         // SAFETY: setns on a valid namespace fd; affects only this thread.
         let rc = unsafe { libc::setns(std::os::fd::AsRawFd::as_raw_fd(&f), libc::CLONE_NEWNET) };
@@ -97,6 +99,10 @@ pub fn serve_in_namespace(
         let _ =
             unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
         let socket = raw::RawSocket::open(&iface).map_err(|e| e.to_string())?;
+        let _ = ready_tx.send(());
         raw::serve_socket(&socket, &[drive]).map_err(|e| e.to_string())
-    })
+    });
+    // An error before "ready" drops the sender; `join` then reports it.
+    let _ = ready_rx.recv();
+    handle
 }
