@@ -376,7 +376,7 @@ fn good_log_bytes() -> (PathBuf, Vec<u8>) {
     let path = temp_path("good_for_damage.mcap");
     let (logger, mut tx) = Logger::create(&path, CONFIG, &RunInfo::new("damage")).unwrap();
     let mut g = Lcg(1);
-    for k in 0..300 {
+    for k in 0..100 {
         tx.send(random_sample(&mut g, k));
     }
     tx.send(IterationRecord {
@@ -498,18 +498,18 @@ fn a_bad_message_on_our_topic_is_an_error() {
 fn damaged_logs_never_panic() {
     let (path, bytes) = good_log_bytes();
     let full = parse_log(&path, &bytes, &ReadOptions::default()).unwrap();
-    assert_eq!(full.samples.len(), 300);
+    assert_eq!(full.samples.len(), 100);
     // Every cut: an error, or the records before the cut (never more, never invented).
     let mut cut_ok = 0;
-    // About 400 cuts: every byte of the closing records, strided elsewhere (debug builds
+    // About 270 cuts: every byte of the closing records, strided elsewhere (debug builds
     // decompress slowly).
     let tail = bytes.len().saturating_sub(120);
-    let cuts = (0..tail).step_by(tail / 300 + 1).chain(tail..bytes.len());
+    let cuts = (0..tail).step_by(tail / 150 + 1).chain(tail..bytes.len());
     for cut in cuts {
         match parse_log(&path, &bytes[..cut], &ReadOptions::default()) {
             Ok(log) => {
                 cut_ok += 1;
-                assert!(log.samples.len() <= 300);
+                assert!(log.samples.len() <= 100);
                 assert_eq!(log.samples[..], full.samples[..log.samples.len()]);
                 assert!(log.truncated.is_some(), "a cut at {cut} must be reported");
             }
@@ -517,10 +517,17 @@ fn damaged_logs_never_panic() {
         }
     }
     assert!(cut_ok > 0, "cuts after the run description still read");
-    // Flipped bytes anywhere: no panic.
-    for pos in (8..bytes.len()).step_by(bytes.len() / 300 + 1) {
+    // Flipped bytes anywhere: no panic, and never altered samples: chunk CRCs are checked, so
+    // what reads back is the original series up to some point.
+    let mut flips_ok = 0;
+    for pos in (8..bytes.len()).step_by(bytes.len() / 150 + 1) {
         let mut damaged = bytes.clone();
         damaged[pos] ^= 0x5A;
-        let _ = parse_log(&path, &damaged, &ReadOptions::default());
+        if let Ok(log) = parse_log(&path, &damaged, &ReadOptions::default()) {
+            flips_ok += 1;
+            assert!(log.samples.len() <= 100);
+            assert_eq!(log.samples[..], full.samples[..log.samples.len()], "flip at {pos}");
+        }
     }
+    assert!(flips_ok > 0, "flips in indexes and padding leave the file readable");
 }

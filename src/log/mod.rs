@@ -83,8 +83,6 @@ pub enum LogError {
     Mcap {
         /// The file.
         path: PathBuf,
-        /// The byte offset where reading stopped, when known.
-        offset: Option<u64>,
         /// The library's message.
         message: String,
     },
@@ -133,67 +131,62 @@ impl LogError {
         }
     }
 
-    pub(crate) fn mcap(path: &Path, offset: Option<u64>, e: &mcap::McapError) -> Self {
+    pub(crate) fn mcap(path: &Path, e: &mcap::McapError) -> Self {
         LogError::Mcap {
             path: path.to_path_buf(),
-            offset,
             message: e.to_string(),
+        }
+    }
+
+    /// The log file the error is about, if any.
+    pub fn path(&self) -> Option<&Path> {
+        match self {
+            LogError::Io { path, .. }
+            | LogError::NotMcap { path, .. }
+            | LogError::Mcap { path, .. }
+            | LogError::NotFourbarLog { path }
+            | LogError::BadMessage { path, .. }
+            | LogError::WriterPanicked { path } => Some(path),
+            LogError::BadOption { .. } | LogError::Signal { .. } => None,
+        }
+    }
+
+    /// What went wrong, without the file name (for callers that print the file themselves).
+    pub fn reason(&self) -> String {
+        match self {
+            LogError::Io { op, message, .. } => format!("cannot {op}: {message}"),
+            LogError::NotMcap { len, .. } => {
+                format!("not an MCAP file ({len} bytes, no MCAP magic at the start)")
+            }
+            LogError::Mcap { message, .. } => format!("damaged or unreadable MCAP: {message}"),
+            LogError::NotFourbarLog { .. } => format!(
+                "an MCAP file but not a fourbar run log (no \"{}\" metadata)",
+                records::METADATA_RUN
+            ),
+            LogError::BadMessage {
+                topic,
+                sequence,
+                message,
+                ..
+            } => format!("message {sequence} on {topic} does not parse: {message}"),
+            LogError::WriterPanicked { .. } => {
+                "the writer thread panicked; the file ends at its last flush".into()
+            }
+            LogError::BadOption { name, value } => {
+                format!("logger option {name} = {value} is unusable")
+            }
+            LogError::Signal { message } => {
+                format!("cannot install the SIGINT/SIGTERM handler: {message}")
+            }
         }
     }
 }
 
 impl fmt::Display for LogError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            LogError::Io {
-                path, op, message, ..
-            } => write!(f, "log {}: cannot {op}: {message}", path.display()),
-            LogError::NotMcap { path, len } => write!(
-                f,
-                "log {}: not an MCAP file ({len} bytes, no MCAP magic at the start)",
-                path.display()
-            ),
-            LogError::Mcap {
-                path,
-                offset: Some(offset),
-                message,
-            } => write!(
-                f,
-                "log {}: corrupt MCAP at byte {offset}: {message}",
-                path.display()
-            ),
-            LogError::Mcap {
-                path,
-                offset: None,
-                message,
-            } => write!(f, "log {}: MCAP error: {message}", path.display()),
-            LogError::NotFourbarLog { path } => write!(
-                f,
-                "log {}: an MCAP file but not a fourbar run log (no \"{}\" metadata)",
-                path.display(),
-                records::METADATA_RUN
-            ),
-            LogError::BadMessage {
-                path,
-                topic,
-                sequence,
-                message,
-            } => write!(
-                f,
-                "log {}: message {sequence} on {topic} does not parse: {message}",
-                path.display()
-            ),
-            LogError::WriterPanicked { path } => write!(
-                f,
-                "log {}: the writer thread panicked; the file ends at its last flush",
-                path.display()
-            ),
-            LogError::BadOption { name, value } => {
-                write!(f, "logger option {name} = {value} is unusable")
-            }
-            LogError::Signal { message } => {
-                write!(f, "cannot install the SIGINT/SIGTERM handler: {message}")
-            }
+        match self.path() {
+            Some(path) => write!(f, "log {}: {}", path.display(), self.reason()),
+            None => f.write_str(&self.reason()),
         }
     }
 }

@@ -229,7 +229,7 @@ pub fn parse_log(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Run
     }
     if log.run.is_empty() {
         return Err(match first_error {
-            Some(e) => LogError::mcap(path, None, &e),
+            Some(e) => LogError::mcap(path, &e),
             None => LogError::NotFourbarLog {
                 path: path.to_path_buf(),
             },

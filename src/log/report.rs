@@ -89,15 +89,31 @@ fn config_summary(text: &str) -> String {
     }
 }
 
+/// Scientific notation with a signed two-digit exponent (`1.2346e-03`), as C's `%e` prints it;
+/// Rust's `{:e}` would print `1.2346e-3`.
+pub fn sci(x: f64, digits: usize) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    let s = format!("{x:.digits$e}");
+    match s.split_once('e') {
+        Some((mantissa, exp)) => {
+            let (sign, digits) = exp.strip_prefix('-').map_or(("+", exp), |d| ("-", d));
+            format!("{mantissa}e{sign}{digits:0>2}")
+        }
+        None => s,
+    }
+}
+
 fn row(out: &mut impl Write, r: &IterationRecord) -> io::Result<()> {
     writeln!(
         out,
-        "{:>9}  {:>12.4e}  {:>12.4e}  {:>10.3e}  {:>10.3e}  {}",
+        "{:>9}  {:>12}  {:>12}  {:>10}  {:>10}  {}",
         r.iteration,
-        r.rms_rad,
-        r.max_abs_rad,
-        r.rms_ratio,
-        r.max_ratio,
+        sci(r.rms_rad, 4),
+        sci(r.max_abs_rad, 4),
+        sci(r.rms_ratio, 3),
+        sci(r.max_ratio, 3),
         r.watchdog_event.as_str()
     )
 }
@@ -192,6 +208,16 @@ mod tests {
         assert_eq!(shown, [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000].to_vec());
         let shown: Vec<u32> = (1..=37).filter(|&i| is_headline_iteration(i, 37)).collect();
         assert_eq!(shown, [1, 2, 5, 10, 20, 37].to_vec());
+    }
+
+    #[test]
+    fn scientific_notation() {
+        assert_eq!(sci(1.0, 4), "1.0000e+00");
+        assert_eq!(sci(0.00123456, 4), "1.2346e-03");
+        assert_eq!(sci(-2.5e12, 2), "-2.50e+12");
+        assert_eq!(sci(1e-100, 1), "1.0e-100");
+        assert_eq!(sci(0.0, 3), "0.000e+00");
+        assert_eq!(sci(f64::NAN, 3), "NaN");
     }
 
     #[test]

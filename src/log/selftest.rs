@@ -106,3 +106,20 @@ pub fn run(path: &Path, seconds: f64, out: &mut impl Write) -> Result<LogStats, 
     .map_err(io_err)?;
     Ok(stats)
 }
+
+/// Writer throughput: pushes `samples` sample records as fast as the writer takes them (waiting
+/// sends, so none is dropped) and returns the counts with the wall time from the first push to
+/// the finished file, s.
+pub fn flood(path: &Path, samples: u64) -> Result<(LogStats, f64), LogError> {
+    let (logger, mut tx) = Logger::create(
+        path,
+        CONFIG_TOML,
+        &RunInfo::new("__log-selftest --flood").with("samples", samples.to_string()),
+    )?;
+    let start = Instant::now();
+    for k in 0..samples {
+        tx.send_wait(sample(k));
+    }
+    let stats = logger.finish()?;
+    Ok((stats, start.elapsed().as_secs_f64()))
+}

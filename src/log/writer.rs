@@ -305,7 +305,7 @@ struct RecordWriter {
 
 impl RecordWriter {
     fn new(path: &Path, sink: TailFile, options: &LoggerOptions) -> Result<Self, LogError> {
-        let err = |e: mcap::McapError| LogError::mcap(path, None, &e);
+        let err = |e: mcap::McapError| LogError::mcap(path, &e);
         let mut mcap = WriteOptions::new()
             .compression(options.compress.then_some(Compression::Zstd))
             // One thread: the machine's cores belong to the control loop and the simulation.
@@ -364,7 +364,7 @@ impl RecordWriter {
     }
 
     fn mcap_err(&self, e: &mcap::McapError) -> LogError {
-        LogError::mcap(&self.path, None, e)
+        LogError::mcap(&self.path, e)
     }
 
     /// Stores the run description and configuration, then flushes so the file is complete.
@@ -407,7 +407,6 @@ impl RecordWriter {
         self.json.clear();
         serde_json::to_writer(&mut self.json, value).map_err(|e| LogError::Mcap {
             path: self.path.clone(),
-            offset: None,
             message: format!("cannot encode a record as JSON: {e}"),
         })?;
         let channel = match which {
@@ -426,7 +425,7 @@ impl RecordWriter {
         channel.sequence = channel.sequence.wrapping_add(1);
         self.mcap
             .write_to_known_channel(&header, &self.json)
-            .map_err(|e| LogError::mcap(&self.path, None, &e))?;
+            .map_err(|e| LogError::mcap(&self.path, &e))?;
         if !matches!(which, Which::Status) {
             self.messages += 1;
         }
