@@ -3,4 +3,14 @@
 
 pub use fourbar_core as core;
 pub use ilc;
+
+pub mod cli;
+pub mod config;
+pub mod controller;
+pub mod error;
+pub mod reproduce;
+pub mod runner;
+
+pub use config::Config;
+pub use error::Error;
 pub mod log;

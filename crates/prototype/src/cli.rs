@@ -29,7 +29,7 @@ pub struct ValidateModelArgs {
 }
 
 /// Why `validate-model` did not pass.
-#[derive(Debug)]
+#[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum CliError {
     /// The file could not be imported (exit code 2: bad input).
@@ -94,6 +94,12 @@ impl fmt::Display for CliError {
 }
 
 impl std::error::Error for CliError {}
+
+impl From<ImportError> for CliError {
+    fn from(e: ImportError) -> Self {
+        Self::Import(e)
+    }
+}
 
 /// The summary printed by `validate-model`.
 #[must_use]

@@ -207,6 +207,7 @@ pub struct PlanarModel {
     ratio: f64,
     normal: Vector3<f64>,
     min_conditioning: f64,
+    coulomb_smoothing_rad_s: f64,
 }
 
 /// |det A| / Π‖columns‖ of the dependent Jacobian: 1 for orthogonal columns, 0 at a parallel
@@ -518,6 +519,7 @@ impl PlanarModel {
             ratio: desc.transmission_ratio,
             normal,
             min_conditioning: f64::INFINITY,
+            coulomb_smoothing_rad_s: 0.0,
         };
         model.build_table(desc, input_desc)?;
         Ok(model)
@@ -771,8 +773,8 @@ impl PlanarModel {
         (g, jac)
     }
 
-    /// G_d padded with the identity to a fixed 4×4 so that a stack LU serves every size (the
-    /// identity block never takes part in pivoting: its columns are zero in the real rows).
+    /// G_d padded with the identity to a fixed 4×4, so that one stack matrix serves every size
+    /// (block-diagonal: its determinant and inverse are those of G_d).
     #[inline]
     fn dep_matrix(&self, jac: &Jac) -> DepMat {
         let mut a = DepMat::identity();
@@ -784,6 +786,33 @@ impl PlanarModel {
         a
     }
 
+    /// G_d⁻¹, padded like [`Self::dep_matrix`]; `None` if G_d is singular. One loop (the
+    /// common case) takes the closed-form 2×2 inverse; two loops nalgebra's 4×4 inverse. The
+    /// inverse is formed once per Jacobian and applied to every right-hand side (Newton step,
+    /// S, Ṡ θ̇1) as a matrix–vector product.
+    #[inline]
+    fn dep_inverse(&self, jac: &Jac) -> Option<DepMat> {
+        match self.n_dep {
+            0 => Some(DepMat::identity()),
+            2 => {
+                let (i, j) = (self.dep[0], self.dep[1]);
+                let (a, b, c, d) = (jac[(0, i)], jac[(0, j)], jac[(1, i)], jac[(1, j)]);
+                let det = a * d - b * c;
+                if det == 0.0 || !det.is_finite() {
+                    return None;
+                }
+                let k = 1.0 / det;
+                let mut inv = DepMat::identity();
+                inv[(0, 0)] = d * k;
+                inv[(0, 1)] = -b * k;
+                inv[(1, 0)] = -c * k;
+                inv[(1, 1)] = a * k;
+                Some(inv)
+            }
+            _ => self.dep_matrix(jac).try_inverse(),
+        }
+    }
+
     /// S = dq/dθ1 (eq 2.61): 1 at the input, −G_d⁻¹ G_i at the dependent joints.
     #[inline]
     fn slopes(&self, jac: &Jac) -> Option<Q> {
@@ -791,7 +820,7 @@ impl PlanarModel {
         s[self.input] = 1.0;
         if self.n_dep > 0 {
             let rhs = -jac.column(self.input).into_owned();
-            let sd = self.dep_matrix(jac).lu().solve(&rhs)?;
+            let sd = self.dep_inverse(jac)? * rhs;
             for i in 0..self.n_dep {
                 s[self.dep[i]] = sd[i];
             }
@@ -830,9 +859,10 @@ impl PlanarModel {
             if iterations as usize >= max_iter {
                 return Err(residual_m);
             }
-            let Some(mut delta) = self.dep_matrix(&jac).lu().solve(&g) else {
+            let Some(inv) = self.dep_inverse(&jac) else {
                 return Err(residual_m);
             };
+            let mut delta = inv * g;
             let big = delta.amax();
             if big > max_step {
                 delta *= max_step / big;
@@ -961,10 +991,10 @@ impl PlanarModel {
         let singular = ModelError::Singular { theta1_rad: input };
         let mut qd: Q = [0.0; MAX_JOINTS];
         qd[self.input] = 1.0;
-        let lu = self.dep_matrix(&solved.jac).lu();
+        let inv = self.dep_inverse(&solved.jac).ok_or(singular)?;
         if self.n_dep > 0 {
             let rhs = -solved.jac.column(self.input).into_owned();
-            let sd = lu.solve(&rhs).ok_or(singular)?;
+            let sd = inv * rhs;
             for i in 0..self.n_dep {
                 qd[self.dep[i]] = sd[i];
             }
@@ -984,7 +1014,7 @@ impl PlanarModel {
                 gamma[2 * c] = -d.x;
                 gamma[2 * c + 1] = -d.y;
             }
-            let qdd_d = lu.solve(&gamma).ok_or(singular)?;
+            let qdd_d = inv * gamma;
             for i in 0..self.n_dep {
                 qdd[self.dep[i]] = qdd_d[i];
             }
@@ -1012,7 +1042,11 @@ impl PlanarModel {
             viscous += b.damping * qd[k] * qd[k];
             coulomb += b.friction * qd[k].abs();
         }
-        let direction = if input_rate > 0.0 {
+        // Same Coulomb law as fourbar-core's FourBarModel: sign(θ̇1) with sign(0) = 0, or
+        // tanh(θ̇1 / smoothing) when a smoothing speed is set.
+        let direction = if self.coulomb_smoothing_rad_s > 0.0 {
+            (input_rate / self.coulomb_smoothing_rad_s).tanh()
+        } else if input_rate > 0.0 {
             1.0
         } else if input_rate < 0.0 {
             -1.0
@@ -1120,6 +1154,24 @@ impl PlanarModel {
         }
         b.inertia_kgm2 = new;
         Ok(self)
+    }
+
+    /// Smooths the Coulomb friction of the joints (URDF `<dynamics friction>`, MJCF
+    /// `frictionloss`) to `f·tanh(θ̇1 / speed)`; 0 (the default) keeps the sign law. As
+    /// `RobotParams::coulomb_smoothing_rad_s` of the hand model.
+    ///
+    /// # Errors
+    /// `BadValue` if `speed_rad_s` is negative or not finite; the model is unchanged.
+    pub fn set_coulomb_smoothing_rad_s(&mut self, speed_rad_s: f64) -> Result<(), ErrorKind> {
+        if !(speed_rad_s.is_finite() && speed_rad_s >= 0.0) {
+            return Err(ErrorKind::BadValue {
+                attribute: "coulomb_smoothing_rad_s",
+                value: speed_rad_s.to_string(),
+                expected: "a non-negative number",
+            });
+        }
+        self.coulomb_smoothing_rad_s = speed_rad_s;
+        Ok(())
     }
 
     /// Replaces the transmission ratio (motor turns per input turn).

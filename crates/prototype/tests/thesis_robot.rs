@@ -279,3 +279,70 @@ fn non_finite_states_are_errors() {
     assert!(m.reduced(f64::NAN, 0.0).is_err());
     assert!(m.reduced(0.0, f64::INFINITY).is_err());
 }
+
+#[test]
+fn joint_friction_and_armature_match_the_hand_model() {
+    // Viscous 0.01 N·m·s/rad and Coulomb 0.02 N·m on joint1 as URDF <dynamics> are the hand
+    // model's link-side friction.
+    let text = std::fs::read_to_string(example("fourbar.urdf")).unwrap();
+    let from = r#"<joint name="joint1" type="continuous">"#;
+    let text = text.replacen(
+        from,
+        &format!(r#"{from}<dynamics damping="0.01" friction="0.02"/>"#),
+        1,
+    );
+    let m = prototype::load_str(&text, "friction.urdf").unwrap();
+    let mut params = fourbar_core::RobotParams::THESIS;
+    params.viscous_nms_per_rad = 0.01;
+    params.coulomb_nm = 0.02;
+    let hand_model = FourBarModel::new(params).unwrap();
+    for (th, w) in [(0.4, 3.0), (2.0, -5.0), (1.0, 0.0)] {
+        let (a, b) = (
+            m.reduced(th, w).unwrap(),
+            hand_model.reduced(th, w).unwrap(),
+        );
+        assert!((a.friction_nm - b.friction_nm).abs() < 1e-15, "{a:?} {b:?}");
+    }
+    // Damping on the rocker joint acts through its velocity ratio: c · (dθ3/dθ1)² · θ̇1.
+    let from = r#"<joint name="joint3" type="continuous">"#;
+    let text = std::fs::read_to_string(example("fourbar.urdf"))
+        .unwrap()
+        .replacen(from, &format!(r#"{from}<dynamics damping="0.03"/>"#), 1);
+    let m = prototype::load_str(&text, "rocker.urdf").unwrap();
+    for th in [0.3, 1.9, 4.2] {
+        let f = m.reduced(th, 2.0).unwrap().friction_nm;
+        let w3 = hand(th).w3;
+        assert!((f - 0.03 * w3 * w3 * 2.0).abs() < 1e-15);
+    }
+    // MJCF armature on joint1 is the rotor inertia reflected to the link side: the hand
+    // model's rotor_inertia_kgm2 · ratio².
+    let text = std::fs::read_to_string(example("fourbar.xml"))
+        .unwrap()
+        .replacen(
+            r#"<joint name="joint1" type="hinge" pos="0 0 0" axis="0 0 1"/>"#,
+            r#"<joint name="joint1" type="hinge" pos="0 0 0" axis="0 0 1" armature="1.6e-4"/>"#,
+            1,
+        );
+    let m = prototype::load_str(&text, "armature.xml").unwrap();
+    let mut params = fourbar_core::RobotParams::THESIS;
+    params.rotor_inertia_kgm2 = 1e-5;
+    let hand_model = FourBarModel::new(params).unwrap();
+    for th in [0.0, 1.2, 3.3] {
+        let (a, b) = (
+            m.reduced(th, 4.0).unwrap(),
+            hand_model.reduced(th, 4.0).unwrap(),
+        );
+        assert!((a.mass_kgm2 - b.mass_kgm2).abs() < 1e-12 * b.mass_kgm2);
+        assert!((a.bias_nm - b.bias_nm).abs() < 1e-15);
+    }
+}
+
+#[test]
+fn the_model_can_be_shared_between_threads() {
+    fn shareable<T: Send + Sync + Clone + 'static>(_: &T) {}
+    let m = urdf();
+    shareable(&m);
+    let copy = m.clone();
+    let t = std::thread::spawn(move || copy.reduced(1.0, 2.0).unwrap());
+    assert_eq!(t.join().unwrap(), m.reduced(1.0, 2.0).unwrap());
+}

@@ -1,0 +1,124 @@
+//! The `fourbar` command line (clap derive). Each subcommand lives in its own module with its
+//! argument struct and a `run` function; adding one is one [`Command`] variant and one match arm
+//! in [`run`].
+
+use std::path::{Path, PathBuf};
+
+use clap::{Parser, Subcommand};
+use serde::de::DeserializeOwned;
+
+use crate::config::Config;
+use crate::error::Error;
+
+pub mod config_cmd;
+pub mod inverse_dynamics;
+pub mod reproduce_cmd;
+pub mod simulate;
+
+/// Model-based and learning control of a four-bar parallel robot.
+#[derive(Debug, Parser)]
+#[command(name = "fourbar", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do; without one, `simulate` with the defaults (the thesis scenario).
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// The subcommands.
+// Parsed once per process: the size of the largest variant does not matter.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the ILC experiment on the simulated robot (the default).
+    Simulate(simulate::SimulateArgs),
+    /// Write the inverse dynamics of one ILC cycle as CSV (the thesis's Fig 5.4).
+    InverseDynamics(inverse_dynamics::InverseDynamicsArgs),
+    /// Print the configuration as commented TOML (the defaults, or a file's effective values).
+    Config(config_cmd::ConfigArgs),
+    /// Run the thesis's cases (chapter 5) and print a markdown table.
+    Reproduce(reproduce_cmd::ReproduceArgs),
+    /// Run the ILC cycles in real time: simulated plant, EtherCAT drive, or virtual drive.
+    Run(crate::rt::cli::RunArgs),
+    /// Print the per-iteration summary, stored configuration and drop count of a run log.
+    Report(crate::log::cli::ReportArgs),
+    /// Log a paced test load (crash-safety tests, throughput runs).
+    #[command(name = "__log-selftest", hide = true)]
+    LogSelftest(crate::log::cli::SelftestArgs),
+}
+
+/// Runs a parsed command line.
+///
+/// # Errors
+/// Whatever the subcommand fails with; [`Error::exit_code`] maps it to the process status.
+pub fn run(cli: Cli) -> Result<(), Error> {
+    match cli.command {
+        None => simulate::run(&simulate::SimulateArgs::default()),
+        Some(Command::Simulate(a)) => simulate::run(&a),
+        Some(Command::InverseDynamics(a)) => inverse_dynamics::run(&a),
+        Some(Command::Config(a)) => config_cmd::run(&a),
+        Some(Command::Reproduce(a)) => reproduce_cmd::run(&a),
+        Some(Command::Run(a)) => crate::rt::cli::run(&a),
+        Some(Command::Report(a)) => crate::log::cli::run_report(&a),
+        Some(Command::LogSelftest(a)) => crate::log::cli::run_selftest(&a),
+    }
+}
+
+/// The configuration of `--config FILE`, or the defaults.
+///
+/// # Errors
+/// As [`Config::from_file`].
+pub fn load_config(path: Option<&Path>) -> Result<Config, Error> {
+    match path {
+        Some(p) => Config::from_file(p),
+        None => Ok(Config::default()),
+    }
+}
+
+/// A clap value parser for any unit-variant enum of the configuration, by its file spelling
+/// (`--timing continuous`, `--injection serial_full`).
+///
+/// # Errors
+/// A message listing what was expected.
+pub fn parse_enum<T: DeserializeOwned>(s: &str) -> Result<T, String> {
+    T::deserialize(serde::de::value::StrDeserializer::<serde::de::value::Error>::new(s))
+        .map_err(|e| e.to_string())
+}
+
+/// Where an output goes: a file, or stdout for `-`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Output {
+    /// Standard output.
+    Stdout,
+    /// A file.
+    File(PathBuf),
+}
+
+impl std::str::FromStr for Output {
+    type Err = std::convert::Infallible;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Ok(if s == "-" {
+            Self::Stdout
+        } else {
+            Self::File(PathBuf::from(s))
+        })
+    }
+}
+
+/// Writes `text` to a file, mapping the failure to [`Error::Write`].
+///
+/// # Errors
+/// [`Error::Write`] naming the file.
+pub fn write_file(path: &Path, text: &str) -> Result<(), Error> {
+    if let Some(dir) = path.parent()
+        && !dir.as_os_str().is_empty()
+    {
+        std::fs::create_dir_all(dir).map_err(|e| Error::Write {
+            path: dir.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    }
+    std::fs::write(path, text).map_err(|e| Error::Write {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })
+}

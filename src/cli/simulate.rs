@@ -1,0 +1,426 @@
+//! `fourbar simulate` (and `fourbar` without arguments): the ILC experiment on the simulated
+//! robot, with a progress bar, a summary table, an optional metrics CSV and an MCAP log.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::parse_enum;
+use crate::config::{
+    Config, CtLaw, Derivative, Edge, Injection, LawKind, Operation, QFilter, Timing, WatchdogAction,
+};
+use crate::error::Error;
+use crate::runner::{IterationMetrics, RunOptions, RunResult, RunSink};
+use fourbar_core::Integrator;
+
+/// Arguments of `fourbar simulate`: every field of the configuration that an experiment varies,
+/// as a flag that overrides the file (or the default).
+#[derive(Debug, Default, Args)]
+#[allow(clippy::struct_excessive_bools)]
+pub struct SimulateArgs {
+    /// Configuration file; flags override its values.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Number of ILC iterations (cycles).
+    #[arg(long)]
+    pub iterations: Option<u32>,
+    /// Control period, s.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub period_s: Option<f64>,
+    /// Integrator: rk4 or rk8.
+    #[arg(long, value_parser = parse_enum::<Integrator>)]
+    pub integrator: Option<Integrator>,
+    /// Integrator steps per control period.
+    #[arg(long)]
+    pub substeps: Option<u32>,
+    /// Controller timing: sampled or continuous.
+    #[arg(long, value_parser = parse_enum::<Timing>)]
+    pub timing: Option<Timing>,
+    /// Operation: continuous (state carries over) or reset (every cycle from rest).
+    #[arg(long, value_parser = parse_enum::<Operation>)]
+    pub operation: Option<Operation>,
+
+    /// Computed-torque law: pid or pd.
+    #[arg(long, value_parser = parse_enum::<CtLaw>)]
+    pub ct_law: Option<CtLaw>,
+    /// Computed-torque response time Tr, s.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub response_time_s: Option<f64>,
+    /// Controller link-side torque limit, N·m.
+    #[arg(long, value_name = "NM", allow_negative_numbers = true)]
+    pub torque_limit_nm: Option<f64>,
+    /// Added to link 1's inertia in the controller's model, kg·m² (thesis: 0.001; 0 = exact).
+    #[arg(long, value_name = "KGM2", allow_negative_numbers = true)]
+    pub inertia_offset_kgm2: Option<f64>,
+    /// Scale of the controller model's inertia (0.5 = −50 %, 1.5 = +50 %).
+    #[arg(long, allow_negative_numbers = true)]
+    pub inertia_scale: Option<f64>,
+
+    /// Learning law: none, p, pd or pid.
+    #[arg(long, value_parser = parse_enum::<LawKind>)]
+    pub law: Option<LawKind>,
+    /// Proportional learning gain.
+    #[arg(long, allow_negative_numbers = true)]
+    pub kp: Option<f64>,
+    /// Derivative learning gain.
+    #[arg(long, allow_negative_numbers = true)]
+    pub kd: Option<f64>,
+    /// Integral learning gain, 1/s.
+    #[arg(long, allow_negative_numbers = true)]
+    pub ki: Option<f64>,
+    /// Current-cycle (CITE) gain.
+    #[arg(long, allow_negative_numbers = true)]
+    pub kc: Option<f64>,
+    /// Error derivative: measured_velocity_error, backward_difference, central_difference or
+    /// per_sample_difference.
+    #[arg(long, value_parser = parse_enum::<Derivative>)]
+    pub derivative: Option<Derivative>,
+    /// Phase lead, samples.
+    #[arg(long)]
+    pub lead_samples: Option<u32>,
+    /// Injection: serial_position, serial_full or parallel_torque.
+    #[arg(long, value_parser = parse_enum::<Injection>)]
+    pub injection: Option<Injection>,
+    /// Zero-phase Butterworth Q filter cutoff, Hz (0 = no Q filter).
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub q_cutoff_hz: Option<f64>,
+    /// Butterworth order of the Q filter (2, 4, 6, 8).
+    #[arg(long)]
+    pub q_order: Option<u8>,
+    /// Cycle edge handling: periodic or hold.
+    #[arg(long, value_parser = parse_enum::<Edge>)]
+    pub edge: Option<Edge>,
+    /// Switch the convergence watchdog off.
+    #[arg(long)]
+    pub no_watchdog: bool,
+    /// Watchdog action: freeze or rollback.
+    #[arg(long, value_parser = parse_enum::<WatchdogAction>)]
+    pub watchdog_action: Option<WatchdogAction>,
+
+    /// Plant viscous friction (unknown to the controller), N·m·s/rad.
+    #[arg(long, allow_negative_numbers = true)]
+    pub viscous_nms_per_rad: Option<f64>,
+    /// Plant Coulomb friction (unknown to the controller), N·m.
+    #[arg(long, allow_negative_numbers = true)]
+    pub coulomb_nm: Option<f64>,
+    /// Plant rotor inertia (unknown to the controller), motor side, kg·m².
+    #[arg(long, allow_negative_numbers = true)]
+    pub rotor_inertia_kgm2: Option<f64>,
+    /// Encoder counts per motor revolution (0 = no quantisation).
+    #[arg(long)]
+    pub encoder_counts: Option<u32>,
+    /// Angle measurement noise, standard deviation, rad.
+    #[arg(long, allow_negative_numbers = true)]
+    pub noise_std_rad: Option<f64>,
+    /// Velocity measurement noise, standard deviation, rad/s.
+    #[arg(long, allow_negative_numbers = true)]
+    pub noise_std_rad_s: Option<f64>,
+    /// Noise seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The controller sees the previous sample's measurement.
+    #[arg(long)]
+    pub one_sample_delay: bool,
+    /// Motor torque saturation, motor side, N·m.
+    #[arg(long, value_name = "NM", allow_negative_numbers = true)]
+    pub motor_torque_limit_nm: Option<f64>,
+
+    /// Write one row per iteration to this CSV file.
+    #[arg(long, value_name = "FILE")]
+    pub metrics_csv: Option<PathBuf>,
+    /// Do not write an MCAP log.
+    #[arg(long)]
+    pub no_log: bool,
+    /// Directory of the MCAP log.
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+impl SimulateArgs {
+    /// Applies the flags to `cfg`.
+    pub fn apply(&self, cfg: &mut Config) {
+        let s = &mut cfg.simulation;
+        set(&mut s.iterations, self.iterations);
+        set(&mut s.period_s, self.period_s);
+        set(&mut s.integrator, self.integrator);
+        set(&mut s.substeps, self.substeps);
+        set(&mut s.timing, self.timing);
+        set(&mut s.operation, self.operation);
+        let p = &mut s.plant;
+        set(&mut p.viscous_nms_per_rad, self.viscous_nms_per_rad);
+        set(&mut p.coulomb_nm, self.coulomb_nm);
+        set(&mut p.rotor_inertia_kgm2, self.rotor_inertia_kgm2);
+        set(&mut p.encoder_counts_per_rev, self.encoder_counts);
+        set(&mut p.noise_std_rad, self.noise_std_rad);
+        set(&mut p.noise_std_rad_s, self.noise_std_rad_s);
+        set(&mut p.seed, self.seed);
+        p.one_sample_delay |= self.one_sample_delay;
+        if self.motor_torque_limit_nm.is_some() {
+            p.motor_torque_limit_nm = self.motor_torque_limit_nm;
+        }
+        let c = &mut cfg.controller;
+        set(&mut c.law, self.ct_law);
+        set(&mut c.response_time_s, self.response_time_s);
+        if self.torque_limit_nm.is_some() {
+            c.torque_limit_link_nm = self.torque_limit_nm;
+        }
+        set(
+            &mut c.model_error.link1_inertia_offset_kgm2,
+            self.inertia_offset_kgm2,
+        );
+        set(&mut c.model_error.inertia_scale, self.inertia_scale);
+        let l = &mut cfg.ilc;
+        set(&mut l.law, self.law);
+        set(&mut l.kp, self.kp);
+        set(&mut l.kd, self.kd);
+        set(&mut l.ki, self.ki);
+        set(&mut l.kc, self.kc);
+        set(&mut l.derivative, self.derivative);
+        set(&mut l.lead_samples, self.lead_samples);
+        set(&mut l.injection, self.injection);
+        set(&mut l.edge, self.edge);
+        match (self.q_cutoff_hz, self.q_order, l.q_filter) {
+            (Some(0.0), _, _) => l.q_filter = QFilter::None,
+            (Some(cutoff_hz), order, QFilter::Butterworth { order: o, .. }) => {
+                l.q_filter = QFilter::Butterworth {
+                    cutoff_hz,
+                    order: order.unwrap_or(o),
+                };
+            }
+            (Some(cutoff_hz), order, _) => {
+                l.q_filter = QFilter::Butterworth {
+                    cutoff_hz,
+                    order: order.unwrap_or(2),
+                };
+            }
+            (None, Some(order), QFilter::Butterworth { cutoff_hz, .. }) => {
+                l.q_filter = QFilter::Butterworth { cutoff_hz, order };
+            }
+            _ => {}
+        }
+        if self.no_watchdog {
+            l.watchdog.enabled = false;
+        }
+        set(&mut l.watchdog.action, self.watchdog_action);
+        if self.no_log {
+            cfg.log.enabled = false;
+        }
+        if let Some(d) = &self.log_dir {
+            cfg.log.directory = d.display().to_string();
+        }
+    }
+}
+
+fn set<T: Copy>(dst: &mut T, v: Option<T>) {
+    if let Some(v) = v {
+        *dst = v;
+    }
+}
+
+/// The configuration of a command line: the file (validated as the file), then the flags
+/// (validated as the command line).
+///
+/// # Errors
+/// The first invalid value, naming the file or "command line".
+pub fn effective_config(args: &SimulateArgs) -> Result<Config, Error> {
+    let mut cfg = super::load_config(args.config.as_deref())?;
+    args.apply(&mut cfg);
+    cfg.validate().map_err(|mut e| {
+        if let Error::Config(c) = &mut e {
+            c.origin = "command line".to_owned();
+        }
+        e
+    })?;
+    Ok(cfg)
+}
+
+/// A sink that drives a progress bar.
+struct Progress {
+    bar: ProgressBar,
+    first_rms: f64,
+}
+
+impl RunSink for Progress {
+    fn on_iteration(&mut self, m: &IterationMetrics) {
+        if m.iteration == 1 {
+            self.first_rms = m.rms_rad;
+        }
+        self.bar.inc(1);
+        if m.iteration % 10 == 0 || m.iteration == 1 {
+            self.bar.set_message(format!(
+                "RMS {:.3e} rad ({:.1e} of iteration 1)",
+                m.rms_rad,
+                m.rms_rad / self.first_rms
+            ));
+        }
+    }
+}
+
+/// The iterations the summary table shows.
+pub const TABLE_ITERATIONS: [usize; 8] = [1, 2, 5, 10, 20, 50, 100, 200];
+
+/// The summary table: iterations 1, 2, 5, 10, 20, 50, 100, 200 (those run, plus the last),
+/// RMS and max |e| in rad and their ratios to iteration 1.
+#[must_use]
+pub fn summary_table(metrics: &[IterationMetrics]) -> String {
+    let mut out = String::new();
+    let Some(first) = metrics.first() else {
+        return out;
+    };
+    let _ = writeln!(
+        out,
+        "{:>9}  {:>12}  {:>10}  {:>12}  {:>10}  learning",
+        "iteration", "RMS [rad]", "RMS/RMS1", "max|e| [rad]", "max/max1"
+    );
+    let last = metrics.len();
+    let mut shown: Vec<usize> = TABLE_ITERATIONS
+        .iter()
+        .copied()
+        .filter(|&k| k <= last)
+        .collect();
+    if shown.last() != Some(&last) {
+        shown.push(last);
+    }
+    for k in shown {
+        let m = &metrics[k - 1];
+        let _ = writeln!(
+            out,
+            "{:>9}  {:>12.4e}  {:>10.3e}  {:>12.4e}  {:>10.3e}  {}",
+            m.iteration,
+            m.rms_rad,
+            m.rms_rad / first.rms_rad,
+            m.max_abs_rad,
+            m.max_abs_rad / first.max_abs_rad,
+            state_name(m.learning)
+        );
+    }
+    out
+}
+
+/// Lower-case name of a learning state.
+#[must_use]
+pub fn state_name(s: ilc::LearningState) -> &'static str {
+    match s {
+        ilc::LearningState::Learning => "learning",
+        ilc::LearningState::Frozen => "frozen",
+        ilc::LearningState::RolledBack => "rolled_back",
+    }
+}
+
+/// The metrics CSV: `iteration,rms_rad,max_abs_rad,...`.
+#[must_use]
+pub fn metrics_csv(metrics: &[IterationMetrics]) -> String {
+    let mut s = String::from(
+        "iteration,rms_rad,max_abs_rad,rms_ratio,max_ratio,rms_measured_rad,max_abs_measured_rad,\
+         max_abs_tau_link_nm,max_abs_tau_motor_nm,rms_correction,saturated_samples,learning\n",
+    );
+    let (r1, m1) = metrics
+        .first()
+        .map_or((1.0, 1.0), |m| (m.rms_rad, m.max_abs_rad));
+    for m in metrics {
+        let _ = writeln!(
+            s,
+            "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{}",
+            m.iteration,
+            m.rms_rad,
+            m.max_abs_rad,
+            m.rms_rad / r1,
+            m.max_abs_rad / m1,
+            m.rms_measured_rad,
+            m.max_abs_measured_rad,
+            m.max_abs_tau_link_nm,
+            m.max_abs_tau_motor_nm,
+            m.rms_correction,
+            m.saturated_samples,
+            state_name(m.learning)
+        );
+    }
+    s
+}
+
+/// One line describing the experiment's choices.
+#[must_use]
+pub fn describe(cfg: &Config) -> String {
+    let l = &cfg.ilc;
+    let q = match l.q_filter {
+        QFilter::None => "no Q filter".to_owned(),
+        QFilter::Butterworth { cutoff_hz, order } => {
+            format!("zero-phase Butterworth Q (order {order}, {cutoff_hz} Hz)")
+        }
+        QFilter::Gaussian { cutoff_hz } => format!("zero-phase Gaussian Q ({cutoff_hz} Hz)"),
+    };
+    format!(
+        "law {} (kp {}, kd {}, ki {}, lead {}), {:?} injection, {q}, {:?} derivative; \
+         {:?} timing, {:?} at {} s x {} substeps, {:?} operation; controller model: I1 {:+} kg·m², \
+         inertia x{}",
+        l.law.as_str(),
+        l.kp,
+        l.kd,
+        l.ki,
+        l.lead_samples,
+        l.injection,
+        l.derivative,
+        cfg.simulation.timing,
+        cfg.simulation.integrator,
+        cfg.simulation.period_s,
+        cfg.simulation.substeps,
+        cfg.simulation.operation,
+        cfg.controller.model_error.link1_inertia_offset_kgm2,
+        cfg.controller.model_error.inertia_scale,
+    )
+}
+
+/// Runs `fourbar simulate`.
+///
+/// # Errors
+/// Configuration, simulation or write errors; [`Error::Cancelled`] after SIGINT (the table,
+/// CSV and log of the completed iterations are still written).
+pub fn run(args: &SimulateArgs) -> Result<(), Error> {
+    let cfg = effective_config(args)?;
+    let iterations = u64::from(cfg.simulation.iterations);
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(iterations);
+        b.set_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} iterations {elapsed} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b
+    };
+    let cancel = crate::log::install_sigint_flag().ok();
+    let options = RunOptions {
+        cancel: cancel.as_deref(),
+        ..RunOptions::default()
+    };
+    let mut progress = Progress {
+        bar,
+        first_rms: 1.0,
+    };
+    eprintln!("{}", describe(&cfg));
+    let result = crate::runner::run(&cfg, &options, &mut progress)?;
+    progress.bar.finish_and_clear();
+    report(&cfg, args, &result)
+}
+
+fn report(_cfg: &Config, args: &SimulateArgs, result: &RunResult) -> Result<(), Error> {
+    print!("{}", summary_table(&result.metrics));
+    for e in &result.watchdog_events {
+        println!("watchdog: {e:?}");
+    }
+    if let Some(path) = &args.metrics_csv {
+        super::write_file(path, &metrics_csv(&result.metrics))?;
+        println!("metrics: {}", path.display());
+    }
+    if result.cancelled {
+        return Err(Error::Cancelled {
+            completed: result.completed_iterations,
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,146 @@
+//! The application's error type: one enum, each variant carrying what a user needs to fix the
+//! input, with a one-line hand-written `Display` and the exit code the CLI maps it to.
+
+use std::fmt;
+
+use fourbar_core::ModelError;
+
+/// A configuration value that cannot be used.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ConfigError {
+    /// The file (or `--flag`, or "default") the value came from.
+    pub origin: String,
+    /// The dotted field name (`simulation.period_s`), empty when unknown.
+    pub field: String,
+    /// 1-based line and column in the file, when known.
+    pub line_col: Option<(usize, usize)>,
+    /// Why the value is refused.
+    pub reason: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let origin = if self.origin.is_empty() {
+            "configuration"
+        } else {
+            &self.origin
+        };
+        match self.line_col {
+            Some((line, col)) => write!(f, "{origin}:{line}:{col}: ")?,
+            None => write!(f, "{origin}: ")?,
+        }
+        if self.field.is_empty() {
+            write!(f, "{}", self.reason)
+        } else {
+            write!(f, "field `{}`: {}", self.field, self.reason)
+        }
+    }
+}
+
+/// Everything the application can fail with.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum Error {
+    /// A configuration file or a command-line value is invalid.
+    Config(ConfigError),
+    /// A file could not be read.
+    Io {
+        /// The file.
+        path: String,
+        /// The operating system's reason.
+        reason: String,
+    },
+    /// An output could not be written.
+    Write {
+        /// The file.
+        path: String,
+        /// The operating system's reason.
+        reason: String,
+    },
+    /// The model could not be evaluated during a simulation.
+    Simulation {
+        /// 1-based iteration (0 outside the ILC cycles, e.g. inverse dynamics).
+        iteration: usize,
+        /// Sample within the cycle.
+        sample: usize,
+        /// What the model reported.
+        source: ModelError,
+    },
+    /// The drive stopped the real-time run (bus fault, drive fault, …) after an orderly stop.
+    Drive {
+        /// The reason and the drive's account of its stop.
+        reason: String,
+    },
+    /// The run was cancelled (SIGINT) before it finished.
+    Cancelled {
+        /// Iterations completed.
+        completed: usize,
+    },
+}
+
+impl Error {
+    /// The process exit code: 2 for bad input, 1 for a failure while running, 130 for SIGINT.
+    #[must_use]
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Self::Config(_) | Self::Io { .. } => 2,
+            Self::Write { .. } | Self::Simulation { .. } | Self::Drive { .. } => 1,
+            Self::Cancelled { .. } => 130,
+        }
+    }
+
+    /// A configuration error for a command-line flag.
+    #[must_use]
+    pub fn flag(flag: &str, reason: impl Into<String>) -> Self {
+        Self::Config(ConfigError {
+            origin: format!("--{flag}"),
+            field: String::new(),
+            line_col: None,
+            reason: reason.into(),
+        })
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Config(c) => write!(f, "{c}"),
+            Self::Io { path, reason } => write!(f, "{path}: cannot read: {reason}"),
+            Self::Write { path, reason } => write!(f, "{path}: cannot write: {reason}"),
+            Self::Simulation {
+                iteration,
+                sample,
+                source,
+            } => write!(
+                f,
+                "simulation failed at iteration {iteration}, sample {sample}: {source}"
+            ),
+            Self::Drive { reason } => write!(f, "drive stopped the run: {reason}"),
+            Self::Cancelled { completed } => {
+                write!(f, "cancelled after {completed} completed iterations")
+            }
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_error_is_one_line_with_position() {
+        let e = Error::Config(ConfigError {
+            origin: "a.toml".into(),
+            field: "ilc.kp".into(),
+            line_col: Some((3, 5)),
+            reason: "must be >= 0, got -1".into(),
+        });
+        assert_eq!(
+            e.to_string(),
+            "a.toml:3:5: field `ilc.kp`: must be >= 0, got -1"
+        );
+        assert_eq!(e.exit_code(), 2);
+    }
+}

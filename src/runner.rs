@@ -1,0 +1,638 @@
+//! The experiment runner: K cycles of the ILC trajectory on the simulated plant under computed
+//! torque with a (possibly perturbed) controller model, with the timing, integrator,
+//! operation and plant effects of a [`Config`].
+//!
+//! Memory does not grow with K: per-iteration metrics stream to a [`RunSink`]; whole time
+//! series are kept only with [`RunOptions::keep_series`], as iterations × samples matrices in
+//! row-major `Vec<f64>` (handed to numpy without copying).
+//!
+//! ```
+//! use fourbar::config::Config;
+//! use fourbar::runner::{RunOptions, run};
+//!
+//! let mut cfg = Config::default();
+//! cfg.simulation.iterations = 3;
+//! let result = run(&cfg, &RunOptions::default(), &mut ()).unwrap();
+//! assert_eq!(result.completed_iterations, 3);
+//! // Learning lowers the error from the first iteration (computed torque alone) on.
+//! let m = result.metrics;
+//! assert!(m[2].rms_rad < 0.5 * m[0].rms_rad);
+//! ```
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use fourbar_core::integrate::Integrator;
+use fourbar_core::params::RobotParams;
+use fourbar_core::{FourBarModel, Model, ModelError, Plant};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+use crate::config::{Config, Operation, Timing};
+use crate::controller::{Controller, CycleSummary, ScaledModel, StepOutput};
+use crate::error::{ConfigError, Error};
+
+/// How to run (what the configuration does not say).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunOptions<'a> {
+    /// Keep every sample of every iteration in [`RunResult::series`] (memory grows with K).
+    pub keep_series: bool,
+    /// Do not keep [`RunResult::metrics`] (only the sink sees them): constant memory in K.
+    pub drop_metrics: bool,
+    /// Checked between cycles; when set, the run stops and returns what it has, with
+    /// [`RunResult::cancelled`] set.
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+/// The metrics of one iteration (cycle).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IterationMetrics {
+    /// 1-based iteration.
+    pub iteration: usize,
+    /// RMS of the true error θd − θ over the cycle (eq 5.1), rad.
+    pub rms_rad: f64,
+    /// Max |θd − θ| over the cycle, rad.
+    pub max_abs_rad: f64,
+    /// RMS of the measured error the learner saw (with noise and quantisation), rad.
+    pub rms_measured_rad: f64,
+    /// Max |measured error|, rad.
+    pub max_abs_measured_rad: f64,
+    /// Max |τ_link| applied to the plant, N·m.
+    pub max_abs_tau_link_nm: f64,
+    /// Max |τ_motor| applied to the plant, N·m.
+    pub max_abs_tau_motor_nm: f64,
+    /// RMS of the learned correction applied during the cycle (rad, or N·m for parallel).
+    pub rms_correction: f64,
+    /// Samples saturated by the controller's or the motor's torque limit.
+    pub saturated_samples: usize,
+    /// The learner's state after this cycle's update.
+    pub learning: ilc::LearningState,
+    /// The watchdog's action at this cycle's end, if any.
+    pub watchdog: Option<ilc::WatchdogEvent>,
+}
+
+/// One sample, for sinks that log per-sample data.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampleRecord {
+    /// 1-based iteration.
+    pub iteration: usize,
+    /// Simulated time since the start of the run, s.
+    pub t_s: f64,
+    /// The true plant angle, rad.
+    pub theta_rad: f64,
+    /// The true plant velocity, rad/s.
+    pub theta_d_rad_s: f64,
+    /// The measured angle the controller saw, rad.
+    pub measured_theta_rad: f64,
+    /// The measured velocity the controller saw, rad/s.
+    pub measured_theta_d_rad_s: f64,
+    /// Link-side torque applied to the plant (after the motor's saturation), N·m.
+    pub applied_tau_link_nm: f64,
+    /// Everything the controller computed.
+    pub step: StepOutput,
+}
+
+/// What a run is, for sinks (the logger stores it with the log).
+#[derive(Clone, Copy, Debug)]
+pub struct RunInfo<'a> {
+    /// The whole configuration.
+    pub config: &'a Config,
+    /// Samples per cycle.
+    pub samples_per_cycle: usize,
+    /// The feedback gains in use.
+    pub gains: fourbar_core::PidGains,
+}
+
+/// Receives a run as it happens. Every method has an empty default; `()` is the sink that
+/// ignores everything. The runner is generic over the sink, so per-sample calls are static
+/// dispatch and cost nothing unless [`RunSink::wants_samples`] says so.
+pub trait RunSink {
+    /// Whether [`RunSink::on_sample`] should be called (asked once per run).
+    fn wants_samples(&self) -> bool {
+        false
+    }
+    /// Before the first cycle.
+    fn on_start(&mut self, _info: &RunInfo<'_>) {}
+    /// After every sample (only if [`RunSink::wants_samples`]). Must not block.
+    fn on_sample(&mut self, _record: &SampleRecord) {}
+    /// After every cycle: the place for a progress bar and for streaming metrics.
+    fn on_iteration(&mut self, _metrics: &IterationMetrics) {}
+    /// After the last cycle (also after a cancellation).
+    fn on_finish(&mut self, _result: &RunResult) {}
+}
+
+impl RunSink for () {}
+
+impl<S: RunSink + ?Sized> RunSink for &mut S {
+    fn wants_samples(&self) -> bool {
+        (**self).wants_samples()
+    }
+    fn on_start(&mut self, info: &RunInfo<'_>) {
+        (**self).on_start(info);
+    }
+    fn on_sample(&mut self, record: &SampleRecord) {
+        (**self).on_sample(record);
+    }
+    fn on_iteration(&mut self, metrics: &IterationMetrics) {
+        (**self).on_iteration(metrics);
+    }
+    fn on_finish(&mut self, result: &RunResult) {
+        (**self).on_finish(result);
+    }
+}
+
+/// Full time series of a run, iterations × samples, row-major (`index = k·samples + i`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Series {
+    /// Rows (iterations completed).
+    pub iterations: usize,
+    /// Columns (samples per cycle).
+    pub samples: usize,
+    /// Time within the cycle, s (one row).
+    pub t_s: Vec<f64>,
+    /// Desired angle θd, rad (one row: every cycle is identical up to a full-rotation offset).
+    pub desired_rad: Vec<f64>,
+    /// True plant angle, rad.
+    pub theta_rad: Vec<f64>,
+    /// True plant velocity, rad/s.
+    pub theta_d_rad_s: Vec<f64>,
+    /// True error θd − θ, rad.
+    pub error_rad: Vec<f64>,
+    /// Position reference handed to computed torque, rad.
+    pub reference_rad: Vec<f64>,
+    /// Learned correction (rad, or N·m for parallel injection).
+    pub correction: Vec<f64>,
+    /// Link-side torque applied to the plant, N·m.
+    pub tau_link_nm: Vec<f64>,
+    /// Motor-side torque applied, N·m.
+    pub tau_motor_nm: Vec<f64>,
+}
+
+/// The outcome of a run.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunResult {
+    /// Iterations completed.
+    pub completed_iterations: usize,
+    /// Whether the run stopped early on the cancellation flag.
+    pub cancelled: bool,
+    /// Samples per cycle.
+    pub samples_per_cycle: usize,
+    /// Per-iteration metrics (empty with [`RunOptions::drop_metrics`]).
+    pub metrics: Vec<IterationMetrics>,
+    /// First iteration's metrics.
+    pub first: Option<IterationMetrics>,
+    /// Last iteration's metrics.
+    pub last: Option<IterationMetrics>,
+    /// The iteration with the lowest RMS error.
+    pub best: Option<IterationMetrics>,
+    /// Every watchdog action (at most a few: each stops learning).
+    pub watchdog_events: Vec<ilc::WatchdogEvent>,
+    /// Full time series, with [`RunOptions::keep_series`].
+    pub series: Option<Series>,
+}
+
+/// The controller's model: the robot with the configured model error.
+///
+/// # Errors
+/// [`Error::Config`] when the perturbed parameters are not a valid robot.
+pub fn controller_model(cfg: &Config) -> Result<ScaledModel<FourBarModel>, Error> {
+    let p = cfg
+        .robot
+        .with_link1_inertia_offset(cfg.controller.model_error.link1_inertia_offset_kgm2);
+    let inner = FourBarModel::new(p).map_err(|e| param_error("controller.model_error", &e))?;
+    Ok(ScaledModel {
+        inner,
+        inertia_scale: cfg.controller.model_error.inertia_scale,
+    })
+}
+
+/// The plant's parameters: the robot plus the plant effects the controller does not know.
+#[must_use]
+pub fn plant_params(cfg: &Config) -> RobotParams {
+    let e = &cfg.simulation.plant;
+    let mut p = cfg.robot;
+    p.viscous_nms_per_rad += e.viscous_nms_per_rad;
+    p.coulomb_nm += e.coulomb_nm;
+    p.rotor_inertia_kgm2 += e.rotor_inertia_kgm2;
+    if p.coulomb_smoothing_rad_s == 0.0 {
+        p.coulomb_smoothing_rad_s = e.coulomb_smoothing_rad_s;
+    }
+    p
+}
+
+/// The plant's model.
+///
+/// # Errors
+/// [`Error::Config`] when the plant parameters are not a valid robot.
+pub fn plant_model(cfg: &Config) -> Result<FourBarModel, Error> {
+    FourBarModel::new(plant_params(cfg)).map_err(|e| param_error("simulation.plant", &e))
+}
+
+fn param_error(field: &str, e: &fourbar_core::ParamError) -> Error {
+    Error::Config(ConfigError {
+        origin: String::new(),
+        field: field.to_owned(),
+        line_col: None,
+        reason: e.to_string(),
+    })
+}
+
+/// Runs the experiment of `cfg` on the four-bar models it describes.
+///
+/// # Errors
+/// [`Error::Config`] for a configuration the runner cannot use; [`Error::Simulation`] when the
+/// model cannot be evaluated (the plant left the reachable range, or went non-finite).
+pub fn run<S: RunSink>(
+    cfg: &Config,
+    options: &RunOptions<'_>,
+    sink: &mut S,
+) -> Result<RunResult, Error> {
+    cfg.validate()?;
+    run_with_models(
+        cfg,
+        plant_model(cfg)?,
+        controller_model(cfg)?,
+        options,
+        sink,
+    )
+}
+
+/// Measurement of the plant state: noise, encoder quantisation, one-sample delay.
+struct Sensor {
+    rng: Xoshiro256PlusPlus,
+    noise_pos: Option<Normal<f64>>,
+    noise_vel: Option<Normal<f64>>,
+    /// Quantisation step on the link side, rad (0 = none).
+    step_rad: f64,
+    period_s: f64,
+    delay: bool,
+    prev_quantised_rad: f64,
+    delayed: (f64, f64),
+    /// Noise drawn for the current period (held over it in continuous timing).
+    n_pos: f64,
+    n_vel: f64,
+}
+
+impl Sensor {
+    fn new(cfg: &Config, theta0_rad: f64) -> Self {
+        let p = &cfg.simulation.plant;
+        let normal = |std: f64| {
+            if std > 0.0 {
+                Normal::new(0.0, std).ok()
+            } else {
+                None
+            }
+        };
+        let step_rad = if p.encoder_counts_per_rev > 0 {
+            core::f64::consts::TAU
+                / (f64::from(p.encoder_counts_per_rev) * cfg.robot.transmission_ratio)
+        } else {
+            0.0
+        };
+        let mut s = Self {
+            rng: Xoshiro256PlusPlus::seed_from_u64(p.seed),
+            noise_pos: normal(p.noise_std_rad),
+            noise_vel: normal(p.noise_std_rad_s),
+            step_rad,
+            period_s: cfg.simulation.period_s,
+            delay: p.one_sample_delay,
+            prev_quantised_rad: 0.0,
+            delayed: (theta0_rad, 0.0),
+            n_pos: 0.0,
+            n_vel: 0.0,
+        };
+        s.restart(theta0_rad);
+        s
+    }
+
+    fn restart(&mut self, theta0_rad: f64) {
+        self.prev_quantised_rad = self.quantise(theta0_rad);
+        self.delayed = (self.prev_quantised_rad, 0.0);
+    }
+
+    #[inline]
+    fn quantise(&self, theta_rad: f64) -> f64 {
+        if self.step_rad > 0.0 {
+            (theta_rad / self.step_rad).round() * self.step_rad
+        } else {
+            theta_rad
+        }
+    }
+
+    /// Draws this period's noise.
+    #[inline]
+    fn draw(&mut self) {
+        if let Some(d) = self.noise_pos {
+            self.n_pos = d.sample(&mut self.rng);
+        }
+        if let Some(d) = self.noise_vel {
+            self.n_vel = d.sample(&mut self.rng);
+        }
+    }
+
+    /// The sampled measurement at a control instant: the angle with noise, quantised; the
+    /// velocity as a drive computes it from a quantised encoder (backward difference) or with
+    /// noise when there is no quantisation; then the optional one-sample delay.
+    #[inline]
+    fn sample(&mut self, theta_rad: f64, theta_d_rad_s: f64) -> (f64, f64) {
+        self.draw();
+        let q = self.quantise(theta_rad + self.n_pos);
+        let v = if self.step_rad > 0.0 {
+            (q - self.prev_quantised_rad) / self.period_s + self.n_vel
+        } else {
+            theta_d_rad_s + self.n_vel
+        };
+        self.prev_quantised_rad = q;
+        if self.delay {
+            core::mem::replace(&mut self.delayed, (q, v))
+        } else {
+            (q, v)
+        }
+    }
+
+    /// The measurement at an integrator stage (continuous timing): this period's noise held,
+    /// the angle quantised, the velocity from an ideal tachometer plus noise (a backward
+    /// difference has no continuous-time meaning).
+    #[inline]
+    fn stage(&self, theta_rad: f64, theta_d_rad_s: f64) -> (f64, f64) {
+        (
+            self.quantise(theta_rad + self.n_pos),
+            theta_d_rad_s + self.n_vel,
+        )
+    }
+}
+
+/// Running per-cycle statistics of the true error and the applied torque.
+#[derive(Clone, Copy, Debug, Default)]
+struct Stats {
+    sum_sq: f64,
+    max_abs: f64,
+    max_tau: f64,
+    max_tau_motor: f64,
+    saturated: usize,
+    samples: usize,
+}
+
+impl Stats {
+    #[inline]
+    fn add(&mut self, e: f64, tau: f64, tau_motor: f64, saturated: bool) {
+        self.sum_sq += e * e;
+        self.max_abs = self.max_abs.max(e.abs());
+        self.max_tau = self.max_tau.max(tau.abs());
+        self.max_tau_motor = self.max_tau_motor.max(tau_motor.abs());
+        self.saturated += usize::from(saturated);
+        self.samples += 1;
+    }
+
+    fn metrics(&self, s: &CycleSummary) -> IterationMetrics {
+        #[allow(clippy::cast_precision_loss)]
+        let n = self.samples.max(1) as f64;
+        let m = &s.report.metrics;
+        IterationMetrics {
+            iteration: s.iteration,
+            rms_rad: (self.sum_sq / n).sqrt(),
+            max_abs_rad: self.max_abs,
+            rms_measured_rad: m.rms_error,
+            max_abs_measured_rad: m.max_abs_error,
+            max_abs_tau_link_nm: self.max_tau,
+            max_abs_tau_motor_nm: self.max_tau_motor,
+            rms_correction: m.rms_correction,
+            saturated_samples: self.saturated,
+            learning: s.report.state,
+            watchdog: s.report.event,
+        }
+    }
+}
+
+/// Appends one sample to the series.
+struct Recorder {
+    series: Series,
+}
+
+impl Recorder {
+    fn new(samples: usize, iterations: usize, period_s: f64) -> Self {
+        let cap = samples * iterations;
+        let mut series = Series {
+            iterations: 0,
+            samples,
+            ..Series::default()
+        };
+        for v in [
+            &mut series.theta_rad,
+            &mut series.theta_d_rad_s,
+            &mut series.error_rad,
+            &mut series.reference_rad,
+            &mut series.correction,
+            &mut series.tau_link_nm,
+            &mut series.tau_motor_nm,
+        ] {
+            v.reserve_exact(cap);
+        }
+        #[allow(clippy::cast_precision_loss)]
+        {
+            series.t_s = (0..samples).map(|i| i as f64 * period_s).collect();
+        }
+        Self { series }
+    }
+
+    #[inline]
+    fn push(&mut self, r: &SampleRecord, tau_motor_nm: f64) {
+        let s = &mut self.series;
+        if s.iterations == 0 && s.desired_rad.len() < s.samples {
+            s.desired_rad.push(r.step.desired.pos_rad);
+        }
+        s.theta_rad.push(r.theta_rad);
+        s.theta_d_rad_s.push(r.theta_d_rad_s);
+        s.error_rad.push(r.step.desired.pos_rad - r.theta_rad);
+        s.reference_rad.push(r.step.reference.pos_rad);
+        s.correction.push(r.step.correction);
+        s.tau_link_nm.push(r.applied_tau_link_nm);
+        s.tau_motor_nm.push(tau_motor_nm);
+    }
+}
+
+/// Runs the experiment of `cfg` with explicit plant and controller models (a model built from a
+/// mechanism file, say). The configuration's `robot` section is then used only for the
+/// measurement's transmission ratio; validation of `cfg` is the caller's job.
+///
+/// # Errors
+/// As [`run`].
+#[allow(clippy::too_many_lines)]
+pub fn run_with_models<P: Model, C: Model, S: RunSink>(
+    cfg: &Config,
+    plant_model: P,
+    controller_model: C,
+    options: &RunOptions<'_>,
+    sink: &mut S,
+) -> Result<RunResult, Error> {
+    let sim = &cfg.simulation;
+    let period_s = sim.period_s;
+    let substeps = sim.substeps.max(1) as usize;
+    #[allow(clippy::cast_precision_loss)]
+    let h = period_s / substeps as f64;
+    // RK4 stages fall on half steps; other methods read the trajectory directly off-grid.
+    let points_per_sample = match (sim.timing, sim.integrator) {
+        (Timing::Sampled, _) => 1,
+        (Timing::Continuous, Integrator::Rk4) => 2 * substeps,
+        (Timing::Continuous, _) => 1,
+    };
+    let mut ctrl = Controller::new(controller_model, cfg, points_per_sample)?;
+    let n = ctrl.samples_per_cycle();
+    let iterations = sim.iterations as usize;
+    let theta0 = ctrl.desired(0).pos_rad;
+    let mut plant = Plant::new(plant_model, theta0, sim.integrator);
+    let mut sensor = Sensor::new(cfg, theta0);
+    let motor_limit_link_nm = sim
+        .plant
+        .motor_torque_limit_nm
+        .map_or(f64::INFINITY, |l| l * plant.model.transmission_ratio());
+    let ratio = plant.model.transmission_ratio();
+
+    let wants_samples = sink.wants_samples();
+    let mut recorder = options
+        .keep_series
+        .then(|| Recorder::new(n, iterations, period_s));
+    let mut result = RunResult {
+        samples_per_cycle: n,
+        ..RunResult::default()
+    };
+    if !options.drop_metrics {
+        result.metrics.reserve_exact(iterations);
+    }
+    sink.on_start(&RunInfo {
+        config: cfg,
+        samples_per_cycle: n,
+        gains: ctrl.gains(),
+    });
+
+    let sim_error = |iteration: usize, sample: usize, source: ModelError| Error::Simulation {
+        iteration,
+        sample,
+        source,
+    };
+    let mut integral_state = 0.0;
+    for k in 1..=iterations {
+        if options.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            result.cancelled = true;
+            break;
+        }
+        if k > 1 && sim.operation == Operation::Reset {
+            plant.theta1_rad = theta0;
+            plant.theta1d_rad_s = 0.0;
+            ctrl.restart();
+            integral_state = 0.0;
+            sensor.restart(theta0);
+        }
+        let mut stats = Stats::default();
+        #[allow(clippy::cast_precision_loss)]
+        let t_cycle0 = (k - 1) as f64 * n as f64 * period_s;
+        for i in 0..n {
+            let (theta, theta_d) = (plant.theta1_rad, plant.theta1d_rad_s);
+            let (tm, tdm) = match sim.timing {
+                Timing::Sampled => sensor.sample(theta, theta_d),
+                Timing::Continuous => {
+                    sensor.draw();
+                    sensor.stage(theta, theta_d)
+                }
+            };
+            let out = match sim.timing {
+                Timing::Sampled => ctrl.step(i, tm, tdm),
+                Timing::Continuous => {
+                    ctrl.set_integral(integral_state);
+                    ctrl.observe(i, tm, tdm)
+                }
+            }
+            .map_err(|e| sim_error(k, i, e))?;
+            let tau = out
+                .tau_link_nm
+                .clamp(-motor_limit_link_nm, motor_limit_link_nm);
+            stats.add(
+                out.desired.pos_rad - theta,
+                tau,
+                tau / ratio,
+                out.saturated || tau != out.tau_link_nm,
+            );
+            if wants_samples || recorder.is_some() {
+                #[allow(clippy::cast_precision_loss)]
+                let record = SampleRecord {
+                    iteration: k,
+                    t_s: t_cycle0 + i as f64 * period_s,
+                    theta_rad: theta,
+                    theta_d_rad_s: theta_d,
+                    measured_theta_rad: tm,
+                    measured_theta_d_rad_s: tdm,
+                    applied_tau_link_nm: tau,
+                    step: out,
+                };
+                if wants_samples {
+                    sink.on_sample(&record);
+                }
+                if let Some(r) = recorder.as_mut() {
+                    r.push(&record, tau / ratio);
+                }
+            }
+            match sim.timing {
+                Timing::Sampled => {
+                    for _ in 0..substeps {
+                        plant.step(tau, h).map_err(|e| sim_error(k, i, e))?;
+                    }
+                }
+                Timing::Continuous => {
+                    let mut x = [plant.theta1_rad, plant.theta1d_rad_s, integral_state];
+                    for s in 0..substeps {
+                        #[allow(clippy::cast_precision_loss)]
+                        let t0 = s as f64 * h;
+                        let (ctrl_ref, sensor_ref, model) = (&ctrl, &sensor, &plant.model);
+                        x = sim
+                            .integrator
+                            .step(
+                                |t, y: &[f64; 3]| -> Result<[f64; 3], ModelError> {
+                                    let (ym, ydm) = sensor_ref.stage(y[0], y[1]);
+                                    let o = ctrl_ref.evaluate(i, t, ym, ydm, y[2])?;
+                                    let tau = o
+                                        .tau_link_nm
+                                        .clamp(-motor_limit_link_nm, motor_limit_link_nm);
+                                    let acc = model.forward_dynamics(y[0], y[1], tau)?;
+                                    Ok([y[1], acc, ctrl_ref.integral_rate(&o, ym)])
+                                },
+                                t0,
+                                &x,
+                                h,
+                            )
+                            .map_err(|e| sim_error(k, i, e))?;
+                    }
+                    if !x.iter().all(|v| v.is_finite()) {
+                        return Err(sim_error(k, i, ModelError::NonFinite));
+                    }
+                    plant.theta1_rad = x[0];
+                    plant.theta1d_rad_s = x[1];
+                    plant.t_s += period_s;
+                    integral_state = x[2];
+                }
+            }
+        }
+        let summary = ctrl.end_cycle()?;
+        let metrics = stats.metrics(&summary);
+        if let Some(r) = recorder.as_mut() {
+            r.series.iterations = k;
+        }
+        if let Some(e) = metrics.watchdog {
+            result.watchdog_events.push(e);
+        }
+        if result.first.is_none() {
+            result.first = Some(metrics);
+        }
+        if result.best.is_none_or(|b| metrics.rms_rad < b.rms_rad) {
+            result.best = Some(metrics);
+        }
+        result.last = Some(metrics);
+        result.completed_iterations = k;
+        if !options.drop_metrics {
+            result.metrics.push(metrics);
+        }
+        sink.on_iteration(&metrics);
+    }
+    result.series = recorder.map(|r| r.series);
+    sink.on_finish(&result);
+    Ok(result)
+}
