@@ -227,3 +227,19 @@ fn pdo_assignment_and_mapping_rules() {
     // But ordinary parameters can.
     assert_eq!(w(&mut b, 0x2B, 0x6072, 0, &[0xE8, 0x03]), None);
 }
+
+#[test]
+fn mailbox_repeat_reposts_the_last_reply() {
+    // SOEM's recovery when a mailbox read is lost (ETG.1000.4 §6.7.2): toggle the repeat
+    // request (SM1 activate bit 1); the drive posts the last reply again and mirrors the bit
+    // into the repeat acknowledge (SM1 PDI control bit 1).
+    let mut b = pre_op(128);
+    let first = upload(&mut b, 128, 0x1018, 2);
+    assert_eq!(b.fprd(0x080D, 1).0[0] & 0x08, 0, "read out");
+    assert_eq!(b.fpwr(0x080E, &[0x03]), 1);
+    assert_eq!(b.fprd(0x080F, 1).0[0] & 0x02, 0x02, "repeat acknowledged");
+    assert_eq!(b.fprd(0x080D, 1).0[0] & 0x08, 0x08, "reply posted again");
+    let (again, wkc) = b.fprd(0x1080, 128);
+    assert_eq!(wkc, 1);
+    assert_eq!(again, first);
+}

@@ -613,8 +613,7 @@ impl Esc {
                 let dat = (s - d_start) as usize..(e - d_start) as usize;
                 let phys = (u64::from(f.physical_start) + (s - f_start)) as u16;
                 if is_write {
-                    let chunk = data[dat].to_vec();
-                    write_hit |= self.ecat_write(phys, &chunk);
+                    write_hit |= self.ecat_write(phys, &data[dat]);
                 } else {
                     read_hit |= self.ecat_read(phys, &mut data[dat], false);
                 }

@@ -1,0 +1,91 @@
+//! `fourbar virtual-drive --iface IF`: the virtual EtherCAT servo drive (CiA 402, CST, the
+//! simulated four-bar of the configuration inside) on a network interface, for a master on
+//! the other end of a cable or veth pair. Needs root or CAP_NET_RAW. Runs until Ctrl-C.
+
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use ethercat_drive::slave::{DriveConfig, PlantClock, SlaveError, VirtualDrive, run_virtual_drive};
+use fourbar_core::Plant;
+
+use crate::error::{ConfigError, Error};
+
+/// Arguments of `fourbar virtual-drive`.
+#[derive(Debug, clap::Args)]
+pub struct VirtualDriveArgs {
+    /// Network interface to serve the drive on (e.g. one end of a veth pair).
+    #[arg(long)]
+    pub iface: String,
+    /// Configuration file: the robot, its start angle and the integrator of the plant.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Encoder counts per motor turn.
+    #[arg(long, default_value_t = 4096)]
+    pub counts_per_turn: u32,
+    /// Leave out the distributed-clock unit.
+    #[arg(long)]
+    pub no_dc: bool,
+}
+
+fn slave_error(e: &SlaveError) -> Error {
+    match e {
+        SlaveError::InvalidConfig { .. } | SlaveError::Params(_) => Error::Config(ConfigError {
+            origin: "virtual drive".to_owned(),
+            field: String::new(),
+            line_col: None,
+            reason: e.to_string(),
+        }),
+        SlaveError::NoSuchInterface { .. } => Error::flag("iface", e.to_string()),
+        _ => Error::Drive {
+            reason: e.to_string(),
+        },
+    }
+}
+
+/// Runs `fourbar virtual-drive`.
+///
+/// # Errors
+/// [`Error::Config`] for an unusable configuration or interface; [`Error::Drive`] when the
+/// socket cannot be opened (e.g. without CAP_NET_RAW) or fails.
+pub fn run(args: &VirtualDriveArgs) -> Result<(), Error> {
+    let cfg = crate::cli::load_config(args.config.as_deref())?;
+    let model = crate::runner::plant_model(&cfg)?;
+    let plant = Plant::new(model, cfg.trajectory.theta0_rad, cfg.simulation.integrator);
+    let drive_cfg = DriveConfig {
+        counts_per_motor_turn: args.counts_per_turn,
+        distributed_clocks: !args.no_dc,
+        // A drive on a wire runs on its own clock, frames or not.
+        clock: PlantClock::RealTime {
+            max_step_s: cfg.simulation.period_s,
+        },
+        ..DriveConfig::default()
+    };
+    let drive = VirtualDrive::new(drive_cfg, Box::new(plant)).map_err(|e| slave_error(&e))?;
+    let cancel = crate::log::install_sigint_flag().ok();
+    let status = run_virtual_drive(&args.iface, drive, |handle| {
+        eprintln!(
+            "virtual drive on {}: waiting for a master (Ctrl-C to stop)",
+            args.iface
+        );
+        if let Some(flag) = cancel {
+            let h = handle.clone();
+            std::thread::spawn(move || {
+                while !flag.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                h.stop();
+            });
+        }
+    })
+    .map_err(|e| slave_error(&e))?;
+    eprintln!(
+        "virtual drive stopped: AL {} ({}), {} frames, {} cycles, {} watchdog trips",
+        status.al_state,
+        status.al_status_code,
+        status.stats.frames,
+        status.stats.cycles,
+        status.stats.watchdog_trips
+    );
+    Ok(())
+}
