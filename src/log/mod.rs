@@ -15,6 +15,24 @@
 //! of data and any MCAP reader opens the rest. [`Logger::finish`] writes the real summary and
 //! footer.
 //!
+//! # File layout
+//!
+//! | what | where |
+//! | --- | --- |
+//! | samples ([`SampleRecord`]) | topic `/fourbar/sample`, schema `fourbar.SampleRecord` |
+//! | iteration metrics ([`IterationRecord`]) | `/fourbar/iteration`, `fourbar.IterationRecord` |
+//! | real-time cycle timing ([`TimingRecord`]) | `/fourbar/timing`, `fourbar.TimingRecord` |
+//! | wake-latency histograms ([`JitterHistogram`]) | `/fourbar/jitter`, `fourbar.JitterHistogram` |
+//! | logger progress ([`LogStatus`], every flush) | `/fourbar/log_status`, `fourbar.LogStatus` |
+//! | run description | metadata `fourbar.run`: `fourbar_version`, `log_format`, `command`, `started_unix_s`, `config_toml`, caller fields |
+//! | configuration file | attachment `config.toml` (`application/toml`) |
+//! | clean-finish counts | metadata `fourbar.summary`: `messages`, `dropped`, `wall_s`, `finished_unix_s` |
+//!
+//! Messages are JSON (`json` message encoding) with JSON schemas (`jsonschema` schema encoding,
+//! texts in [`records`]); log time = the record's `t_s` (or `t_ns`) since the start of the run.
+//! Chunks are zstd-compressed; a finished file has the usual summary section (statistics, chunk
+//! and metadata indexes).
+//!
 //! ```
 //! use fourbar::log::{Logger, RunInfo, SampleRecord, IterationRecord, read};
 //! # fn main() -> Result<(), fourbar::log::LogError> {
@@ -43,6 +61,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
+pub mod cli;
 pub mod read;
 pub mod records;
 pub mod report;

@@ -107,19 +107,39 @@ pub fn run(path: &Path, seconds: f64, out: &mut impl Write) -> Result<LogStats, 
     Ok(stats)
 }
 
-/// Writer throughput: pushes `samples` sample records as fast as the writer takes them (waiting
-/// sends, so none is dropped) and returns the counts with the wall time from the first push to
-/// the finished file, s.
-pub fn flood(path: &Path, samples: u64) -> Result<(LogStats, f64), LogError> {
-    let (logger, mut tx) = Logger::create(
+/// What [`flood`] measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FloodStats {
+    /// The finished log's counts.
+    pub log: LogStats,
+    /// Mean time of one push into the queue, ns (the control loop's cost per record).
+    pub push_ns: f64,
+    /// Wall time from the first push to the finished file, s.
+    pub wall_s: f64,
+}
+
+/// Writer throughput: pushes `samples` sample records back to back into a queue big enough to
+/// hold them all (up to 2^20; waiting sends beyond, so none is dropped), then finishes the log.
+pub fn flood(path: &Path, samples: u64) -> Result<FloodStats, LogError> {
+    let options = LoggerOptions {
+        queue_capacity: usize::try_from(samples.clamp(1, 1 << 20)).unwrap_or(1 << 20),
+        ..LoggerOptions::default()
+    };
+    let (logger, mut tx) = Logger::create_with(
         path,
         CONFIG_TOML,
         &RunInfo::new("__log-selftest --flood").with("samples", samples.to_string()),
+        options,
     )?;
     let start = Instant::now();
     for k in 0..samples {
         tx.send_wait(sample(k));
     }
-    let stats = logger.finish()?;
-    Ok((stats, start.elapsed().as_secs_f64()))
+    let push_s = start.elapsed().as_secs_f64();
+    let log = logger.finish()?;
+    Ok(FloodStats {
+        log,
+        push_ns: push_s * 1e9 / samples.max(1) as f64,
+        wall_s: start.elapsed().as_secs_f64(),
+    })
 }
