@@ -71,6 +71,9 @@ pub enum Error {
         /// The reason and the drive's account of its stop.
         reason: String,
     },
+    /// A mechanism file was refused, or an imported model failed `validate-model`
+    /// (exit code from [`prototype::cli::CliError::exit_code`]: 2 bad file, 1 failed validation).
+    Model(prototype::cli::CliError),
     /// The run was cancelled (SIGINT) before it finished.
     Cancelled {
         /// Iterations completed.
@@ -85,6 +88,7 @@ impl Error {
         match self {
             Self::Config(_) | Self::Io { .. } => 2,
             Self::Write { .. } | Self::Simulation { .. } | Self::Drive { .. } => 1,
+            Self::Model(e) => i32::from(e.exit_code()),
             Self::Cancelled { .. } => 130,
         }
     }
@@ -116,6 +120,7 @@ impl fmt::Display for Error {
                 "simulation failed at iteration {iteration}, sample {sample}: {source}"
             ),
             Self::Drive { reason } => write!(f, "drive stopped the run: {reason}"),
+            Self::Model(e) => write!(f, "{e}"),
             Self::Cancelled { completed } => {
                 write!(f, "cancelled after {completed} completed iterations")
             }

@@ -41,6 +41,9 @@ pub enum Command {
     Run(crate::rt::cli::RunArgs),
     /// Print the per-iteration summary, stored configuration and drop count of a run log.
     Report(crate::log::cli::ReportArgs),
+    /// Compare a model built from a URDF/MJCF file with the hand-derived four-bar along the
+    /// thesis cycle (thesis 2.6, Fig 2.11–2.12); fails (exit code 1) beyond the tolerance.
+    ValidateModel(prototype::cli::ValidateModelArgs),
     /// Log a paced test load (crash-safety tests, throughput runs).
     #[command(name = "__log-selftest", hide = true)]
     LogSelftest(crate::log::cli::SelftestArgs),
@@ -60,6 +63,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Some(Command::Run(a)) => crate::rt::cli::run(&a),
         Some(Command::Report(a)) => crate::log::cli::run_report(&a),
         Some(Command::LogSelftest(a)) => crate::log::cli::run_selftest(&a),
+        Some(Command::ValidateModel(a)) => prototype::cli::run(&a).map(drop).map_err(Error::Model),
     }
 }
 
