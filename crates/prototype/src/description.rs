@@ -31,6 +31,9 @@ pub struct LinkDesc {
     pub location: Location,
     /// Mass properties; `None` for a massless link (allowed only on the ground).
     pub inertial: Option<Inertial>,
+    /// The x axis of the link's own frame, world frame at the reference configuration (gives
+    /// the absolute link angle in the plane).
+    pub frame_x: Vector3<f64>,
 }
 
 /// The kinds of joint between links.
@@ -105,6 +108,9 @@ pub struct Description {
     pub input_joint: Option<usize>,
     /// Motor turns per link turn (URDF `mechanicalReduction`, MJCF `gear`); 1 if not given.
     pub transmission_ratio: f64,
+    /// Gravity, world frame, m/s² (URDF: the ROS convention, −9.81 along z; MJCF:
+    /// `<option gravity>`, default the same).
+    pub gravity_m_s2: Vector3<f64>,
 }
 
 impl Description {

@@ -201,6 +201,7 @@ impl Reader<'_> {
             name: name.clone(),
             location: location(node),
             inertial,
+            frame_x: world.rotation * Vector3::x(),
         });
         self.world.push(world);
         for s in children(node, "site") {
@@ -470,6 +471,10 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
             settings.eulerseq = [b[0], b[1], b[2]];
         }
     }
+    let gravity_m_s2 = match first_child(root, "option") {
+        Some(o) => ctx.vec3_or(o, "gravity", [0.0, 0.0, -9.81])?,
+        None => Vector3::new(0.0, 0.0, -9.81),
+    };
     let worldbody = ctx.child(root, "worldbody")?;
     let mut reader = Reader {
         ctx,
@@ -478,6 +483,7 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
             name: "world".to_owned(),
             location: location(worldbody),
             inertial: None,
+            frame_x: Vector3::x(),
         }],
         world: vec![Isometry3::identity()],
         joints: Vec::new(),
@@ -554,5 +560,6 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
         closures,
         input_joint,
         transmission_ratio,
+        gravity_m_s2,
     })
 }

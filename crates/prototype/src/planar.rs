@@ -100,6 +100,8 @@ struct Body {
     /// Bit `j` set when joint `j` lies on the path from the ground to this body.
     ancestors: u32,
     mass_kg: f64,
+    /// Angle of the body's own frame x axis in the plane at the reference configuration.
+    angle0_rad: f64,
     com0_m: V2,
     /// Inertia about the centre of mass, about the plane normal.
     inertia_kgm2: f64,
@@ -364,6 +366,19 @@ impl PlanarModel {
         };
         let e2 = normal.cross(&e1);
         let project = |p: &Vector3<f64>| V2::new(p.dot(&e1), p.dot(&e2));
+        // The model interface has no potential term: gravity must be along the joint axes
+        // (the thesis robot moves in the horizontal plane) or absent.
+        let g = desc.gravity_m_s2;
+        if g.cross(&normal).norm() > 1e-9 * g.norm().max(1.0) {
+            return Err(desc.file_error(ErrorKind::Unsupported {
+                what: format!(
+                    "gravity ({}, {}, {}) m/s² has a component in the plane of motion (normal \
+                     ({}, {}, {})); the model has no potential term, so the joint axes must be \
+                     vertical (URDF: gravity is -z) or gravity zero (MJCF <option gravity>)",
+                    g.x, g.y, g.z, normal.x, normal.y, normal.z
+                ),
+            }));
+        }
 
         // 5. Bodies: joint data and merged mass properties (parallel-axis theorem).
         let mut bodies = [Body::default(); MAX_JOINTS];
@@ -430,6 +445,10 @@ impl PlanarModel {
                 axis0,
                 ancestors,
                 mass_kg: mass,
+                angle0_rad: {
+                    let x = project(&desc.links[j.child].frame_x);
+                    x.y.atan2(x.x)
+                },
                 com0_m: project(&com),
                 inertia_kgm2: inertia_n,
                 damping: j.damping,
@@ -1067,6 +1086,23 @@ impl PlanarModel {
             closure_residual_m: solved.residual_m,
             newton_iterations: solved.iterations,
         })
+    }
+
+    /// Absolute angle in the plane (rad, counter-clockwise about the normal from the plane's
+    /// first axis, the projection of world x) of the frame of the link carried by joint `i`,
+    /// at the state of `ev`: the link angle of the thesis (φ2 = θ1 + θ2, θ3 for the example
+    /// files). `None` past the end.
+    #[must_use]
+    pub fn link_angle_rad(&self, ev: &Evaluation, i: usize) -> Option<f64> {
+        if i >= self.n {
+            return None;
+        }
+        let mask = self.bodies[i].ancestors;
+        let turned: f64 = (0..self.n)
+            .filter(|&j| mask & (1 << j) != 0 && !self.bodies[j].prismatic)
+            .map(|j| self.bodies[j].sign * ev.positions[j])
+            .sum();
+        Some(self.bodies[i].angle0_rad + turned)
     }
 
     /// Movable joints (= moving bodies) in the model.

@@ -368,6 +368,7 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
             name: rl.name.clone(),
             location: crate::description::xml::location(link_nodes[rl.node_index]),
             inertial,
+            frame_x: w.rotation * Vector3::x(),
         });
     }
     let mut joints = Vec::with_capacity(raw_joints.len());
@@ -461,5 +462,6 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
         closures,
         input_joint,
         transmission_ratio,
+        gravity_m_s2: Vector3::new(0.0, 0.0, -9.81),
     })
 }

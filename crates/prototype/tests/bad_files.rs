@@ -466,3 +466,63 @@ fn mutated_files_never_panic() {
         }
     }
 }
+
+#[test]
+fn gravity_in_the_plane_of_motion_is_refused() {
+    // The model has no potential term: the thesis robot stood up (housing turned 90° about x,
+    // joint axes horizontal, gravity −z in URDF) must be refused, not simulated weightless.
+    let text = edit(
+        &thesis_urdf(),
+        r#"<origin xyz="0 0 0.05" rpy="0 0 0"/>"#,
+        r#"<origin xyz="0 0 0.05" rpy="1.5707963267948966 0 0"/>"#,
+    );
+    let e = refuse(&text, "vertical.urdf");
+    match &e.kind {
+        ErrorKind::Unsupported { what } => assert!(what.contains("gravity"), "{what}"),
+        k => panic!("{k:?}"),
+    }
+    let standing = edit(
+        &thesis_mjcf(),
+        r#"<body name="base">"#,
+        r#"<body name="base" euler="1.5707963267948966 0 0">"#,
+    );
+    assert!(matches!(
+        refuse(&standing, "vertical.xml").kind,
+        ErrorKind::Unsupported { .. }
+    ));
+    // Without gravity any plane will do, with the same dynamics.
+    let weightless = edit(
+        &standing,
+        r#"<option gravity="0 0 -9.81"/>"#,
+        r#"<option gravity="0 0 0"/>"#,
+    );
+    let m = prototype::load_str(&weightless, "zero-g.xml").unwrap();
+    let flat = prototype::load(example("fourbar.xml")).unwrap();
+    for th in [0.7, 2.9] {
+        let (a, b) = (
+            m.evaluate(th, 2.0).unwrap().reduced,
+            flat.evaluate(th, 2.0).unwrap().reduced,
+        );
+        assert!((a.mass_kgm2 - b.mass_kgm2).abs() < 1e-15, "{a:?} {b:?}");
+        assert!((a.bias_nm - b.bias_nm).abs() < 1e-15, "{a:?} {b:?}");
+    }
+}
+
+#[test]
+fn parallel_singularity_is_refused() {
+    // Link 2 turned to point back along the ground line: B, C and P collinear, links 2 and 3
+    // aligned, the closure Jacobian of the dependent joints singular.
+    let text = edit(
+        &thesis_mjcf(),
+        r#"euler="0 0 2.6287897014942664""#,
+        r#"euler="0 0 3.141592653589793""#,
+    );
+    let text = edit(
+        &text,
+        r#"euler="0 0 0.6951930998290507""#,
+        r#"euler="0 0 0""#,
+    );
+    let e = refuse(&text, "toggle.xml");
+    assert_eq!(e.kind, ErrorKind::ParallelSingularity { input: 0.0 });
+    assert_eq!(e.location.element, r#"<joint name="joint1">"#);
+}

@@ -346,3 +346,23 @@ fn the_model_can_be_shared_between_threads() {
     let t = std::thread::spawn(move || copy.reduced(1.0, 2.0).unwrap());
     assert_eq!(t.join().unwrap(), m.reduced(1.0, 2.0).unwrap());
 }
+
+#[test]
+fn link_angles_are_the_thesis_angles() {
+    let m = urdf();
+    let (j1, j2, j3) = (
+        m.joint_index("joint1").unwrap(),
+        m.joint_index("joint2").unwrap(),
+        m.joint_index("joint3").unwrap(),
+    );
+    for i in 0..50 {
+        let th = -4.0 + i as f64 * 0.173;
+        let ev = m.evaluate(th, 0.0).unwrap();
+        let h = hand(th);
+        assert!(wrap(m.link_angle_rad(&ev, j1).unwrap() - th).abs() < 1e-14);
+        assert!(wrap(m.link_angle_rad(&ev, j2).unwrap() - h.phi2).abs() < 1e-13);
+        assert!(wrap(m.link_angle_rad(&ev, j3).unwrap() - h.theta3).abs() < 1e-13);
+    }
+    let ev = m.evaluate(0.0, 0.0).unwrap();
+    assert_eq!(m.link_angle_rad(&ev, 3), None);
+}
