@@ -350,6 +350,9 @@ pub struct LogConfig {
     /// Log every sample (desired, reference, measured, torques, terms), not only per-iteration
     /// metrics.
     pub per_sample: bool,
+    /// With `per_sample`, log the samples of iteration 1, of every iteration that is a multiple
+    /// of this, and of the last one (1 = every iteration).
+    pub sample_every_iterations: u32,
 }
 
 impl Default for LogConfig {
@@ -358,6 +361,7 @@ impl Default for LogConfig {
             enabled: true,
             directory: "runs".to_owned(),
             per_sample: true,
+            sample_every_iterations: 10,
         }
     }
 }
@@ -524,6 +528,9 @@ impl Config {
         }
         if s.iterations == 0 {
             return bad("simulation.iterations", "must be >= 1".to_owned());
+        }
+        if self.log.sample_every_iterations == 0 {
+            return bad("log.sample_every_iterations", "must be >= 1".to_owned());
         }
         if s.substeps == 0 {
             return bad("simulation.substeps", "must be >= 1".to_owned());

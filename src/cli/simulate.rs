@@ -12,7 +12,11 @@ use crate::config::{
     Config, CtLaw, Derivative, Edge, Injection, LawKind, Operation, QFilter, Timing, WatchdogAction,
 };
 use crate::error::Error;
-use crate::runner::{IterationMetrics, RunOptions, RunResult, RunSink};
+use crate::log::{
+    IterationRecord, LogSender, Logger, RunInfo as LogRunInfo, SampleRecord as LogSample,
+    WatchdogEvent as LogWatchdog,
+};
+use crate::runner::{IterationMetrics, RunOptions, RunResult, RunSink, SampleRecord};
 use fourbar_core::Integrator;
 
 /// Arguments of `fourbar simulate`: every field of the configuration that an experiment varies,
@@ -239,16 +243,78 @@ pub fn effective_config(args: &SimulateArgs) -> Result<Config, Error> {
     Ok(cfg)
 }
 
-/// A sink that drives a progress bar.
+/// The sink of `fourbar simulate`: a progress bar and, optionally, the MCAP log.
 struct Progress {
     bar: ProgressBar,
     first_rms: f64,
+    first_max: f64,
+    log: Option<LogSender>,
+    per_sample: bool,
+    ratio: f64,
+    cycle_s: f64,
+    every: usize,
+    iterations: usize,
 }
 
 impl RunSink for Progress {
+    fn wants_samples(&self) -> bool {
+        self.log.is_some() && self.per_sample
+    }
+
+    fn on_sample(&mut self, r: &SampleRecord) {
+        let k = r.iteration;
+        if !(k == 1 || k % self.every == 0 || k == self.iterations) {
+            return;
+        }
+        let Some(tx) = self.log.as_mut() else {
+            return;
+        };
+        let s = &r.step;
+        // Offline the simulation outruns the writer: wait for room rather than drop records.
+        tx.send_wait(LogSample {
+            t_s: r.t_s,
+            iteration: u32::try_from(r.iteration).unwrap_or(u32::MAX),
+            sample: u32::try_from(s.sample_index).unwrap_or(u32::MAX),
+            desired_rad: s.desired.pos_rad,
+            desired_vel_rad_s: s.desired.vel_rad_s,
+            reference_rad: s.reference.pos_rad,
+            measured_rad: r.measured_theta_rad,
+            measured_vel_rad_s: r.measured_theta_d_rad_s,
+            error_rad: s.desired.pos_rad - r.theta_rad,
+            tau_link_nm: r.applied_tau_link_nm,
+            tau_motor_nm: r.applied_tau_link_nm / self.ratio,
+            correction: s.correction,
+            acc_ff_rad_s2: s.terms.acc_ff_rad_s2,
+            p_rad_s2: s.terms.p_rad_s2,
+            i_rad_s2: s.terms.i_rad_s2,
+            d_rad_s2: s.terms.d_rad_s2,
+            u_rad_s2: s.terms.u_rad_s2,
+            saturated: s.saturated,
+        });
+    }
+
     fn on_iteration(&mut self, m: &IterationMetrics) {
         if m.iteration == 1 {
             self.first_rms = m.rms_rad;
+            self.first_max = m.max_abs_rad;
+        }
+        if let Some(tx) = self.log.as_mut() {
+            let event = match m.watchdog.map(|e| e.action) {
+                Some(WatchdogAction::Rollback) => LogWatchdog::RolledBack,
+                Some(WatchdogAction::Freeze) => LogWatchdog::Frozen,
+                None => LogWatchdog::None,
+            };
+            #[allow(clippy::cast_precision_loss)]
+            let t_s = m.iteration as f64 * self.cycle_s;
+            tx.send_wait(IterationRecord {
+                t_s,
+                iteration: u32::try_from(m.iteration).unwrap_or(u32::MAX),
+                rms_rad: m.rms_rad,
+                max_abs_rad: m.max_abs_rad,
+                rms_ratio: m.rms_rad / self.first_rms,
+                max_ratio: m.max_abs_rad / self.first_max,
+                watchdog_event: event,
+            });
         }
         self.bar.inc(1);
         if m.iteration % 10 == 0 || m.iteration == 1 {
@@ -398,24 +464,61 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         cancel: cancel.as_deref(),
         ..RunOptions::default()
     };
+    let (logger, sender) = if cfg.log.enabled {
+        let path = log_path(&cfg.log.directory);
+        std::fs::create_dir_all(&cfg.log.directory).map_err(|e| Error::Write {
+            path: cfg.log.directory.clone(),
+            reason: e.to_string(),
+        })?;
+        let config_toml = toml::to_string(&cfg).unwrap_or_default();
+        let info = LogRunInfo::new("simulate").with("summary", describe(&cfg));
+        let (logger, tx) = Logger::create(&path, &config_toml, &info).map_err(|e| Error::Write {
+            path: path.display().to_string(),
+            reason: e.reason(),
+        })?;
+        (Some(logger), Some(tx))
+    } else {
+        (None, None)
+    };
     let mut progress = Progress {
         bar,
         first_rms: 1.0,
+        first_max: 1.0,
+        log: sender,
+        per_sample: cfg.log.per_sample,
+        ratio: cfg.robot.transmission_ratio,
+        cycle_s: cfg.trajectory.period_s(),
+        every: cfg.log.sample_every_iterations.max(1) as usize,
+        iterations: cfg.simulation.iterations as usize,
     };
     eprintln!("{}", describe(&cfg));
-    let result = crate::runner::run(&cfg, &options, &mut progress)?;
+    let outcome = crate::runner::run(&cfg, &options, &mut progress);
     progress.bar.finish_and_clear();
-    report(&cfg, args, &result)
-}
-
-fn report(_cfg: &Config, args: &SimulateArgs, result: &RunResult) -> Result<(), Error> {
-    print!("{}", summary_table(&result.metrics));
-    for e in &result.watchdog_events {
-        println!("watchdog: {e:?}");
-    }
-    if let Some(path) = &args.metrics_csv {
-        super::write_file(path, &metrics_csv(&result.metrics))?;
-        println!("metrics: {}", path.display());
+    // Close the log whatever happened, so the file is complete.
+    drop(progress.log.take());
+    let log_stats = match logger {
+        Some(l) => {
+            let path = l.path().to_path_buf();
+            let stats = l.finish().map_err(|e| Error::Write {
+                path: path.display().to_string(),
+                reason: e.reason(),
+            })?;
+            Some((path, stats))
+        }
+        None => None,
+    };
+    let result = outcome?;
+    report(args, &result)?;
+    if let Some((path, stats)) = log_stats {
+        // Display only: precision loss above 2^52 bytes is irrelevant.
+        #[allow(clippy::cast_precision_loss)]
+        let mb = stats.bytes as f64 / 1e6;
+        println!(
+            "log: {} ({} messages, {} dropped, {mb:.1} MB)",
+            path.display(),
+            stats.messages,
+            stats.dropped,
+        );
     }
     if result.cancelled {
         return Err(Error::Cancelled {
@@ -423,4 +526,65 @@ fn report(_cfg: &Config, args: &SimulateArgs, result: &RunResult) -> Result<(), 
         });
     }
     Ok(())
+}
+
+/// A fresh log path under `dir`: `simulate-<UTC time>-<pid>.mcap`.
+fn log_path(dir: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    let (y, mo, d) = civil_from_days(days);
+    PathBuf::from(dir).join(format!(
+        "simulate-{y:04}{mo:02}{d:02}T{:02}{:02}{:02}Z-{}.mcap",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60,
+        std::process::id()
+    ))
+}
+
+/// Gregorian date of a day count since 1970-01-01 (H. Hinnant's `civil_from_days`).
+fn civil_from_days(days: u64) -> (u64, u64, u64) {
+    let z = days + 719_468;
+    let era = z / 146_097;
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + u64::from(m <= 2);
+    (y, m, d)
+}
+
+fn report(args: &SimulateArgs, result: &RunResult) -> Result<(), Error> {
+    print!("{}", summary_table(&result.metrics));
+    for e in &result.watchdog_events {
+        println!(
+            "watchdog at iteration {}: {:?}; {:?} (restored iteration {})",
+            e.iteration + 1,
+            e.trigger,
+            e.action,
+            e.restored_iteration + 1
+        );
+    }
+    if let Some(path) = &args.metrics_csv {
+        super::write_file(path, &metrics_csv(&result.metrics))?;
+        println!("metrics: {}", path.display());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn civil_dates_match_known_days() {
+        assert_eq!(civil_from_days(0), (1970, 1, 1));
+        // 2000-02-29 is day 11 016; 2026-12-13 is day 20 800.
+        assert_eq!(civil_from_days(11_016), (2000, 2, 29));
+        assert_eq!(civil_from_days(20_800), (2026, 12, 13));
+    }
 }
