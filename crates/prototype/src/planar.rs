@@ -35,8 +35,8 @@
 //! At build time the chain is assembled at the file's configuration and followed by
 //! predictor–corrector continuation over the input's whole range (a full turn for a continuous
 //! joint), storing the dependent coordinates and their slopes `S` at [`TABLE_NODES`] + 1 nodes.
-//! An evaluation takes its Newton start from the cubic Hermite interpolant of that table (an
-//! error of order 1e-9 rad), so Newton converges in one or two steps to the solution on the
+//! An evaluation takes its Newton start from the cubic Hermite interpolant of that table (its
+//! error is O(h⁴) with h = 2π/256), so Newton converges in one or two steps to the solution on the
 //! branch of the file's configuration, whatever the previous call was; the iteration count is
 //! capped ([`MAX_NEWTON`]). Build-time continuation refuses ranges where the chain cannot close
 //! or meets a parallel singularity, so no evaluation inside the range can fail for those
@@ -1189,6 +1189,39 @@ impl PlanarModel {
             });
         }
         b.inertia_kgm2 = new;
+        Ok(self)
+    }
+
+    /// The model with extra terms on the input joint, link side: viscous friction
+    /// (N·m·s/rad), Coulomb friction (N·m) and reflected rotor inertia (kg·m²; a motor-side
+    /// inertia J_r enters as J_r·ratio²). The plant effects of a simulation configuration
+    /// (`simulation.plant`) map onto these.
+    ///
+    /// # Errors
+    /// `BadValue` if a term is negative or not finite.
+    pub fn with_input_joint_terms(
+        mut self,
+        viscous_nms_per_rad: f64,
+        coulomb_nm: f64,
+        rotor_inertia_link_kgm2: f64,
+    ) -> Result<Self, ErrorKind> {
+        for (attribute, v) in [
+            ("viscous_nms_per_rad", viscous_nms_per_rad),
+            ("coulomb_nm", coulomb_nm),
+            ("rotor_inertia_link_kgm2", rotor_inertia_link_kgm2),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ErrorKind::BadValue {
+                    attribute,
+                    value: v.to_string(),
+                    expected: "a non-negative number",
+                });
+            }
+        }
+        let b = &mut self.bodies[self.input];
+        b.damping += viscous_nms_per_rad;
+        b.friction += coulomb_nm;
+        b.armature += rotor_inertia_link_kgm2;
         Ok(self)
     }
 

@@ -338,6 +338,24 @@ fn joint_friction_and_armature_match_the_hand_model() {
 }
 
 #[test]
+fn plant_effects_on_the_input_joint_match_the_hand_model() {
+    let m = urdf()
+        .with_input_joint_terms(0.004, 0.01, 3e-5 * 16.0)
+        .unwrap();
+    let mut params = fourbar_core::RobotParams::THESIS;
+    params.viscous_nms_per_rad = 0.004;
+    params.coulomb_nm = 0.01;
+    params.rotor_inertia_kgm2 = 3e-5; // motor side, x 4² on the link side
+    let hand_model = FourBarModel::new(params).unwrap();
+    for (th, w, a) in [(0.2, 3.0, 10.0), (2.2, -6.0, -40.0), (5.0, 0.0, 1.0)] {
+        let x = m.inverse_dynamics(th, w, a).unwrap();
+        let y = hand_model.inverse_dynamics(th, w, a).unwrap();
+        assert!((x - y).abs() < 1e-15, "{x} {y}");
+    }
+    assert!(urdf().with_input_joint_terms(-1.0, 0.0, 0.0).is_err());
+}
+
+#[test]
 fn the_model_can_be_shared_between_threads() {
     fn shareable<T: Send + Sync + Clone + 'static>(_: &T) {}
     let m = urdf();
@@ -365,4 +383,53 @@ fn link_angles_are_the_thesis_angles() {
     }
     let ev = m.evaluate(0.0, 0.0).unwrap();
     assert_eq!(m.link_angle_rad(&ev, 3), None);
+}
+
+#[test]
+fn a_link_split_into_welded_parts_is_one_rigid_body() {
+    // Link 2 as two halves welded by a fixed joint (turned 90°): m2/2 each, centres of mass
+    // a = 30 mm either side of Lc2, each Izz = I2/2 − (m2/2)a², so that the parallel-axis
+    // theorem gives back m2, Lc2 and I2 exactly.
+    let a = 0.03;
+    let half_izz = I2 / 2.0 - M2 / 2.0 * a * a;
+    let text = std::fs::read_to_string(example("fourbar.urdf")).unwrap();
+    let start = text.find(r#"<link name="link2">"#).unwrap();
+    let end = start + text[start..].find("</link>").unwrap() + "</link>".len();
+    let split = format!(
+        r#"<link name="link2">
+    <inertial>
+      <origin xyz="{c1} 0 0"/>
+      <mass value="{m}"/>
+      <inertia ixx="1e-5" ixy="0" ixz="0" iyy="1.5e-4" iyz="0" izz="{half_izz}"/>
+    </inertial>
+  </link>
+  <link name="link2_outer">
+    <inertial>
+      <origin xyz="0 -{c2} 0"/>
+      <mass value="{m}"/>
+      <inertia ixx="1.5e-4" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="{half_izz}"/>
+    </inertial>
+  </link>
+  <joint name="link2_weld" type="fixed">
+    <parent link="link2"/>
+    <child link="link2_outer"/>
+    <origin xyz="0.06 0 0" rpy="0 0 1.5707963267948966"/>
+  </joint>"#,
+        c1 = LC2 - a,
+        c2 = LC2 + a - 0.06,
+        m = M2 / 2.0,
+    );
+    let text = format!("{}{}{}", &text[..start], split, &text[end..]);
+    let m = prototype::load_str(&text, "split.urdf").unwrap();
+    assert_eq!(m.joint_count(), 3);
+    let j2 = m.joint_index("joint2").unwrap();
+    assert!((m.body_mass_kg(j2).unwrap() - M2).abs() < 1e-15);
+    assert!((m.body_inertia_kgm2(j2).unwrap() - I2).abs() < 1e-15);
+    let whole = urdf();
+    for i in 0..40 {
+        let th = i as f64 * 0.161;
+        let (x, y) = (m.reduced(th, 3.0).unwrap(), whole.reduced(th, 3.0).unwrap());
+        assert!((x.mass_kgm2 - y.mass_kgm2).abs() < 1e-12 * y.mass_kgm2);
+        assert!((x.bias_nm - y.bias_nm).abs() < 1e-12 * 9.0 * bias_scale());
+    }
 }
