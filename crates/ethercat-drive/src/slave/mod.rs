@@ -102,6 +102,11 @@ pub enum SlaveError {
     EtherCrab(ethercrab::error::Error),
     /// The robot parameters do not describe a valid four-bar.
     Params(fourbar_core::ParamError),
+    /// [`testing::bring_to_op_cst`]: the drive refused a bring-up step.
+    BringUp {
+        /// The step.
+        step: &'static str,
+    },
 }
 
 impl fmt::Display for SlaveError {
@@ -126,6 +131,7 @@ impl fmt::Display for SlaveError {
             Self::Poisoned => f.write_str("virtual drive: a thread panicked while holding it"),
             Self::EtherCrab(e) => write!(f, "virtual drive: ethercrab PDU loop: {e}"),
             Self::Params(e) => write!(f, "virtual drive: plant parameters: {e}"),
+            Self::BringUp { step } => write!(f, "virtual drive: bring-up step refused: {step}"),
         }
     }
 }
