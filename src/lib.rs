@@ -9,6 +9,7 @@ pub mod config;
 pub mod controller;
 pub mod error;
 pub mod reproduce;
+pub mod rt;
 pub mod runner;
 
 pub use config::Config;

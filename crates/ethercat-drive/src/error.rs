@@ -278,6 +278,11 @@ pub enum Error {
         /// Value found.
         found: u32,
     },
+    /// A process-data frame did not come back before the cycle deadline.
+    FrameTimeout {
+        /// The deadline, µs.
+        timeout_us: u32,
+    },
     /// The TX/RX thread ended unexpectedly (its message is in the stop report).
     TransportEnded,
     /// An error from the ethercrab master.
@@ -370,6 +375,9 @@ impl fmt::Display for Error {
                 f,
                 "device {field} is {found:#010x}, expected {expected:#010x}"
             ),
+            Error::FrameTimeout { timeout_us } => {
+                write!(f, "process-data frame not back within {timeout_us} µs")
+            }
             Error::TransportEnded => f.write_str("the EtherCAT TX/RX thread ended"),
             #[cfg(feature = "std")]
             Error::EtherCat(e) => write!(f, "EtherCAT: {e}"),

@@ -112,7 +112,7 @@ fn torque_limit_is_enforced_by_the_master() {
 fn dropped_frames_within_tolerance_are_counted_and_ridden_out() {
     let cfg = MasterConfig {
         max_consecutive_bad_cycles: 5,
-        pdu_timeout_s: 0.01,
+        cycle_timeout_s: 0.005,
         ..fast_config()
     };
     let (mut master, drive) = bus(DriveConfig::default(), cfg).unwrap();
@@ -138,7 +138,7 @@ fn dropped_frames_within_tolerance_are_counted_and_ridden_out() {
 fn dropped_frames_beyond_tolerance_stop_with_a_readable_reason() {
     let cfg = MasterConfig {
         max_consecutive_bad_cycles: 2,
-        pdu_timeout_s: 0.01,
+        cycle_timeout_s: 0.005,
         ..fast_config()
     };
     let (mut master, drive) = bus(DriveConfig::default(), cfg).unwrap();
@@ -240,7 +240,7 @@ fn watchdog_expiry_stops_with_the_al_status_code() {
 fn link_loss_stops_and_the_drive_watchdog_takes_torque_off() {
     let cfg = MasterConfig {
         max_consecutive_bad_cycles: 3,
-        pdu_timeout_s: 0.01,
+        cycle_timeout_s: 0.005,
         stop_timeout_s: 0.3,
         ..fast_config()
     };
@@ -271,4 +271,49 @@ fn link_loss_stops_and_the_drive_watchdog_takes_torque_off() {
     assert!(!st.power_state.torque_possible(), "{:?}", st.power_state);
     drive.inject(Fault::LinkUp).unwrap();
     drive.stop();
+}
+
+#[test]
+fn distributed_clocks_bring_up_and_cycle() {
+    let cfg = MasterConfig {
+        distributed_clocks: true,
+        // SYNC0 at the drive's 1 ms cycle (it refuses a SYNC0 faster than it can follow).
+        cycle_period_s: 1e-3,
+        ..fast_config()
+    };
+    let plant = Box::new(InertiaPlant::new(J_KGM2, 4.0));
+    let drive = DriveHandle::new(VirtualDrive::new(DriveConfig::default(), plant).unwrap());
+    let d = drive.clone();
+    let transport = Transport::custom(move |tx, rx| {
+        inprocess::run(tx, rx, &[d])
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    });
+    let mut master = match Master::start(cfg, transport) {
+        Ok(m) => m,
+        Err(e) => panic!("{e}; drive: {:?}", drive.status().unwrap()),
+    };
+    assert!(master.info().distributed_clocks);
+    for _ in 0..20 {
+        let fb = master.cycle(0.0).unwrap();
+        assert!(fb.fresh);
+    }
+    let report = master.stop(None);
+    assert!(report.disabled, "{report}");
+}
+
+#[test]
+fn refused_sync0_cycle_is_reported_with_the_al_status_code() {
+    let cfg = MasterConfig {
+        distributed_clocks: true,
+        // 100 µs SYNC0 is below what the virtual drive accepts.
+        cycle_period_s: 1e-4,
+        state_timeout_s: 0.5,
+        ..fast_config()
+    };
+    let err = bus(DriveConfig::default(), cfg).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "drive in AL state PRE-OP, expected SAFE-OP; AL status code 0x0036: DC SYNC0 cycle time"
+    );
 }

@@ -81,11 +81,13 @@ pub struct MasterConfig {
     pub distributed_clocks: bool,
     /// SYNC0 shift relative to the cycle start, s.
     pub sync0_shift_s: f64,
-    /// How long one frame may take to come back, s. ethercrab has one PDU timeout for the
-    /// bring-up (SII, mailbox) and the cyclic exchange, so it must cover a loaded machine's
-    /// worst case; a lost frame then delays that cycle by this much (counted as bad, and the
-    /// loop re-anchors its schedule).
+    /// How long a frame of the bring-up and stop sequences (SII, mailbox, AL) may take to
+    /// come back, s: generous, for a loaded machine.
     pub pdu_timeout_s: f64,
+    /// Deadline of a process-data frame in the cyclic exchange, s: a frame not back by then
+    /// is a lost frame (a bad cycle) and is given up, so one loss delays a cycle by at most
+    /// this much.
+    pub cycle_timeout_s: f64,
     /// AL state transition timeout, s.
     pub state_timeout_s: f64,
     /// Mailbox (SDO) response timeout, s.
@@ -112,7 +114,8 @@ impl Default for MasterConfig {
             max_consecutive_bad_cycles: 5,
             distributed_clocks: false,
             sync0_shift_s: 0.0,
-            pdu_timeout_s: 0.02,
+            pdu_timeout_s: 0.1,
+            cycle_timeout_s: 0.005,
             state_timeout_s: 5.0,
             mailbox_timeout_s: 1.0,
             enable_timeout_s: 2.0,
@@ -136,6 +139,7 @@ impl MasterConfig {
         }
         for (field, value) in [
             ("pdu_timeout_s", self.pdu_timeout_s),
+            ("cycle_timeout_s", self.cycle_timeout_s),
             ("state_timeout_s", self.state_timeout_s),
             ("mailbox_timeout_s", self.mailbox_timeout_s),
             ("enable_timeout_s", self.enable_timeout_s),
@@ -306,6 +310,7 @@ pub struct Master {
     cia: Cia402Master,
     policy: FaultPolicy,
     expected_wkc: u16,
+    station: u16,
     last: Feedback,
     stopped: bool,
 }
@@ -367,6 +372,16 @@ where
         .map_err(sdo(pdo.index, 0))
 }
 
+/// AL status 0x0130 and AL status code 0x0134 of the device at `station`, read directly
+/// (ETG.1000.6 §6.4); `Unknown(0)` / 0 when the bus does not answer.
+fn read_al(md: &MainDevice<'_>, station: u16) -> (AlState, AlStatusCode) {
+    let state = block_on(ethercrab::Command::fprd(station, 0x0130).receive::<u8>(md))
+        .map_or(AlState::Unknown(0), AlState::from_raw);
+    let code = block_on(ethercrab::Command::fprd(station, 0x0134).receive::<u16>(md))
+        .map_or(AlStatusCode(0), AlStatusCode);
+    (state, code)
+}
+
 fn al_state_of(s: SubDeviceState) -> AlState {
     AlState::from_raw(u8::from(s))
 }
@@ -418,6 +433,7 @@ impl Master {
             cia: Cia402Master::new(),
             policy: FaultPolicy::new(config.max_consecutive_bad_cycles),
             expected_wkc: 3,
+            station: 0,
             last: Feedback {
                 theta_rad: 0.0,
                 theta_rad_s: 0.0,
@@ -459,8 +475,10 @@ impl Master {
         }
         let mut info = self.info.clone();
         let mut units = self.units;
+        let station;
         {
             let sd = group.subdevice(md, 0)?;
+            station = sd.configured_address();
             let id = sd.identity();
             info.name = sd.name().to_owned();
             info.vendor_id = id.vendor_id;
@@ -525,10 +543,27 @@ impl Master {
             })?;
         }
         let period = cfg.period();
+        // A refused transition shows in ethercrab only as a timeout: read why from the drive.
+        let refused = |wanted: AlState| {
+            move |e: ethercrab::error::Error| match e {
+                ethercrab::error::Error::Timeout(_) => {
+                    let (actual, code) = read_al(md, station);
+                    Error::AlState {
+                        expected: wanted,
+                        actual,
+                        code,
+                    }
+                }
+                other => Error::EtherCat(other),
+            }
+        };
         let op = if cfg.distributed_clocks {
             for mut sd in group.iter_mut(md) {
                 sd.set_dc_sync(DcSync::Sync0);
             }
+            // FMMUs first: configure_dc_sync only relabels the group state, it does not map
+            // the process data (ethercrab's own DC example does the same order).
+            let group = block_on(group.into_pre_op_pdi(md))?;
             let g: Group<PreOpPdi, HasDc> = block_on(group.configure_dc_sync(
                 md,
                 DcConfiguration {
@@ -537,12 +572,12 @@ impl Master {
                     sync0_shift: Duration::from_secs_f64(cfg.sync0_shift_s.max(0.0)),
                 },
             ))?;
-            let g = block_on(g.into_safe_op(md))?;
-            OpGroup::Dc(block_on(g.request_into_op(md))?)
+            let g = block_on(g.into_safe_op(md)).map_err(refused(AlState::SafeOp))?;
+            OpGroup::Dc(block_on(g.request_into_op(md)).map_err(refused(AlState::Op))?)
         } else {
             let g = block_on(group.into_pre_op_pdi(md))?;
-            let g = block_on(g.into_safe_op(md))?;
-            OpGroup::Plain(block_on(g.request_into_op(md))?)
+            let g = block_on(g.into_safe_op(md)).map_err(refused(AlState::SafeOp))?;
+            OpGroup::Plain(block_on(g.request_into_op(md)).map_err(refused(AlState::Op))?)
         };
         // Process image must be exactly the CST layout.
         let (inputs, outputs) = with_group!(&op, g => {
@@ -553,6 +588,7 @@ impl Master {
         });
         self.info = info;
         self.units = units;
+        self.station = station;
         self.group = Some(op);
         if inputs != CstInputs::LEN || outputs != CstOutputs::LEN {
             return Err(Error::ProcessImageSize { outputs, inputs });
@@ -580,11 +616,26 @@ impl Master {
         let md = self.maindevice.as_ref().ok_or(Error::TransportEnded)?;
         let group = self.group.as_ref().ok_or(Error::TransportEnded)?;
         let expected = self.expected_wkc;
+        let deadline = Duration::from_secs_f64(self.config.cycle_timeout_s);
         with_group!(group, g => {
             let sd = g.subdevice(md, 0)?;
             out.pack(&mut sd.outputs_raw_mut())?;
-            let resp = block_on(g.tx_rx(md))
-                .map(|r| (r.working_counter, r.subdevice_states.first().copied()));
+            // Give the frame up at the cycle deadline: dropping ethercrab's future releases
+            // its frame slot, and a late reply is then discarded like a lost one.
+            let resp = block_on(futures_lite::future::or(
+                async { Some(g.tx_rx(md).await) },
+                async {
+                    async_io::Timer::after(deadline).await;
+                    None
+                },
+            ));
+            let resp = match resp {
+                Some(r) => r.map(|r| (r.working_counter, r.subdevice_states.first().copied())),
+                None => return Ok((AlState::Unknown(0), Err(BadCycle::NoAnswer(Error::FrameTimeout {
+                    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                    timeout_us: (self.config.cycle_timeout_s * 1e6) as u32,
+                })))),
+            };
             match resp {
                 Err(e) => Ok((AlState::Unknown(0), Err(BadCycle::NoAnswer(Error::EtherCat(e))))),
                 Ok((wkc, state)) => {
@@ -600,15 +651,9 @@ impl Master {
     }
 
     fn al_status_code(&self) -> AlStatusCode {
-        let (Some(md), Some(group)) = (self.maindevice.as_ref(), self.group.as_ref()) else {
-            return AlStatusCode(0);
-        };
-        with_group!(group, g => {
-            g.subdevice(md, 0)
-                .ok()
-                .and_then(|sd| block_on(sd.register_read::<u16>(0x0134u16)).ok())
-                .map_or(AlStatusCode(0), AlStatusCode)
-        })
+        self.maindevice
+            .as_ref()
+            .map_or(AlStatusCode(0), |md| read_al(md, self.station).1)
     }
 
     fn read_error_code(&self) -> ErrorCode {

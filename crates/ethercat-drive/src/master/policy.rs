@@ -121,7 +121,7 @@ impl FaultPolicy {
 /// The kind of the last bad cycle, kept in [`Error::TooManyBadCycles`] (`Copy` and small).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum BadCycleKind {
-    /// No answer; the ethercrab error, when there was one.
+    /// No answer: the ethercrab error, or `None` when the cycle deadline passed first.
     NoAnswer(Option<ethercrab::error::Error>),
     /// Wrong working counter.
     WorkingCounter {
@@ -148,7 +148,9 @@ impl core::fmt::Display for BadCycleKind {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             BadCycleKind::NoAnswer(Some(e)) => write!(f, "no answer to the frame ({e})"),
-            BadCycleKind::NoAnswer(None) => f.write_str("no answer to the frame"),
+            BadCycleKind::NoAnswer(None) => {
+                f.write_str("no answer to the frame (cycle deadline passed)")
+            }
             BadCycleKind::WorkingCounter { expected, received } => {
                 write!(f, "working counter {received}, expected {expected}")
             }

@@ -1,0 +1,274 @@
+//! `fourbar run`: the ILC cycles in real time against the simulated plant (`--drive sim`), an
+//! EtherCAT servo drive on a network interface (`--drive ethercat --iface IF`), or the virtual
+//! servo drive in process (`--drive virtual`, EtherCAT frames with no socket and no privileges).
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+
+use clap::{Args, ValueEnum};
+use ethercat_drive::master::{Master, MasterConfig, Transport};
+use ethercat_drive::slave::{DriveConfig, DriveHandle, PlantClock, VirtualDrive, inprocess};
+use fourbar_core::Plant;
+
+use super::{EthercatDrive, RtOptions, RtSummary, SimDrive, controller_for, run_loop};
+use crate::config::Config;
+use crate::error::{ConfigError, Error};
+use crate::log::{LogSender, Logger, RunInfo};
+
+/// Which drive executes the torque.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum DriveKind {
+    /// The simulated plant, stepped in the loop.
+    #[default]
+    Sim,
+    /// An EtherCAT CiA 402 drive on `--iface` (needs CAP_NET_RAW).
+    Ethercat,
+    /// The virtual servo drive in process, over EtherCAT frames (no privileges).
+    Virtual,
+}
+
+/// Arguments of `fourbar run`.
+#[derive(Debug, Default, Args)]
+#[allow(clippy::struct_excessive_bools)]
+pub struct RunArgs {
+    /// Drive: sim, ethercat or virtual.
+    #[arg(long, value_enum, default_value_t = DriveKind::Sim)]
+    pub drive: DriveKind,
+    /// Network interface of the EtherCAT bus (with `--drive ethercat`).
+    #[arg(long, value_name = "IF")]
+    pub iface: Option<String>,
+    /// Experiment configuration (robot, trajectory, controller, ILC, period).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// EtherCAT master settings (TOML of `MasterConfig`: units, limits, fault policy, DC…).
+    #[arg(long, value_name = "FILE")]
+    pub ethercat_config: Option<PathBuf>,
+    /// Number of ILC iterations (cycles).
+    #[arg(long, value_name = "K")]
+    pub iterations: Option<u32>,
+    /// Control and bus cycle period, s (0.001 = 1 kHz; 0.00025 = 4 kHz).
+    #[arg(long, value_name = "S")]
+    pub period_s: Option<f64>,
+    /// Request SCHED_FIFO at this priority (1–99).
+    #[arg(long, value_name = "PRIO")]
+    pub priority: Option<i32>,
+    /// Pin the loop thread to this CPU.
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
+    /// Lock memory (mlockall) before the loop.
+    #[arg(long)]
+    pub lock_memory: bool,
+    /// Distributed clocks: SYNC0 at the cycle period (EtherCAT drives).
+    #[arg(long)]
+    pub dc: bool,
+    /// MCAP run log to write (samples, iterations, timing, jitter histograms).
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<PathBuf>,
+    /// Run as fast as the drive answers instead of at the period (lock-step drives only:
+    /// `sim`, `virtual`).
+    #[arg(long)]
+    pub no_realtime: bool,
+    /// With `--drive sim`: quantise angle, velocity and torque like the servo drive.
+    #[arg(long)]
+    pub quantise: bool,
+}
+
+fn config_err(origin: &str, reason: String) -> Error {
+    Error::Config(ConfigError {
+        origin: origin.to_owned(),
+        field: String::new(),
+        line_col: None,
+        reason,
+    })
+}
+
+fn load_master_config(path: Option<&PathBuf>) -> Result<MasterConfig, Error> {
+    let Some(p) = path else {
+        return Ok(MasterConfig::default());
+    };
+    let text = std::fs::read_to_string(p).map_err(|e| Error::Io {
+        path: p.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    toml::from_str(&text).map_err(|e| config_err(&p.display().to_string(), e.to_string()))
+}
+
+/// Starts the in-process virtual drive with the four-bar plant of `cfg` and a master on it.
+///
+/// # Errors
+/// [`Error::Config`] for an unusable plant or drive setting; [`Error::Drive`] when the master
+/// cannot bring the drive up.
+pub fn start_virtual(
+    cfg: &Config,
+    master_cfg: MasterConfig,
+) -> Result<(Master, DriveHandle), Error> {
+    let model = crate::runner::plant_model(cfg)?;
+    let plant = Plant::new(model, cfg.trajectory.theta0_rad, cfg.simulation.integrator);
+    let u = master_cfg.units;
+    let drive_cfg = DriveConfig {
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        counts_per_motor_turn: u.counts_per_motor_turn.round() as u32,
+        zero_offset_counts: u.zero_offset_counts,
+        clock: PlantClock::Lockstep {
+            dt_s: cfg.simulation.period_s,
+        },
+        ..DriveConfig::default()
+    };
+    let drive = VirtualDrive::new(drive_cfg, Box::new(plant))
+        .map_err(|e| config_err("virtual drive", e.to_string()))?;
+    let handle = DriveHandle::new(drive);
+    let h = handle.clone();
+    let transport = Transport::custom(move |tx, rx| {
+        inprocess::run(tx, rx, &[h])
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    });
+    let master = Master::start(master_cfg, transport).map_err(|e| Error::Drive {
+        reason: format!("bring-up failed: {e}"),
+    })?;
+    Ok((master, handle))
+}
+
+/// Runs `fourbar run`.
+///
+/// # Errors
+/// [`Error::Config`]/[`Error::Io`] for bad input, [`Error::Drive`] when the drive stopped the
+/// run (after the orderly stop), [`Error::Cancelled`] after Ctrl-C (after the orderly stop).
+pub fn run(args: &RunArgs) -> Result<(), Error> {
+    let mut cfg = crate::cli::load_config(args.config.as_deref())?;
+    if let Some(k) = args.iterations {
+        cfg.simulation.iterations = k;
+    }
+    if let Some(p) = args.period_s {
+        cfg.simulation.period_s = p;
+    }
+    cfg.validate()?;
+    let mut master_cfg = load_master_config(args.ethercat_config.as_ref())?;
+    master_cfg.cycle_period_s = cfg.simulation.period_s;
+    master_cfg.distributed_clocks |= args.dc;
+    master_cfg.units.transmission_ratio = cfg.robot.transmission_ratio;
+    master_cfg
+        .validate()
+        .map_err(|e| config_err("--ethercat-config", e.to_string()))?;
+    if args.no_realtime {
+        // Lock-step run: wait for a frame a loaded machine delays instead of losing it.
+        master_cfg.cycle_timeout_s = master_cfg.pdu_timeout_s;
+    }
+    if args.no_realtime && args.drive == DriveKind::Ethercat {
+        return Err(Error::flag(
+            "no-realtime",
+            "a real drive runs on its own clock: the loop must keep the period",
+        ));
+    }
+    let opts = RtOptions {
+        realtime: !args.no_realtime,
+        fifo_priority: args.priority,
+        cpu: args.cpu,
+        lock_memory: args.lock_memory,
+        ..RtOptions::default()
+    };
+    let config_text = toml::to_string(&cfg).unwrap_or_default();
+    let info = RunInfo::new("run")
+        .with("drive", format!("{:?}", args.drive).to_lowercase())
+        .with("period_s", cfg.simulation.period_s.to_string());
+    let (logger, sender) = match &args.log {
+        Some(path) => {
+            let (l, s) = Logger::create(path, &config_text, &info).map_err(|e| Error::Write {
+                path: path.display().to_string(),
+                reason: e.to_string(),
+            })?;
+            (Some(l), Some(s))
+        }
+        None => (None, None),
+    };
+    let cancel = crate::log::install_sigint_flag().ok();
+    let drive = args.drive;
+    let iface = args.iface.clone();
+    let quantise = args.quantise;
+    // The loop (and, for EtherCAT, the master) runs in its own thread so that SCHED_FIFO and
+    // pinning apply to it alone.
+    let worker = std::thread::Builder::new()
+        .name("fourbar-rt".into())
+        // The controller's learning buffers are built on the stack before being boxed (large
+        // in debug builds); the loop itself uses little.
+        .stack_size(64 << 20)
+        .spawn(move || -> Result<RtSummary, Error> {
+            let mut sender: Option<LogSender> = sender;
+            let flag: Option<&AtomicBool> = cancel.as_deref();
+            let ctrl = controller_for(&cfg)?;
+            match drive {
+                DriveKind::Sim => {
+                    let units = quantise.then_some(master_cfg.units);
+                    let mut d = SimDrive::new(&cfg, units)?;
+                    run_loop(&cfg, ctrl, &mut d, &opts, sender.as_mut(), flag)
+                }
+                DriveKind::Ethercat => {
+                    let iface = iface
+                        .ok_or_else(|| Error::flag("iface", "--drive ethercat needs --iface IF"))?;
+                    let master =
+                        Master::start(master_cfg, Transport::raw_socket(&iface)).map_err(|e| {
+                            Error::Drive {
+                                reason: format!("bring-up on {iface} failed: {e}"),
+                            }
+                        })?;
+                    eprintln!("{}", describe(&master));
+                    let mut d = EthercatDrive::new(master);
+                    run_loop(&cfg, ctrl, &mut d, &opts, sender.as_mut(), flag)
+                }
+                DriveKind::Virtual => {
+                    let (master, handle) = start_virtual(&cfg, master_cfg)?;
+                    eprintln!("{}", describe(&master));
+                    let mut d = EthercatDrive::new(master);
+                    let r = run_loop(&cfg, ctrl, &mut d, &opts, sender.as_mut(), flag);
+                    handle.stop();
+                    r
+                }
+            }
+        })
+        .map_err(|e| Error::Write {
+            path: "fourbar-rt thread".into(),
+            reason: e.to_string(),
+        })?;
+    let result = worker.join().unwrap_or_else(|_| {
+        Err(Error::Drive {
+            reason: "the real-time thread panicked".into(),
+        })
+    });
+    if let Some(l) = logger {
+        let path = l.path().display().to_string();
+        match l.finish() {
+            Ok(stats) => eprintln!(
+                "log: {path} ({} messages, {} dropped)",
+                stats.messages, stats.dropped
+            ),
+            Err(e) => eprintln!("log: {path}: {e}"),
+        }
+    }
+    let summary = result?;
+    println!("{summary}");
+    if summary.interrupted {
+        return Err(Error::Cancelled {
+            completed: summary.iterations.len(),
+        });
+    }
+    if let Some(r) = &summary.stop_reason {
+        return Err(Error::Drive { reason: r.clone() });
+    }
+    Ok(())
+}
+
+fn describe(m: &Master) -> String {
+    let i = m.info();
+    format!(
+        "EtherCAT drive '{}' (vendor {:#010x}, product {:#010x}, rev {:#x}, serial {}) in OP, \
+         operation enabled, CST; rated torque {} mN·m; DC {}",
+        i.name,
+        i.vendor_id,
+        i.product_code,
+        i.revision,
+        i.serial,
+        i.rated_torque_mnm
+            .map_or_else(|| "not read".to_owned(), |t| t.to_string()),
+        if i.distributed_clocks { "on" } else { "off" }
+    )
+}

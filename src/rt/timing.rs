@@ -1,0 +1,292 @@
+//! Clock, absolute-deadline sleep, real-time scheduling set-up and wake-latency statistics.
+//!
+//! The loop wakes with `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` at `t0 + k·T`: an
+//! absolute deadline does not accumulate the drift a relative sleep of `T − work` would.
+
+use std::fmt;
+
+/// Nanoseconds per second.
+pub const NS_PER_S: u64 = 1_000_000_000;
+
+/// CLOCK_MONOTONIC now, ns.
+#[must_use]
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    // Monotonic time is non-negative.
+    #[allow(clippy::cast_sign_loss)]
+    let (s, ns) = (ts.tv_sec as u64, ts.tv_nsec as u64);
+    s * NS_PER_S + ns
+}
+
+/// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` (returns at once if it has passed).
+/// Interrupted sleeps (EINTR, e.g. by Ctrl-C) are resumed: the caller checks its stop flag.
+pub fn sleep_until(deadline_ns: u64) {
+    #[allow(clippy::cast_possible_wrap)]
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / NS_PER_S) as libc::time_t,
+        tv_nsec: (deadline_ns % NS_PER_S) as libc::c_long,
+    };
+    loop {
+        // SAFETY: `ts` is a valid timespec; the remaining-time pointer may be null with
+        // TIMER_ABSTIME.
+        let r = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+        if r != libc::EINTR {
+            return;
+        }
+    }
+}
+
+/// What the real-time set-up achieved, each item with a message a user can act on.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RtSetup {
+    /// SCHED_FIFO priority in effect, if it was granted.
+    pub fifo_priority: Option<i32>,
+    /// CPU the thread is pinned to, if pinning worked.
+    pub pinned_cpu: Option<usize>,
+    /// Whether memory is locked (no page faults in the loop).
+    pub memory_locked: bool,
+    /// One line per request that could not be honoured.
+    pub messages: Vec<String>,
+}
+
+impl fmt::Display for RtSetup {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.fifo_priority {
+            Some(p) => write!(f, "SCHED_FIFO priority {p}")?,
+            None => f.write_str("normal scheduling")?,
+        }
+        match self.pinned_cpu {
+            Some(c) => write!(f, ", pinned to CPU {c}")?,
+            None => f.write_str(", not pinned")?,
+        }
+        f.write_str(if self.memory_locked {
+            ", memory locked"
+        } else {
+            ", memory not locked"
+        })?;
+        for m in &self.messages {
+            write!(f, "\n  note: {m}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Applies the requested real-time settings to the calling thread: SCHED_FIFO at `priority`
+/// (1–99), pinning to `cpu`, and `mlockall` when `lock_memory`. Nothing here is fatal: what is
+/// not permitted is reported and the loop runs without it.
+#[must_use]
+pub fn setup_realtime(priority: Option<i32>, cpu: Option<usize>, lock_memory: bool) -> RtSetup {
+    let mut setup = RtSetup::default();
+    if let Some(p) = priority {
+        let param = libc::sched_param {
+            sched_priority: p.clamp(1, 99),
+        };
+        // SAFETY: `param` is a valid sched_param; pid 0 is the calling thread.
+        let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        if r == 0 {
+            setup.fifo_priority = Some(param.sched_priority);
+        } else {
+            let e = std::io::Error::last_os_error();
+            setup.messages.push(format!(
+                "SCHED_FIFO priority {} not granted ({e}); needs root, CAP_SYS_NICE or an rtprio \
+                 limit (ulimit -r); running with normal scheduling",
+                param.sched_priority
+            ));
+        }
+    }
+    if let Some(c) = cpu {
+        // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET stays in bounds for
+        // c < CPU_SETSIZE, checked first.
+        let r = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            if c < libc::CPU_SETSIZE as usize {
+                libc::CPU_SET(c, &mut set);
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+            } else {
+                -1
+            }
+        };
+        if r == 0 {
+            setup.pinned_cpu = Some(c);
+        } else {
+            let e = std::io::Error::last_os_error();
+            setup.messages.push(format!(
+                "cannot pin to CPU {c} ({e}); the thread is not pinned"
+            ));
+        }
+    }
+    if lock_memory {
+        // SAFETY: plain mlockall(2) call.
+        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if r == 0 {
+            setup.memory_locked = true;
+        } else {
+            let e = std::io::Error::last_os_error();
+            setup.messages.push(format!(
+                "mlockall failed ({e}); page faults may add latency (needs CAP_IPC_LOCK or a \
+                 memlock limit)"
+            ));
+        }
+    }
+    setup
+}
+
+/// Exact wake-latency distribution at 1 µs resolution up to 50 ms (above: counted, max kept).
+/// Allocated once before the loop; [`LatencyStats::record`] is constant time.
+#[derive(Debug, Clone)]
+pub struct LatencyStats {
+    counts: Vec<u32>,
+    above: u64,
+    cycles: u64,
+    max_ns: i64,
+    min_ns: i64,
+    overruns: u64,
+}
+
+/// Summary of a [`LatencyStats`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LatencySummary {
+    /// Cycles measured.
+    pub cycles: u64,
+    /// Median wake latency, ns (1 µs resolution).
+    pub p50_ns: i64,
+    /// 99th percentile, ns.
+    pub p99_ns: i64,
+    /// Largest, ns.
+    pub max_ns: i64,
+    /// Smallest (negative: woke early), ns.
+    pub min_ns: i64,
+    /// Cycles that finished after their deadline.
+    pub overruns: u64,
+}
+
+impl fmt::Display for LatencySummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        #[allow(clippy::cast_precision_loss)]
+        let us = |ns: i64| ns as f64 / 1000.0;
+        write!(
+            f,
+            "wake latency over {} cycles: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; {} overruns",
+            self.cycles,
+            us(self.p50_ns),
+            us(self.p99_ns),
+            us(self.max_ns),
+            self.overruns
+        )
+    }
+}
+
+const BUCKET_NS: i64 = 1000;
+const BUCKETS: usize = 50_000;
+
+impl Default for LatencyStats {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl LatencyStats {
+    /// Empty statistics.
+    #[must_use]
+    pub fn new() -> Self {
+        Self {
+            counts: vec![0; BUCKETS],
+            above: 0,
+            cycles: 0,
+            max_ns: i64::MIN,
+            min_ns: i64::MAX,
+            overruns: 0,
+        }
+    }
+
+    /// Counts one cycle.
+    pub fn record(&mut self, latency_ns: i64, overrun: bool) {
+        self.cycles += 1;
+        self.max_ns = self.max_ns.max(latency_ns);
+        self.min_ns = self.min_ns.min(latency_ns);
+        self.overruns += u64::from(overrun);
+        // Early wake-ups (negative) count in bucket 0.
+        #[allow(clippy::cast_sign_loss, clippy::cast_possible_truncation)]
+        let k = (latency_ns.max(0) / BUCKET_NS) as usize;
+        match self.counts.get_mut(k) {
+            Some(c) => *c = c.saturating_add(1),
+            None => self.above += 1,
+        }
+    }
+
+    /// The latency below which a fraction `q` of the cycles fall, ns (upper bucket edge).
+    #[must_use]
+    pub fn quantile_ns(&self, q: f64) -> i64 {
+        if self.cycles == 0 {
+            return 0;
+        }
+        #[allow(
+            clippy::cast_precision_loss,
+            clippy::cast_sign_loss,
+            clippy::cast_possible_truncation
+        )]
+        let rank = ((q.clamp(0.0, 1.0) * self.cycles as f64).ceil() as u64).max(1);
+        let mut seen = 0u64;
+        for (k, &c) in self.counts.iter().enumerate() {
+            seen += u64::from(c);
+            if seen >= rank {
+                #[allow(clippy::cast_possible_wrap)]
+                return ((k as i64 + 1) * BUCKET_NS).min(self.max_ns.max(0));
+            }
+        }
+        self.max_ns
+    }
+
+    /// p50 / p99 / max / overruns.
+    #[must_use]
+    pub fn summary(&self) -> LatencySummary {
+        LatencySummary {
+            cycles: self.cycles,
+            p50_ns: self.quantile_ns(0.5),
+            p99_ns: self.quantile_ns(0.99),
+            max_ns: if self.cycles == 0 { 0 } else { self.max_ns },
+            min_ns: if self.cycles == 0 { 0 } else { self.min_ns },
+            overruns: self.overruns,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn quantiles_of_a_known_distribution() {
+        let mut s = LatencyStats::new();
+        // 100 cycles: latencies 0.5, 1.5, …, 99.5 µs.
+        for k in 0..100 {
+            s.record(k * 1000 + 500, k == 99);
+        }
+        let m = s.summary();
+        assert_eq!(m.cycles, 100);
+        assert_eq!(m.p50_ns, 50_000); // 50th value is 49.5 µs, in bucket [49, 50) µs
+        assert_eq!(m.p99_ns, 99_000);
+        assert_eq!(m.max_ns, 99_500);
+        assert_eq!(m.overruns, 1);
+    }
+
+    #[test]
+    fn sleep_until_reaches_the_deadline() {
+        let t = now_ns() + 2_000_000;
+        sleep_until(t);
+        assert!(now_ns() >= t);
+    }
+}

@@ -1,0 +1,318 @@
+//! The real-time loop (`fourbar run`): against the offline simulation, through EtherCAT to the
+//! in-process virtual drive, faults and Ctrl-C ending in an orderly stop with a complete log.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use ethercat_drive::master::MasterConfig;
+use ethercat_drive::slave::{DriveHandle, Fault};
+use fourbar::config::Config;
+use fourbar::log::{Logger, RunInfo, read};
+use fourbar::rt::cli::start_virtual;
+use fourbar::rt::{
+    Drive, DriveError, EthercatDrive, Measurement, RtOptions, RtSummary, SimDrive, controller_for,
+    run_loop,
+};
+use fourbar::runner::{self, RunOptions};
+
+/// Runs `f` on a thread with a large stack: the controller's learning buffers are built on
+/// the stack before being boxed, more than a test thread's 2 MiB in debug builds.
+fn big_stack<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    std::thread::scope(|s| {
+        std::thread::Builder::new()
+            .stack_size(64 << 20)
+            .spawn_scoped(s, f)
+            .unwrap()
+            .join()
+            .unwrap()
+    })
+}
+
+fn thesis(iterations: u32) -> Config {
+    let mut cfg = Config::default();
+    cfg.simulation.iterations = iterations;
+    cfg
+}
+
+/// The master for a lock-step run that need not keep time: a frame delayed by a loaded
+/// machine is waited for (0.5 s), so the run is deterministic.
+fn lockstep_master() -> MasterConfig {
+    MasterConfig {
+        cycle_timeout_s: 0.5,
+        ..MasterConfig::default()
+    }
+}
+
+fn fast() -> RtOptions {
+    RtOptions {
+        realtime: false,
+        ..RtOptions::default()
+    }
+}
+
+fn sim_loop(cfg: &Config) -> RtSummary {
+    let mut d = SimDrive::new(cfg, None).unwrap();
+    run_loop(
+        cfg,
+        controller_for(cfg).unwrap(),
+        &mut d,
+        &fast(),
+        None,
+        None,
+    )
+    .unwrap()
+}
+
+/// The loop with the simulated drive is the offline runner with a one-sample measurement
+/// delay, computed by a different code path: same measured-error metrics to round-off.
+#[test]
+fn sim_loop_matches_the_offline_runner_with_one_sample_delay() {
+    big_stack(|| {
+        let cfg = thesis(3);
+        let ours = sim_loop(&cfg);
+        let mut off = cfg.clone();
+        off.simulation.plant.one_sample_delay = true;
+        let reference = runner::run(&off, &RunOptions::default(), &mut ()).unwrap();
+        assert_eq!(ours.iterations.len(), 3);
+        for (a, b) in ours.iterations.iter().zip(&reference.metrics) {
+            assert!(
+                (a.rms_rad - b.rms_measured_rad).abs() <= 1e-9 * b.rms_measured_rad,
+                "iteration {}: {} vs {}",
+                a.iteration,
+                a.rms_rad,
+                b.rms_measured_rad
+            );
+            assert!(
+                (a.max_abs_rad - b.max_abs_measured_rad).abs() <= 1e-9 * b.max_abs_measured_rad
+            );
+        }
+    });
+}
+
+/// Through EtherCAT frames to the virtual drive (encoder counts, counts/s, per-mille torque)
+/// the tracking errors of several ILC iterations match the pure simulation within the
+/// quantisation: the RMS within the RMS of a uniform position quantisation error (q/√12),
+/// the peak within one count plus the peak error a one-per-mille torque error can cause.
+#[test]
+fn ethercat_in_process_matches_the_pure_simulation_within_quantisation() {
+    big_stack(|| {
+        let cfg = thesis(3);
+        let pure = sim_loop(&cfg);
+        let (master, handle) = start_virtual(&cfg, lockstep_master()).unwrap();
+        let q = master.units().position_quantum_rad();
+        let mut d = EthercatDrive::new(master);
+        let ec = run_loop(
+            &cfg,
+            controller_for(&cfg).unwrap(),
+            &mut d,
+            &fast(),
+            None,
+            None,
+        )
+        .unwrap();
+        handle.stop();
+        assert!(ec.stop_reason.is_none(), "{ec}");
+        assert!(ec.drive_safe, "{ec}");
+        assert_eq!(ec.iterations.len(), 3);
+        // The ILC learns through the bus as it does in simulation.
+        assert!(
+            ec.iterations[2].rms_rad < 0.6 * ec.iterations[0].rms_rad,
+            "{ec}"
+        );
+        for (e, p) in ec.iterations.iter().zip(&pure.iterations) {
+            assert!(
+                (e.rms_rad - p.rms_rad).abs() <= q / 12f64.sqrt(),
+                "iteration {}: EtherCAT {} vs pure {} (q = {q})",
+                e.iteration,
+                e.rms_rad,
+                p.rms_rad
+            );
+            assert!(
+                (e.max_abs_rad - p.max_abs_rad).abs() <= 2.0 * q,
+                "iteration {}: EtherCAT max {} vs pure {}",
+                e.iteration,
+                e.max_abs_rad,
+                p.max_abs_rad
+            );
+        }
+        let report = d.report().unwrap();
+        assert_eq!(report.counters.lost_frames, 0);
+        assert_eq!(report.counters.wkc_errors, 0);
+    });
+}
+
+/// A drive that injects a fault into the virtual drive (or raises the Ctrl-C flag) at a given
+/// cycle, then behaves as the EtherCAT drive.
+struct Injecting<'a> {
+    inner: EthercatDrive,
+    handle: DriveHandle,
+    at_cycle: u64,
+    cycle: u64,
+    fault: Option<Fault>,
+    cancel: Option<&'a AtomicBool>,
+}
+
+impl Drive for Injecting<'_> {
+    fn exchange(&mut self, tau_link_nm: f64) -> Result<Measurement, DriveError> {
+        if self.cycle == self.at_cycle {
+            if let Some(f) = self.fault {
+                self.handle.inject(f).unwrap();
+            }
+            if let Some(c) = self.cancel {
+                c.store(true, Ordering::Relaxed);
+            }
+        }
+        self.cycle += 1;
+        self.inner.exchange(tau_link_nm)
+    }
+    fn stop(&mut self, reason: Option<DriveError>) -> (String, bool) {
+        self.inner.stop(reason)
+    }
+    fn name(&self) -> &'static str {
+        "ethercat (fault injection)"
+    }
+}
+
+fn faulty_run(
+    fault: Option<Fault>,
+    cancel: Option<&AtomicBool>,
+    tag: &str,
+) -> (RtSummary, read::RunLog) {
+    let cfg = thesis(2);
+    let (master, handle) = start_virtual(&cfg, lockstep_master()).unwrap();
+    let mut d = Injecting {
+        inner: EthercatDrive::new(master),
+        handle: handle.clone(),
+        at_cycle: 1500,
+        cycle: 0,
+        fault,
+        cancel,
+    };
+    let path = std::env::temp_dir().join(format!("fourbar-rt-{tag}-{}.mcap", std::process::id()));
+    let (logger, mut tx) = Logger::create(&path, "", &RunInfo::new("test")).unwrap();
+    let summary = run_loop(
+        &cfg,
+        controller_for(&cfg).unwrap(),
+        &mut d,
+        &fast(),
+        Some(&mut tx),
+        cancel,
+    )
+    .unwrap();
+    handle.stop();
+    logger.finish().unwrap();
+    let log = read::read_log(&path, &read::ReadOptions::default()).unwrap();
+    std::fs::remove_file(&path).ok();
+    (summary, log)
+}
+
+#[test]
+fn drive_fault_mid_cycle_stops_in_order_with_a_complete_log() {
+    big_stack(|| {
+        let (s, log) = faulty_run(Some(Fault::Drive { error_code: 0x7305 }), None, "fault");
+        let reason = s.stop_reason.clone().unwrap();
+        assert!(
+            reason.starts_with("drive error 0x7305: incremental sensor 1 fault (encoder)"),
+            "{reason}"
+        );
+        assert!(s.drive_safe, "{s}");
+        assert!(s.drive_report.contains("power stage disabled: yes"), "{s}");
+        assert!(s.iterations.is_empty());
+        // Every cycle before the fault is in the log, and the file is complete.
+        assert!(log.finished);
+        assert_eq!(log.dropped(), Some(0));
+        assert!(
+            log.samples.len() >= 1500 && log.samples.len() <= 1510,
+            "{}",
+            log.samples.len()
+        );
+        assert_eq!(log.samples[1499].sample, 1499);
+    });
+}
+
+#[test]
+fn ctrl_c_is_an_orderly_stop() {
+    big_stack(|| {
+        let flag = AtomicBool::new(false);
+        let (s, log) = faulty_run(None, Some(&flag), "sigint");
+        assert!(s.interrupted);
+        assert!(s.stop_reason.is_none());
+        assert!(s.drive_safe, "{s}");
+        assert!(s.drive_report.starts_with("stopped on request"), "{s}");
+        assert!(log.finished);
+        assert_eq!(log.samples.len(), 1501);
+    });
+}
+
+/// `fourbar run` end to end: the binary, the virtual drive over in-process EtherCAT, a log.
+#[test]
+fn cli_run_virtual_drive_writes_a_log() {
+    big_stack(|| {
+        let path = std::env::temp_dir().join(format!("fourbar-rt-cli-{}.mcap", std::process::id()));
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_fourbar"))
+            .args([
+                "run",
+                "--drive",
+                "virtual",
+                "--iterations",
+                "1",
+                "--no-realtime",
+                "--log",
+            ])
+            .arg(&path)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{stdout}\n{stderr}");
+        assert!(stderr.contains("in OP, operation enabled, CST"), "{stderr}");
+        assert!(stdout.contains("power stage disabled: yes"), "{stdout}");
+        let log = read::read_log(&path, &read::ReadOptions::default()).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert!(log.finished);
+        assert_eq!(log.samples.len(), 3000);
+        assert_eq!(log.iterations.len(), 1);
+    });
+}
+
+/// A short real-time run with the simulated plant: jitter statistics and histograms exist and
+/// are consistent (no timing claims: the machine is shared).
+#[test]
+fn realtime_sim_run_reports_jitter() {
+    big_stack(|| {
+        let mut cfg = thesis(1);
+        // 0.6 s of the cycle is enough to exercise the timing path.
+        cfg.trajectory.dwell_s = 0.1;
+        cfg.trajectory.move_s = 0.1;
+        let path = std::env::temp_dir().join(format!("fourbar-rt-jit-{}.mcap", std::process::id()));
+        let (logger, mut tx) = Logger::create(&path, "", &RunInfo::new("test")).unwrap();
+        let mut d = SimDrive::new(&cfg, None).unwrap();
+        let opts = RtOptions {
+            jitter_span_cycles: 200,
+            ..RtOptions::default()
+        };
+        let s = run_loop(
+            &cfg,
+            controller_for(&cfg).unwrap(),
+            &mut d,
+            &opts,
+            Some(&mut tx),
+            None,
+        )
+        .unwrap();
+        logger.finish().unwrap();
+        let log = read::read_log(&path, &read::ReadOptions::default()).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(s.cycles, 600);
+        assert_eq!(s.latency.cycles, 600);
+        assert!(
+            s.latency.p50_ns <= s.latency.p99_ns
+                && s.latency.p99_ns <= s.latency.max_ns.max(0) + 1000
+        );
+        assert_eq!(log.timing.len(), 600);
+        let counted: u64 = log.jitter.iter().map(|h| h.cycles).sum();
+        assert_eq!(counted, 600);
+        let overruns = log.timing.iter().filter(|t| t.overrun).count() as u64;
+        assert_eq!(overruns, s.latency.overruns);
+    });
+}
