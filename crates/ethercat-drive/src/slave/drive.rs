@@ -196,12 +196,10 @@ impl Drive {
 
         // Mode display follows the command for modes this drive can run (only CST).
         let mode = ModeOfOperation::from_raw(od.get_i8(idx::MODES));
-        if outputs_valid
-            && matches!(
-                mode,
-                ModeOfOperation::CyclicSyncTorque | ModeOfOperation::NoMode
-            )
-        {
+        if matches!(
+            mode,
+            ModeOfOperation::CyclicSyncTorque | ModeOfOperation::NoMode
+        ) {
             od.set(idx::MODES_DISPLAY, &[mode.raw() as u8]);
         }
         let display = ModeOfOperation::from_raw(od.get_i8(idx::MODES_DISPLAY));

@@ -201,10 +201,7 @@ pub(crate) struct Esc {
 /// Little-endian helpers on the ESC memory.
 impl Esc {
     pub fn new(dc: bool) -> Self {
-        let mem: Box<[u8; MEM_SIZE]> = vec![0u8; MEM_SIZE]
-            .into_boxed_slice()
-            .try_into()
-            .unwrap_or_else(|_| Box::new([0u8; MEM_SIZE]));
+        let mem = Box::new([0u8; MEM_SIZE]);
         let mut esc = Self {
             mem,
             events: Events::default(),

@@ -3,7 +3,7 @@
 //! the simulated four-bar behind it.
 //!
 //! Layers, bottom up:
-//! - [`esc`](self) model: 64 KiB ESC memory, datagram engine (APxx/FPxx/Bxx/Lxx/ARMW/FRMW,
+//! - ESC model: 64 KiB ESC memory, datagram engine (APxx/FPxx/Bxx/Lxx/ARMW/FRMW,
 //!   working counter rules, auto-increment addressing), FMMUs, SyncManagers with the mailbox
 //!   full flag, optional distributed-clock registers;
 //! - SII EEPROM image (identity, mailbox, Strings/General/FMMU/SyncManager categories);
@@ -310,7 +310,7 @@ pub struct DriveStatus {
 struct App {
     eeprom: Vec<u8>,
     od: Od,
-    coe: CoeServerBox,
+    coe: coe::CoeServer,
     drive: Drive,
     layout: SmLayout,
     read8: bool,
@@ -329,8 +329,6 @@ struct App {
     /// Devices after this one on the cable.
     downstream: usize,
 }
-
-type CoeServerBox = coe::CoeServer;
 
 /// The virtual servo drive: ESC + application + drive + plant.
 pub struct VirtualDrive {
