@@ -18,6 +18,21 @@
 //! [`DriveHandle`]; [`VirtualDrive::process_frame`] is the transport-free entry point (and
 //! what a bench measures).
 //!
+//! Behaviour a master can rely on (and that tests check):
+//! - Identity: Elmo's vendor ID 0x9A with a product code of its own ([`Identity`]); no
+//!   complete access advertised, so PDO assignment goes subindex by subindex. Entries of
+//!   0x1C12/0x1C13 and of the mapping objects change only in PRE-OP and only while subindex 0
+//!   is 0 (abort 0x08000022 otherwise); writing subindex 0 validates them.
+//! - Process data: a frame reads the inputs sampled before its outputs are applied, so the
+//!   feedback lags the command by one cycle, as on a real drive. With
+//!   [`PlantClock::Lockstep`] the plant advances one step per complete SM2 write.
+//! - Outputs count only in OP; leaving OP on request disables the power stage; the SM
+//!   watchdog (0x0420 × (0x0400 + 2) × 40 ns, 100 ms by default) in OP gives SAFE-OP + error
+//!   0x001B and a drive fault 0x8130 ([`ERROR_CODE_COMMUNICATION`]).
+//! - Quick stop brakes with the torque limit 0x6072 until the motion reverses, then follows
+//!   0x605A (default 2: switch on disabled). Only CST (mode 10) produces torque.
+//! - No CoE emergency messages are sent (ethercrab 0.7 asserts on one in an SDO reply).
+//!
 //! ```
 //! use ethercat_drive::slave::{DriveConfig, FrameOutcome, VirtualDrive};
 //! use ethercat_drive::slave::testing::InertiaPlant;
