@@ -433,3 +433,52 @@ fn a_link_split_into_welded_parts_is_one_rigid_body() {
         assert!((x.bias_nm - y.bias_nm).abs() < 1e-12 * 9.0 * bias_scale());
     }
 }
+
+#[test]
+fn random_crank_rockers_match_the_closed_form() {
+    // Random Grashof crank-rockers (shortest link the crank, s + longest ≤ sum of the other two
+    // with a margin so that the transmission angle stays away from 0): the importer is not
+    // tuned to Table 2.1.
+    let mut rng = Rng(0xdead_beef_cafe_f00d);
+    let mut built = 0;
+    while built < 12 {
+        let p = Bar4 {
+            d1: rng.uniform(0.02, 0.08),
+            d2: rng.uniform(0.08, 0.25),
+            d3: rng.uniform(0.08, 0.25),
+            l: rng.uniform(0.08, 0.25),
+            lc1: rng.uniform(-0.02, 0.05),
+            lc2: rng.uniform(0.0, 0.2),
+            lc3: rng.uniform(0.0, 0.2),
+            m1: rng.uniform(0.01, 1.0),
+            m2: rng.uniform(0.01, 1.0),
+            m3: rng.uniform(0.01, 1.0),
+            i1: rng.uniform(1e-6, 1e-3),
+            i2: rng.uniform(1e-6, 1e-3),
+            i3: rng.uniform(1e-6, 1e-3),
+        };
+        let others = [p.d2, p.d3, p.l];
+        let longest = others.iter().copied().fold(0.0, f64::max);
+        let sum: f64 = others.iter().sum();
+        if p.d1 >= others.iter().copied().fold(1.0, f64::min)
+            || p.d1 + longest > (sum - longest) - 0.03
+        {
+            continue;
+        }
+        built += 1;
+        let m = prototype::load_str(&urdf_of(&p), "random.urdf").unwrap();
+        let scale = (0..360)
+            .map(|i| hand_of(&p, i as f64 * TAU / 360.0).bias_per_rate2.abs())
+            .fold(0.0, f64::max);
+        for i in 0..60 {
+            let th = rng.uniform(-7.0, 7.0);
+            let h = hand_of(&p, th);
+            let r = m.reduced(th, 1.0).unwrap();
+            assert!((r.mass_kgm2 - h.mass).abs() < 1e-12 * h.mass, "{p:?} {i}");
+            assert!(
+                (r.bias_nm - h.bias_per_rate2).abs() < 1e-12 * scale,
+                "{p:?} {i}"
+            );
+        }
+    }
+}
