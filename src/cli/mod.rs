@@ -14,6 +14,7 @@ pub mod config_cmd;
 pub mod inverse_dynamics;
 pub mod reproduce_cmd;
 pub mod simulate;
+pub mod virtual_drive_cmd;
 
 /// Model-based and learning control of a four-bar parallel robot.
 #[derive(Debug, Parser)]
@@ -39,6 +40,8 @@ pub enum Command {
     Reproduce(reproduce_cmd::ReproduceArgs),
     /// Run the ILC cycles in real time: simulated plant, EtherCAT drive, or virtual drive.
     Run(crate::rt::cli::RunArgs),
+    /// Serve the virtual EtherCAT servo drive on a network interface (needs CAP_NET_RAW).
+    VirtualDrive(virtual_drive_cmd::VirtualDriveArgs),
     /// Print the per-iteration summary, stored configuration and drop count of a run log.
     Report(crate::log::cli::ReportArgs),
     /// Compare a model built from a URDF/MJCF file with the hand-derived four-bar along the
@@ -61,6 +64,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Some(Command::Config(a)) => config_cmd::run(&a),
         Some(Command::Reproduce(a)) => reproduce_cmd::run(&a),
         Some(Command::Run(a)) => crate::rt::cli::run(&a),
+        Some(Command::VirtualDrive(a)) => virtual_drive_cmd::run(&a),
         Some(Command::Report(a)) => crate::log::cli::run_report(&a),
         Some(Command::LogSelftest(a)) => crate::log::cli::run_selftest(&a),
         Some(Command::ValidateModel(a)) => prototype::cli::run(&a).map(drop).map_err(Error::Model),
