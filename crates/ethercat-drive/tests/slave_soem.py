@@ -42,6 +42,8 @@ try:
     out["inputs"] = len(s.input)
     out["device_type"] = struct.unpack("<I", s.sdo_read(0x1000, 0))[0]
     out["rated_torque"] = struct.unpack("<I", s.sdo_read(0x6076, 0))[0]
+    # 21 bytes: a normal upload, segmented when the mailbox is small.
+    out["device_name"] = s.sdo_read(0x1008, 0).decode()
     try:
         s.sdo_read(0x2345, 0)
         out["abort"] = None

@@ -23,12 +23,12 @@ fn skip_reason() -> Option<&'static str> {
 }
 
 /// One SOEM session against a fresh drive; `Err` carries everything needed to diagnose it.
-fn soem_session(veth: &Veth, dc: bool) -> Result<(String, u64), String> {
+fn soem_session(veth: &Veth, base: &DriveConfig) -> Result<(String, u64), String> {
+    let dc = base.distributed_clocks;
     let config = DriveConfig {
-        distributed_clocks: dc,
         // SOEM runs at its own pace; the drive runs on its own clock.
         clock: PlantClock::RealTime { max_step_s: 1e-3 },
-        ..DriveConfig::default()
+        ..base.clone()
     };
     let drive = DriveHandle::new(
         VirtualDrive::new(config, Box::new(InertiaPlant::new(2e-3, 4.0))).unwrap(),
@@ -62,20 +62,19 @@ fn soem_session(veth: &Veth, dc: bool) -> Result<(String, u64), String> {
     Ok((line, answered?))
 }
 
-fn run_soem(dc: bool) {
+fn run_soem(tag: &str, config: &DriveConfig) {
     if let Some(why) = skip_reason() {
         eprintln!("SKIPPED slave_soem: {why}");
         return;
     }
-    let tag = if dc { "d" } else { "n" };
     let veth = Veth::new(tag).expect("create veth pair and namespace");
     // SOEM gives most replies 2 ms; on a heavily loaded CI box a reply can miss that. One
     // retry with a fresh drive; a real incompatibility fails both times.
-    let (line, answered) = match soem_session(&veth, dc) {
+    let (line, answered) = match soem_session(&veth, config) {
         Ok(r) => r,
         Err(first) => {
             eprintln!("slave_soem: first attempt failed, retrying once:\n{first}");
-            soem_session(&veth, dc).unwrap_or_else(|e| panic!("{e}"))
+            soem_session(&veth, config).unwrap_or_else(|e| panic!("{e}"))
         }
     };
     assert!(answered > 500, "frames answered: {answered}");
@@ -89,6 +88,7 @@ fn run_soem(dc: bool) {
         "\"inputs\": 14",
         "\"device_type\": 131474",
         "\"rated_torque\": 128",
+        "\"device_name\": \"fourbar virtual servo\"",
         "\"abort\": 100794368",
         "\"op\": true",
         "\"expected_wkc\": 3",
@@ -103,10 +103,30 @@ fn run_soem(dc: bool) {
 
 #[test]
 fn soem_brings_virtual_drive_to_op_over_veth() {
-    run_soem(false);
+    run_soem(
+        "n",
+        &DriveConfig {
+            distributed_clocks: false,
+            ..DriveConfig::default()
+        },
+    );
 }
 
 #[test]
 fn soem_with_distributed_clocks() {
-    run_soem(true);
+    run_soem("d", &DriveConfig::default());
+}
+
+/// 32-byte mailboxes (every SDO of the bring-up through them, the 21-byte device name in
+/// segments) and 4-byte SII reads.
+#[test]
+fn soem_with_small_mailbox_and_4_byte_sii_reads() {
+    run_soem(
+        "s",
+        &DriveConfig {
+            mailbox_bytes: 32,
+            sii_read_8_bytes: false,
+            ..DriveConfig::default()
+        },
+    );
 }
