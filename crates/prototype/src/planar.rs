@@ -136,6 +136,13 @@ struct Motion {
     v: [V2; MAX_JOINTS],
 }
 
+const EMPTY_FRAMES: Frames = Frames {
+    cos: [1.0; MAX_JOINTS],
+    sin: [0.0; MAX_JOINTS],
+    t: [V2::new(0.0, 0.0); MAX_JOINTS],
+    axis: [V2::new(0.0, 0.0); MAX_JOINTS],
+};
+
 const ZERO_MOTION: Motion = Motion {
     w: [0.0; MAX_JOINTS],
     v: [V2::new(0.0, 0.0); MAX_JOINTS],
@@ -703,12 +710,14 @@ impl PlanarModel {
     /// Body poses at `q` (product of exponentials, root to leaf).
     #[inline]
     fn frames(&self, q: &Q) -> Frames {
-        let mut fr = Frames {
-            cos: [1.0; MAX_JOINTS],
-            sin: [0.0; MAX_JOINTS],
-            t: [V2::zeros(); MAX_JOINTS],
-            axis: [V2::zeros(); MAX_JOINTS],
-        };
+        let mut fr = EMPTY_FRAMES;
+        self.frames_into(q, &mut fr);
+        fr
+    }
+
+    /// As [`Self::frames`], written in place (the evaluation path avoids copying the poses).
+    #[inline]
+    fn frames_into(&self, q: &Q, fr: &mut Frames) {
         let mut phi: Q = [0.0; MAX_JOINTS];
         for k in 0..self.n {
             let b = &self.bodies[k];
@@ -733,7 +742,6 @@ impl PlanarModel {
                 fr.axis[k] = c;
             }
         }
-        fr
     }
 
     #[inline]
@@ -778,18 +786,26 @@ impl PlanarModel {
     /// Closure residuals g(q) (eq 2.54–2.56 in general form) and their Jacobian G = ∂g/∂q.
     #[inline]
     fn closure(&self, fr: &Frames) -> (Dep, Jac) {
-        let mut g = Dep::zeros();
         let mut jac = Jac::zeros();
+        let g = self.closure_into(fr, &mut jac);
+        (g, jac)
+    }
+
+    /// As [`Self::closure`], the Jacobian written in place.
+    #[inline]
+    fn closure_into(&self, fr: &Frames, jac: &mut Jac) -> Dep {
+        let mut g = Dep::zeros();
+        jac.fill(0.0);
         for (c, cl) in self.closures[..self.n_loops].iter().enumerate() {
             let x1 = Self::point(fr, cl.body1, cl.p1);
             let x2 = Self::point(fr, cl.body2, cl.p2);
             let d = x1 - x2;
             g[2 * c] = d.x;
             g[2 * c + 1] = d.y;
-            self.point_jacobian(fr, cl.body1, x1, 1.0, 2 * c, &mut jac);
-            self.point_jacobian(fr, cl.body2, x2, -1.0, 2 * c, &mut jac);
+            self.point_jacobian(fr, cl.body1, x1, 1.0, 2 * c, jac);
+            self.point_jacobian(fr, cl.body2, x2, -1.0, 2 * c, jac);
         }
-        (g, jac)
+        g
     }
 
     /// G_d padded with the identity to a fixed 4×4, so that one stack matrix serves every size
@@ -854,31 +870,46 @@ impl PlanarModel {
     /// Returns the last residual on failure.
     #[inline]
     fn solve(&self, q: &mut Q, max_iter: usize, max_step: f64) -> Result<Solved, f64> {
+        let mut out = Solved {
+            frames: EMPTY_FRAMES,
+            jac: Jac::zeros(),
+            residual_m: 0.0,
+            iterations: 0,
+        };
+        self.solve_into(q, max_iter, max_step, &mut out)?;
+        Ok(out)
+    }
+
+    /// As [`Self::solve`], written in place.
+    #[inline]
+    fn solve_into(
+        &self,
+        q: &mut Q,
+        max_iter: usize,
+        max_step: f64,
+        out: &mut Solved,
+    ) -> Result<(), f64> {
         let mut polish = self.n_dep == 0;
-        let mut iterations = 0u32;
+        out.iterations = 0;
         loop {
-            let frames = self.frames(q);
-            let (g, jac) = self.closure(&frames);
+            self.frames_into(q, &mut out.frames);
+            let g = self.closure_into(&out.frames, &mut out.jac);
             let residual_m = g.amax();
+            out.residual_m = residual_m;
             if !residual_m.is_finite() {
                 return Err(residual_m);
             }
             if polish {
                 return if residual_m <= self.tol_m {
-                    Ok(Solved {
-                        frames,
-                        jac,
-                        residual_m,
-                        iterations,
-                    })
+                    Ok(())
                 } else {
                     Err(residual_m)
                 };
             }
-            if iterations as usize >= max_iter {
+            if out.iterations as usize >= max_iter {
                 return Err(residual_m);
             }
-            let Some(inv) = self.dep_inverse(&jac) else {
+            let Some(inv) = self.dep_inverse(&out.jac) else {
                 return Err(residual_m);
             };
             let mut delta = inv * g;
@@ -889,7 +920,7 @@ impl PlanarModel {
             for i in 0..self.n_dep {
                 q[self.dep[i]] -= delta[i];
             }
-            iterations += 1;
+            out.iterations += 1;
             polish = residual_m <= self.tol_m;
         }
     }
@@ -1001,8 +1032,13 @@ impl PlanarModel {
         for i in 0..self.n_dep {
             q[self.dep[i]] = h00 * q0[i] + h10 * s0[i] + h01 * q1[i] + h11 * s1[i];
         }
-        let solved = self
-            .solve(&mut q, MAX_NEWTON, f64::INFINITY)
+        let mut solved = Solved {
+            frames: EMPTY_FRAMES,
+            jac: Jac::zeros(),
+            residual_m: 0.0,
+            iterations: 0,
+        };
+        self.solve_into(&mut q, MAX_NEWTON, f64::INFINITY, &mut solved)
             .map_err(|_| ModelError::Unreachable { theta1_rad: input })?;
         let fr = &solved.frames;
 
