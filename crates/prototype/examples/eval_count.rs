@@ -1,5 +1,6 @@
 //! Evaluates the imported thesis robot N times (for instruction counts under callgrind:
-//! `valgrind --tool=callgrind target/release/examples/eval_count N`, compare N = 0).
+//! `valgrind --tool=callgrind target/release/examples/eval_count N [FILE|hand]`, compare
+//! N = 0; `hand` evaluates fourbar-core's FourBarModel instead, for reference).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use std::hint::black_box;
@@ -14,7 +15,14 @@ fn main() {
     let file = std::env::args()
         .nth(2)
         .unwrap_or_else(|| format!("{}/../../examples/fourbar.urdf", env!("CARGO_MANIFEST_DIR")));
-    let m = prototype::load(file).unwrap();
+    if file == "hand" {
+        run(&fourbar_core::FourBarModel::thesis(), n);
+    } else {
+        run(&prototype::load(file).unwrap(), n);
+    }
+}
+
+fn run<M: Model>(m: &M, n: usize) {
     let mut acc = 0.0;
     for i in 0..n {
         let th = (i as f64) * 0.0137;
