@@ -6,12 +6,12 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use fourbar_core::integrate::Integrator;
 use fourbar_core::params::RobotParams;
 use fourbar_core::trajectory::IlcCycle;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, Error};
+pub use fourbar_core::Integrator;
 pub use ilc::{Derivative, Edge, Injection, QFilter, WatchdogAction, WatchdogConfig};
 
 /// The whole configuration of one experiment.
@@ -176,8 +176,10 @@ pub struct IlcSection {
 impl Default for IlcSection {
     fn default() -> Self {
         Self {
+            // The default law, chosen by simulation (see the README's "default learning law"):
+            // P-type, kp = 0.65, serial full-reference injection, zero-phase Q at 20 Hz.
             law: LawKind::P,
-            kp: 0.5,
+            kp: 0.65,
             kd: 0.0,
             ki: 0.0,
             kc: 0.0,

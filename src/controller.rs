@@ -262,7 +262,11 @@ impl<M: Model> Controller<M> {
                 ),
             ));
         }
-        let learner = Learner::new(cfg.ilc.to_ilc(period_s), n)
+        // Configured in place on the heap: the buffers are large (MAX_CYCLE_SAMPLES × 7
+        // doubles), and a by-value `Learner::new` would put them on the stack.
+        let mut learner = Box::new(Learner::empty());
+        learner
+            .configure(cfg.ilc.to_ilc(period_s), n)
             .map_err(|e| config_error("ilc", e.to_string()))?;
         let gains = gains_of(cfg);
         let ct = ComputedTorque::new(
@@ -278,7 +282,7 @@ impl<M: Model> Controller<M> {
             ct,
             gains,
             table: ReferenceTable::new(cfg.trajectory, period_s, n, points_per_sample),
-            learner: Box::new(learner),
+            learner,
             samples: n,
             injection: cfg.ilc.injection,
             torque_limit_link_nm: cfg.controller.torque_limit_link_nm.unwrap_or(f64::INFINITY),
@@ -339,6 +343,17 @@ impl<M: Model> Controller<M> {
     /// Sets the PID integral (continuous timing integrates it as an ODE state).
     pub fn set_integral(&mut self, integral_rad_s: f64) {
         self.integral_rad_s = integral_rad_s;
+    }
+
+    /// Replaces the learned correction (a warm start from an earlier run, or a test); `u` must
+    /// have one finite value per sample of the cycle.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the length or the non-finite sample.
+    pub fn load_correction(&mut self, u: &[f64]) -> Result<(), Error> {
+        self.learner
+            .load_correction(u)
+            .map_err(|e| config_error("correction", e.to_string()))
     }
 
     /// Restarts the cycle from its initial setpoint: zero integral, no full-rotation offset

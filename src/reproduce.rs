@@ -114,7 +114,7 @@ pub enum Verdict {
     Diverged {
         /// First iteration (1-based) where it did.
         iteration: usize,
-        /// "RMS" or "max |e|".
+        /// "RMS" or "peak error".
         measure: &'static str,
     },
     /// The simulation failed (the plant left the reachable range or went non-finite).
@@ -131,7 +131,10 @@ impl std::fmt::Display for Verdict {
             Self::Converged => write!(f, "converged"),
             Self::NoImprovement => write!(f, "no improvement"),
             Self::Diverged { iteration, measure } => {
-                write!(f, "diverged: {measure} > 2x its best from iteration {iteration}")
+                write!(
+                    f,
+                    "diverged: {measure} > 2x its best from iteration {iteration}"
+                )
             }
             Self::Failed { reason } => write!(f, "failed: {reason}"),
         }
@@ -167,7 +170,7 @@ pub fn judge(metrics: &[IterationMetrics], learning: bool) -> Verdict {
         if m.max_abs_rad > 2.0 * best_max {
             return Verdict::Diverged {
                 iteration: m.iteration,
-                measure: "max |e|",
+                measure: "peak error",
             };
         }
         best_rms = best_rms.min(m.rms_rad);
@@ -354,7 +357,7 @@ mod tests {
             judge(&peak_grows, true),
             Verdict::Diverged {
                 iteration: 3,
-                measure: "max |e|"
+                measure: "peak error"
             }
         );
         let flat = [m(1, 1.0, 1.0), m(2, 0.9, 1.0)];
