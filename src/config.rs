@@ -537,8 +537,21 @@ impl Config {
         if s.substeps == 0 {
             return bad("simulation.substeps", "must be >= 1".to_owned());
         }
-        if let Err(reason) = samples_per_cycle(self.trajectory.period_s(), s.period_s) {
-            return bad("simulation.period_s", reason);
+        match samples_per_cycle(self.trajectory.period_s(), s.period_s) {
+            Err(reason) => return bad("simulation.period_s", reason),
+            Ok(n) if n > crate::controller::MAX_CYCLE_SAMPLES => {
+                return bad(
+                    "trajectory",
+                    format!(
+                        "the cycle of {} s at {} s per sample has {n} samples; the learning \
+                         buffers hold at most {}",
+                        self.trajectory.period_s(),
+                        s.period_s,
+                        crate::controller::MAX_CYCLE_SAMPLES
+                    ),
+                );
+            }
+            Ok(_) => {}
         }
         let ilc_cfg = l.to_ilc(s.period_s);
         let checked = ilc_cfg

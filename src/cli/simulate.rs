@@ -472,10 +472,11 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         })?;
         let config_toml = toml::to_string(&cfg).unwrap_or_default();
         let info = LogRunInfo::new("simulate").with("summary", describe(&cfg));
-        let (logger, tx) = Logger::create(&path, &config_toml, &info).map_err(|e| Error::Write {
-            path: path.display().to_string(),
-            reason: e.reason(),
-        })?;
+        let (logger, tx) =
+            Logger::create(&path, &config_toml, &info).map_err(|e| Error::Write {
+                path: path.display().to_string(),
+                reason: e.reason(),
+            })?;
         (Some(logger), Some(tx))
     } else {
         (None, None)
