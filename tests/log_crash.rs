@@ -1,9 +1,8 @@
 //! Crash safety of the run log, in a child process: SIGKILL loses at most about one second and
 //! leaves a readable file; SIGINT ends the run with a complete file.
 //!
-//! The child is this test binary itself, started with `FOURBAR_LOG_CHILD` naming the log file:
-//! the `child_logger` test then runs the paced selftest load (`fourbar::log::selftest`) instead
-//! of returning at once.
+//! The child is the `fourbar` binary's hidden `__log-selftest` subcommand, which logs the paced
+//! 1 kHz load of `fourbar::log::selftest`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use std::io::{BufRead, BufReader};
@@ -14,17 +13,6 @@ use std::time::{Duration, Instant};
 use fourbar::log::read::{ReadOptions, read_log};
 use fourbar::log::selftest;
 
-const CHILD_ENV: &str = "FOURBAR_LOG_CHILD";
-
-#[test]
-fn child_logger() {
-    let Some(path) = std::env::var_os(CHILD_ENV) else {
-        return; // Not the child: nothing to do.
-    };
-    let mut out = std::io::stdout();
-    selftest::run(Path::new(&path), 30.0, &mut out).unwrap();
-}
-
 fn temp_path(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("fourbar-log-crash-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -33,9 +21,9 @@ fn temp_path(name: &str) -> PathBuf {
 
 /// Starts the child and waits until it reports that the log exists; returns when that was.
 fn start_child(path: &Path) -> (Child, Instant) {
-    let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["child_logger", "--exact", "--nocapture", "--test-threads=1"])
-        .env(CHILD_ENV, path)
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fourbar"))
+        .args(["__log-selftest", "--seconds", "30", "--path"])
+        .arg(path)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -47,8 +35,7 @@ fn start_child(path: &Path) -> (Child, Instant) {
             .next()
             .expect("child ended before logging")
             .expect("child stdout");
-        // libtest may print "test child_logger ... " on the same line first.
-        if line.contains("logging to ") {
+        if line.starts_with("logging to ") {
             break;
         }
     }

@@ -205,7 +205,15 @@ impl Logger {
         let mut writer = RecordWriter::new(&path, TailFile::new(file), &options)?;
         writer.write_header(config_toml, run_info)?;
 
-        let (producer, consumer) = RingBuffer::new(options.queue_capacity);
+        let (mut producer, mut consumer) = RingBuffer::new(options.queue_capacity);
+        // Touch every slot once now, so that the control loop's first pass through the ring
+        // does not take a page fault per 4 KiB (tens of microseconds each on a loaded machine;
+        // with mlockall the pages then stay resident).
+        while producer
+            .push(LogRecord::Timing(rec::TimingRecord::default()))
+            .is_ok()
+        {}
+        while consumer.pop().is_ok() {}
         let shared = Arc::new(Shared {
             dropped: AtomicU64::new(0),
             stop: AtomicBool::new(false),
