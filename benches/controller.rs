@@ -1,0 +1,96 @@
+//! The controller step of `fourbar simulate` / `fourbar run` and the whole thesis scenario
+//! (budgets: controller step median ≤ 150 ns, scenario ≤ 0.1 s; scripts/bench checks them).
+//! Each bench runs in wall-clock time (groups `controller`, `scenario`) and in the thread's
+//! CPU time (`controller (CPU time)`, `scenario (CPU time)`).
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+mod common;
+
+use std::hint::black_box;
+
+use common::group;
+use criterion::measurement::Measurement;
+use criterion::{Criterion, criterion_group, criterion_main};
+use fourbar::config::Config;
+use fourbar::controller::Controller;
+use fourbar::runner::{RunOptions, controller_model, run};
+
+fn controller_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
+    let cfg = Config::default();
+    let mut ctrl = Controller::new(controller_model(&cfg).unwrap(), &cfg, 1).unwrap();
+    let n = ctrl.samples_per_cycle();
+    // Measurements along the cycle: the desired state plus a small tracking error.
+    let meas: Vec<(f64, f64)> = (0..n)
+        .map(|i| {
+            let d = ctrl.desired(i);
+            #[allow(clippy::cast_precision_loss)]
+            let e = 1e-3 * (i as f64 * 0.01).sin();
+            (d.pos_rad + e, d.vel_rad_s - 10.0 * e)
+        })
+        .collect();
+    let mut i = 0usize;
+    c.benchmark_group(group("controller", cpu)).bench_function(
+        "one Controller::step: reference table, ILC correction (serial-full), PID computed torque on the perturbed model, saturation, error record, integral",
+        |b| {
+            b.iter(|| {
+                i += 1;
+                if i == n {
+                    i = 0;
+                }
+                let (th, thd) = meas[i];
+                black_box(ctrl.step(black_box(i), black_box(th), black_box(thd)).unwrap())
+            });
+        },
+    );
+}
+
+fn scenario<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
+    // The thesis scenario as `cargo run --release` runs it, less the progress bar and log:
+    // Table 2.1 plant, controller model +0.001 kg·m² on link 1, PID CT Tr = 0.25 s, the
+    // default learning law, 200 iterations of the 3-s cycle, RK4 at 1 ms, sampled timing.
+    let cfg = Config::default();
+    assert_eq!(cfg.simulation.iterations, 200);
+    let options = RunOptions::default();
+    let check = run(&cfg, &options, &mut ()).unwrap();
+    assert_eq!(check.completed_iterations, 200);
+    assert!(check.last.unwrap().rms_rad < 1e-2 * check.first.unwrap().rms_rad);
+    c.benchmark_group(group("scenario", cpu)).bench_function(
+        "thesis scenario: 200 iterations × 3000 samples, controller step + RK4 plant step at 1 ms, ILC update per cycle",
+        |b| b.iter(|| black_box(run(&cfg, &options, &mut ()).unwrap())),
+    );
+}
+
+fn step_wall(c: &mut Criterion) {
+    controller_step(c, false);
+}
+fn step_cpu(c: &mut Criterion<common::ThreadCpuTime>) {
+    controller_step(c, true);
+}
+fn scenario_wall(c: &mut Criterion) {
+    scenario(c, false);
+}
+fn scenario_cpu(c: &mut Criterion<common::ThreadCpuTime>) {
+    scenario(c, true);
+}
+
+criterion_group! {
+    name = step;
+    config = common::fast();
+    targets = step_wall
+}
+criterion_group! {
+    name = step_cpu_time;
+    config = common::fast_cpu();
+    targets = step_cpu
+}
+criterion_group! {
+    name = whole;
+    config = common::slow();
+    targets = scenario_wall
+}
+criterion_group! {
+    name = whole_cpu_time;
+    config = common::slow_cpu();
+    targets = scenario_cpu
+}
+criterion_main!(step, step_cpu_time, whole, whole_cpu_time);

@@ -1,0 +1,112 @@
+//! Instruction counts under callgrind, which unlike wall-clock times do not drift with the
+//! machine's load. Not a criterion bench: a plain binary that sets up one routine and calls
+//! it N times; scripts/bench runs it under `valgrind --tool=callgrind` for two N and reports
+//! (Ir(N₂) − Ir(N₁)) / (N₂ − N₁), so set-up, start-up and exit cancel out.
+//!
+//! `cargo bench --bench instructions -- ROUTINE N` with ROUTINE one of `model`
+//! (`FourBarModel::reduced`), `imported` (`PlanarModel::reduced` of examples/fourbar.urdf),
+//! `ct` (`ComputedTorque::step`) and `controller` (`Controller::step`). Without a routine (as
+//! `cargo bench` runs every bench binary) it prints this usage and exits successfully.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+mod common;
+
+use std::hint::black_box;
+use std::process::ExitCode;
+
+use common::{STATES, cycle_states};
+use fourbar::config::Config;
+use fourbar::controller::Controller;
+use fourbar::core::control::{ComputedTorque, CtOptions, PidGains};
+use fourbar::core::params::RobotParams;
+use fourbar::core::trajectory::{IlcCycle, Trajectory};
+use fourbar::core::{FourBarModel, Model};
+use fourbar::runner::controller_model;
+
+const USAGE: &str = "usage: instructions {model|imported|ct|controller} N  \
+                     (run under callgrind by scripts/bench)";
+
+/// Calls `f` for `n` states of the cycle; not inlined so a profile shows it as one frame.
+#[inline(never)]
+fn repeat(n: usize, mut f: impl FnMut(usize)) {
+    for k in 0..n {
+        f(black_box(k));
+    }
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    let (routine, n) = match args.as_slice() {
+        [r, n] => match n.parse::<usize>() {
+            Ok(n) => (r.as_str(), n),
+            Err(_) => {
+                eprintln!("{USAGE}");
+                return ExitCode::from(2);
+            }
+        },
+        [] => {
+            println!("{USAGE}");
+            return ExitCode::SUCCESS;
+        }
+        _ => {
+            eprintln!("{USAGE}");
+            return ExitCode::from(2);
+        }
+    };
+    let states = cycle_states();
+    match routine {
+        "model" => {
+            let m = FourBarModel::thesis();
+            repeat(n, |k| {
+                let (th, thd, _) = states[k & (STATES - 1)];
+                black_box(m.reduced(th, thd).unwrap());
+            });
+        }
+        "imported" => {
+            let m = prototype::load(common::fourbar_urdf()).unwrap();
+            repeat(n, |k| {
+                let (th, thd, _) = states[k & (STATES - 1)];
+                black_box(m.reduced(th, thd).unwrap());
+            });
+        }
+        "ct" => {
+            let cycle = IlcCycle::THESIS;
+            let model =
+                FourBarModel::new(RobotParams::THESIS.with_link1_inertia_offset(0.001)).unwrap();
+            let mut ct = ComputedTorque::new(
+                model,
+                PidGains::pid_from_response_time(0.25),
+                CtOptions::default(),
+            );
+            repeat(n, |k| {
+                let j = k & (STATES - 1);
+                let (th, thd, _) = states[j];
+                #[allow(clippy::cast_precision_loss)]
+                let r = cycle.sample(cycle.period_s() * j as f64 / STATES as f64);
+                black_box(ct.step(&r, th, thd, 1e-3).unwrap());
+            });
+        }
+        "controller" => {
+            let cfg = Config::default();
+            let mut ctrl = Controller::new(controller_model(&cfg).unwrap(), &cfg, 1).unwrap();
+            let samples = ctrl.samples_per_cycle();
+            let mut i = 0usize;
+            repeat(n, |k| {
+                let (th, thd, _) = states[k & (STATES - 1)];
+                black_box(ctrl.step(i, th, thd).unwrap());
+                i += 1;
+                if i == samples {
+                    i = 0;
+                }
+            });
+        }
+        other => {
+            eprintln!("unknown routine {other:?}; {USAGE}");
+            return ExitCode::from(2);
+        }
+    }
+    ExitCode::SUCCESS
+}
