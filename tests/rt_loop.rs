@@ -316,3 +316,16 @@ fn realtime_sim_run_reports_jitter() {
         assert_eq!(overruns, s.latency.overruns);
     });
 }
+
+/// `--ethercat-config FILE`: every field optional, unknown keys refused.
+#[test]
+fn master_config_file_parses_and_refuses_unknown_keys() {
+    let c: MasterConfig =
+        toml::from_str("cycle_timeout_s = 0.002\n[units]\ncounts_per_motor_turn = 8192.0\n")
+            .unwrap();
+    assert_eq!(c.cycle_timeout_s, 0.002);
+    assert_eq!(c.units.counts_per_motor_turn, 8192.0);
+    assert_eq!(c.units.transmission_ratio, 4.0);
+    assert_eq!(c.max_consecutive_bad_cycles, 5);
+    assert!(toml::from_str::<MasterConfig>("cycle_timeout = 1.0").is_err());
+}

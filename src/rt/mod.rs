@@ -172,9 +172,11 @@ impl Drive for SimDrive {
 
 /// An EtherCAT servo drive (real or virtual) through [`Master`].
 ///
-/// One exchange is one LRW frame through ethercrab, driven by `futures_lite::block_on`.
-/// ethercrab's std timers register each PDU timeout with `async-io`, which may allocate inside
-/// ethercrab; this module itself allocates nothing per cycle.
+/// One exchange is one LRW frame through ethercrab, driven by `futures_lite::block_on` on the
+/// loop thread, with the TX/RX thread doing the socket I/O. What that costs inside ethercrab
+/// and async-io, outside this crate's control: an uncontended spin lock on the process image,
+/// and a timer registration per frame deadline (async-io's timer queue, which may allocate).
+/// This module itself allocates nothing per cycle.
 pub struct EthercatDrive {
     master: Option<Master>,
     last_report: Option<StopReport>,
