@@ -526,8 +526,15 @@ fn damaged_logs_never_panic() {
         if let Ok(log) = parse_log(&path, &damaged, &ReadOptions::default()) {
             flips_ok += 1;
             assert!(log.samples.len() <= 100);
-            assert_eq!(log.samples[..], full.samples[..log.samples.len()], "flip at {pos}");
+            assert_eq!(
+                log.samples[..],
+                full.samples[..log.samples.len()],
+                "flip at {pos}"
+            );
         }
     }
-    assert!(flips_ok > 0, "flips in indexes and padding leave the file readable");
+    assert!(
+        flips_ok > 0,
+        "flips in indexes and padding leave the file readable"
+    );
 }
