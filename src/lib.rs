@@ -4,6 +4,7 @@
 pub use fourbar_core as core;
 pub use ilc;
 
+pub mod analysis;
 pub mod cli;
 pub mod config;
 pub mod controller;

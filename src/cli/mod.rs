@@ -36,6 +36,8 @@ pub enum Command {
     InverseDynamics(inverse_dynamics::InverseDynamicsArgs),
     /// Print the configuration as commented TOML (the defaults, or a file's effective values).
     Config(config_cmd::ConfigArgs),
+    /// Predict convergence of a learning law from the closed loop linearised along the cycle.
+    Analyze(crate::analysis::cli::AnalyzeArgs),
     /// Run the thesis's cases (chapter 5) and print a markdown table.
     Reproduce(reproduce_cmd::ReproduceArgs),
     /// Run the ILC cycles in real time: simulated plant, EtherCAT drive, or virtual drive.
@@ -62,6 +64,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Some(Command::Simulate(a)) => simulate::run(&a),
         Some(Command::InverseDynamics(a)) => inverse_dynamics::run(&a),
         Some(Command::Config(a)) => config_cmd::run(&a),
+        Some(Command::Analyze(a)) => crate::analysis::cli::run(&a),
         Some(Command::Reproduce(a)) => reproduce_cmd::run(&a),
         Some(Command::Run(a)) => crate::rt::cli::run(&a),
         Some(Command::VirtualDrive(a)) => virtual_drive_cmd::run(&a),

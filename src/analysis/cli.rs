@@ -1,0 +1,51 @@
+//! `fourbar analyze`: the same flags as `fourbar simulate` (the configuration is shared), plus
+//! the analysis's own options.
+
+use clap::Args;
+
+use super::{AnalysisOptions, analyze};
+use crate::cli::simulate::{SimulateArgs, effective_config};
+use crate::error::Error;
+
+/// Arguments of `fourbar analyze`.
+#[derive(Debug, Default, Args)]
+pub struct AnalyzeArgs {
+    /// The experiment, as for `fourbar simulate` (`--iterations` sets how many iterations the
+    /// linear prediction runs; the log and CSV flags are ignored).
+    #[command(flatten)]
+    pub experiment: SimulateArgs,
+    /// Print the report as JSON (with the per-frequency rows) instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Evaluate the frozen-coefficient transfer function at every N-th sample of the cycle.
+    #[arg(long, value_name = "N", default_value_t = 10)]
+    pub stride: usize,
+    /// Power iterations for the 2-norm.
+    #[arg(long, value_name = "N", default_value_t = 100)]
+    pub norm_iterations: usize,
+    /// Power iterations for spectral-radius estimates.
+    #[arg(long, value_name = "N", default_value_t = 400)]
+    pub radius_iterations: usize,
+}
+
+/// Runs `fourbar analyze`.
+///
+/// # Errors
+/// An invalid configuration ([`Error::Config`], exit code 2) or a nominal cycle that cannot be
+/// simulated.
+pub fn run(args: &AnalyzeArgs) -> Result<(), Error> {
+    let cfg = effective_config(&args.experiment)?;
+    let options = AnalysisOptions {
+        stride_samples: args.stride.max(1),
+        norm_iterations: args.norm_iterations.max(1),
+        radius_iterations: args.radius_iterations.max(4),
+        predict_iterations: None,
+    };
+    let report = analyze(&cfg, &options)?;
+    if args.json {
+        println!("{}", report.json()?);
+    } else {
+        print!("{}", report.text());
+    }
+    Ok(())
+}
