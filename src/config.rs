@@ -997,7 +997,11 @@ const FIELD_DOCS: &[(&str, &str)] = &[
     ("log.directory", "Directory of the logs."),
     (
         "log.per_sample",
-        "Log every sample, not only per-iteration metrics.",
+        "Log per-sample channels, not only per-iteration metrics.",
+    ),
+    (
+        "log.sample_every_iterations",
+        "Log the samples of iteration 1, of multiples of this, and of the last (1 = all).",
     ),
 ];
 

@@ -518,3 +518,132 @@ impl<M: Model> Controller<M> {
         Ok(summary)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+    use crate::config::{LawKind, QFilter};
+    use fourbar_core::FourBarModel;
+
+    fn controller(injection: Injection) -> Controller<FourBarModel> {
+        let mut cfg = Config::default();
+        cfg.ilc.injection = injection;
+        cfg.ilc.q_filter = QFilter::None;
+        let model = FourBarModel::new(cfg.robot).unwrap();
+        Controller::new(model, &cfg, 1).unwrap()
+    }
+
+    /// A smooth test correction, one value per sample.
+    fn bump(n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                let x = (i as f64 - 900.0) / 50.0;
+                1e-3 * (-x * x).exp()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn serial_full_adds_the_correction_and_its_central_differences() {
+        let mut c = controller(Injection::SerialFull);
+        let u = bump(c.samples_per_cycle());
+        c.load_correction(&u).unwrap();
+        let i = 880;
+        let ts = c.period_s();
+        let d = c.desired(i);
+        let out = c.evaluate(i, 0.0, d.pos_rad, d.vel_rad_s, 0.0).unwrap();
+        assert_eq!(out.reference.pos_rad, d.pos_rad + u[i]);
+        let rate = (u[i + 1] - u[i - 1]) / (2.0 * ts);
+        let accel = (u[i + 1] - 2.0 * u[i] + u[i - 1]) / (ts * ts);
+        assert!((out.reference.vel_rad_s - (d.vel_rad_s + rate)).abs() < 1e-12);
+        assert!((out.reference.acc_rad_s2 - (d.acc_rad_s2 + accel)).abs() < 1e-9);
+        // Measured on the desired state: the PID sees exactly the correction as its error.
+        let g = c.gains();
+        assert!((out.terms.p_rad_s2 - g.kp * u[i]).abs() < 1e-12);
+        assert!((out.terms.d_rad_s2 - g.kd * rate).abs() < 1e-9);
+        assert_eq!(out.tau_feedforward_nm, 0.0);
+    }
+
+    #[test]
+    fn serial_position_leaves_velocity_and_acceleration_alone() {
+        let mut c = controller(Injection::SerialPosition);
+        let u = bump(c.samples_per_cycle());
+        c.load_correction(&u).unwrap();
+        let i = 900;
+        let d = c.desired(i);
+        let out = c.evaluate(i, 0.0, d.pos_rad, d.vel_rad_s, 0.0).unwrap();
+        assert_eq!(out.reference.pos_rad, d.pos_rad + u[i]);
+        assert_eq!(out.reference.vel_rad_s, d.vel_rad_s);
+        assert_eq!(out.reference.acc_rad_s2, d.acc_rad_s2);
+    }
+
+    #[test]
+    fn parallel_torque_adds_the_correction_to_the_computed_torque() {
+        let mut c = controller(Injection::ParallelTorque);
+        let u = bump(c.samples_per_cycle());
+        c.load_correction(&u).unwrap();
+        let i = 900;
+        let d = c.desired(i);
+        let out = c.evaluate(i, 0.0, d.pos_rad, d.vel_rad_s, 0.0).unwrap();
+        assert_eq!(out.reference, out.desired);
+        assert_eq!(out.tau_link_nm, out.terms.tau_link_unsat_nm + u[i]);
+        assert_eq!(out.tau_motor_nm, out.tau_link_nm / 4.0);
+    }
+
+    #[test]
+    fn on_the_reference_at_rest_the_step_needs_no_torque() {
+        let mut c = controller(Injection::SerialFull);
+        let out = c.step(0, 0.0, 0.0).unwrap();
+        assert_eq!(out.error_rad, 0.0);
+        assert_eq!(out.tau_link_nm, 0.0);
+        assert_eq!(c.integral_rad_s(), 0.0);
+    }
+
+    #[test]
+    fn torque_limit_clips_and_conditional_anti_windup_holds_the_integral() {
+        let mut cfg = Config::default();
+        cfg.ilc.law = LawKind::None;
+        cfg.controller.torque_limit_link_nm = Some(1e-3);
+        let model = FourBarModel::new(cfg.robot).unwrap();
+        let mut c = Controller::new(model, &cfg, 1).unwrap();
+        // 0.1 rad behind the reference at rest: Kp·0.1 ≈ 189 rad/s² needs far more than 1 mN·m.
+        let out = c.step(0, -0.1, 0.0).unwrap();
+        assert!(out.saturated);
+        assert_eq!(out.tau_link_nm, 1e-3);
+        assert_eq!(c.integral_rad_s(), 0.0);
+        // Without anti-windup the integral grows by e·Ts.
+        cfg.controller.anti_windup = AntiWindup::None;
+        let mut c = Controller::new(model, &cfg, 1).unwrap();
+        c.step(0, -0.1, 0.0).unwrap();
+        assert!((c.integral_rad_s() - 0.1 * 1e-3).abs() < 1e-15);
+    }
+
+    #[test]
+    fn reference_table_matches_the_trajectory_on_and_off_its_grid() {
+        let cfg = Config::default();
+        let t = ReferenceTable::new(cfg.trajectory, 1e-3, 3000, 2);
+        for (i, off) in [(600, 0.0), (600, 0.5e-3), (700, 1e-3), (701, 0.3e-3)] {
+            let a = t.at(i, off);
+            let b = cfg.trajectory.sample(i as f64 * 1e-3 + off);
+            assert!((a.pos_rad - b.pos_rad).abs() < 1e-12, "{i} {off}");
+            assert!((a.vel_rad_s - b.vel_rad_s).abs() < 1e-9, "{i} {off}");
+            assert!((a.acc_rad_s2 - b.acc_rad_s2).abs() < 1e-6, "{i} {off}");
+        }
+    }
+
+    #[test]
+    fn scaled_model_scales_inertia_and_bias_only() {
+        let cfg = Config::default();
+        let m = FourBarModel::new(cfg.robot).unwrap();
+        let s = ScaledModel {
+            inner: m,
+            inertia_scale: 1.5,
+        };
+        let a = m.reduced(1.0, 3.0).unwrap();
+        let b = s.reduced(1.0, 3.0).unwrap();
+        assert_eq!(b.mass_kgm2, 1.5 * a.mass_kgm2);
+        assert_eq!(b.bias_nm, 1.5 * a.bias_nm);
+        assert_eq!(b.friction_nm, a.friction_nm);
+    }
+}

@@ -636,3 +636,158 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
     sink.on_finish(&result);
     Ok(result)
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+    use crate::config::LawKind;
+
+    fn short(iterations: u32) -> Config {
+        let mut cfg = Config::default();
+        cfg.simulation.iterations = iterations;
+        cfg
+    }
+
+    #[test]
+    fn series_are_row_major_iterations_by_samples() {
+        let cfg = short(2);
+        let r = run(
+            &cfg,
+            &RunOptions {
+                keep_series: true,
+                ..RunOptions::default()
+            },
+            &mut (),
+        )
+        .unwrap();
+        let s = r.series.unwrap();
+        assert_eq!((s.iterations, s.samples), (2, 3000));
+        assert_eq!(s.theta_rad.len(), 6000);
+        assert_eq!(s.desired_rad.len(), 3000);
+        for k in 0..2 {
+            let row = &s.error_rad[k * 3000..(k + 1) * 3000];
+            let sq: f64 = row.iter().map(|e| e * e).sum();
+            let rms = (sq / 3000.0).sqrt();
+            assert!((rms - r.metrics[k].rms_rad).abs() <= 1e-12 * rms);
+            for i in [0, 1234, 2999] {
+                let j = k * 3000 + i;
+                assert_eq!(s.error_rad[j], s.desired_rad[i] - s.theta_rad[j]);
+            }
+        }
+    }
+
+    #[test]
+    fn reset_operation_without_learning_repeats_every_cycle_exactly() {
+        let mut cfg = short(3);
+        cfg.ilc.law = LawKind::None;
+        cfg.simulation.operation = Operation::Reset;
+        let m = run(&cfg, &RunOptions::default(), &mut ()).unwrap().metrics;
+        assert_eq!(m[0].rms_rad, m[1].rms_rad);
+        assert_eq!(m[1].max_abs_rad, m[2].max_abs_rad);
+    }
+
+    #[test]
+    fn cancellation_between_cycles_returns_what_was_done() {
+        struct StopAfter<'a>(usize, &'a AtomicBool);
+        impl RunSink for StopAfter<'_> {
+            fn on_iteration(&mut self, m: &IterationMetrics) {
+                if m.iteration == self.0 {
+                    self.1.store(true, Ordering::Relaxed);
+                }
+            }
+        }
+        let flag = AtomicBool::new(false);
+        let cfg = short(10);
+        let r = run(
+            &cfg,
+            &RunOptions {
+                cancel: Some(&flag),
+                ..RunOptions::default()
+            },
+            &mut StopAfter(2, &flag),
+        )
+        .unwrap();
+        assert!(r.cancelled);
+        assert_eq!(r.completed_iterations, 2);
+        assert_eq!(r.metrics.len(), 2);
+    }
+
+    #[test]
+    fn sinks_see_every_sample_only_when_they_ask() {
+        #[derive(Default)]
+        struct Count(usize, usize, bool);
+        impl RunSink for Count {
+            fn wants_samples(&self) -> bool {
+                self.2
+            }
+            fn on_sample(&mut self, _r: &SampleRecord) {
+                self.0 += 1;
+            }
+            fn on_iteration(&mut self, _m: &IterationMetrics) {
+                self.1 += 1;
+            }
+        }
+        let cfg = short(2);
+        let mut c = Count(0, 0, true);
+        run(&cfg, &RunOptions::default(), &mut c).unwrap();
+        assert_eq!((c.0, c.1), (6000, 2));
+        let mut c = Count(0, 0, false);
+        run(&cfg, &RunOptions::default(), &mut c).unwrap();
+        assert_eq!((c.0, c.1), (0, 2));
+    }
+
+    #[test]
+    fn noise_is_reproducible_from_its_seed() {
+        let mut cfg = short(2);
+        cfg.simulation.plant.noise_std_rad = 1e-4;
+        cfg.simulation.plant.encoder_counts_per_rev = 4096;
+        let a = run(&cfg, &RunOptions::default(), &mut ()).unwrap().metrics;
+        let b = run(&cfg, &RunOptions::default(), &mut ()).unwrap().metrics;
+        assert_eq!(a, b);
+        cfg.simulation.plant.seed = 2;
+        let c = run(&cfg, &RunOptions::default(), &mut ()).unwrap().metrics;
+        assert_ne!(a[1].rms_measured_rad, c[1].rms_measured_rad);
+    }
+
+    #[test]
+    fn quantised_measurement_is_on_the_encoder_grid() {
+        let mut cfg = Config::default();
+        cfg.simulation.plant.encoder_counts_per_rev = 1000;
+        let mut s = Sensor::new(&cfg, 0.0);
+        let step = core::f64::consts::TAU / 4000.0;
+        let (q, v) = s.sample(0.3 * step + 2.0 * step, 0.0);
+        assert!((q - 2.0 * step).abs() < 1e-15);
+        // Backward difference of the quantised angle over one period.
+        assert!((v - 2.0 * step / 1e-3).abs() < 1e-9);
+    }
+
+    #[test]
+    fn one_sample_delay_returns_the_previous_measurement() {
+        let mut cfg = Config::default();
+        cfg.simulation.plant.one_sample_delay = true;
+        let mut s = Sensor::new(&cfg, 0.0);
+        assert_eq!(s.sample(0.1, 1.0), (0.0, 0.0));
+        assert_eq!(s.sample(0.2, 2.0), (0.1, 1.0));
+    }
+
+    #[test]
+    fn motor_saturation_limits_the_applied_torque() {
+        let mut cfg = short(1);
+        cfg.simulation.plant.motor_torque_limit_nm = Some(0.005);
+        let r = run(
+            &cfg,
+            &RunOptions {
+                keep_series: true,
+                ..RunOptions::default()
+            },
+            &mut (),
+        )
+        .unwrap();
+        let m = r.metrics[0];
+        assert!(m.max_abs_tau_motor_nm <= 0.005 + 1e-15);
+        assert!(m.saturated_samples > 0);
+        let s = r.series.unwrap();
+        assert!(s.tau_link_nm.iter().all(|t| t.abs() <= 0.02 + 1e-15));
+    }
+}
