@@ -1,10 +1,16 @@
 //! The lifted operators of `fourbar::analysis` against independent formulations: adjoints by
 //! the inner-product identity, the law operator against the `ilc` learner itself, and the
 //! linearised loop against finite differences of the nonlinear runner.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::needless_range_loop,
+    missing_docs
+)]
 
 use fourbar::analysis::lifted::{LawOperator, LearningMap, LiftedPlant};
-use fourbar::analysis::linear::{DIM, LinearCycle};
+use fourbar::analysis::linear::{DIM, LinearCycle, S_PREV_OUTPUT};
 use fourbar::config::{Config, Derivative, Edge, Injection, LawKind, QFilter};
 use fourbar::controller::Learner;
 
@@ -148,4 +154,125 @@ fn learning_map_transpose_with_periodic_q() {
             "periodic {periodic}: {lhs} vs {rhs}"
         );
     }
+}
+
+/// The nominal cycle of the linearisation and the runner's first iteration are the same
+/// simulation: they must agree to round-off.
+fn runner_series(cfg: &Config, iterations: u32) -> fourbar::runner::Series {
+    let mut c = cfg.clone();
+    c.simulation.iterations = iterations;
+    c.ilc.watchdog.enabled = false;
+    c.log.enabled = false;
+    let r = fourbar::runner::run(
+        &c,
+        &fourbar::runner::RunOptions {
+            keep_series: true,
+            ..Default::default()
+        },
+        &mut (),
+    )
+    .unwrap();
+    r.series.unwrap()
+}
+
+/// Finite differences of the nonlinear runner: iteration 2 minus iteration 1 of a small-gain
+/// P-type law (every cycle from rest, so both start from the same state) is the response to
+/// the correction the learner formed, `a₂ = kp·e₁`; the lifted model must predict it.
+fn relative_residual(name: &str, mut cfg: Config, kp: f64) -> f64 {
+    cfg.ilc.law = LawKind::P;
+    cfg.ilc.kp = kp;
+    cfg.ilc.q_filter = QFilter::None;
+    cfg.simulation.operation = fourbar::config::Operation::Reset;
+    let s = runner_series(&cfg, 2);
+    let lin = LinearCycle::new(&cfg).unwrap();
+    let n = lin.samples;
+    assert_eq!(s.samples, n);
+    // The nominal is the runner's first iteration.
+    for i in 0..n {
+        let (a, b) = (lin.nominal.theta_rad[i], s.theta_rad[i]);
+        assert!(
+            (a - b).abs() <= 1e-9,
+            "{name}: nominal θ at {i}: {a} vs {b}"
+        );
+    }
+    // The correction of iteration 2 from the runner's recorded error of iteration 1.
+    let recorded: Vec<f64> = (0..n)
+        .map(|i| {
+            let measured = if lin.delay {
+                if i == 0 {
+                    s.theta_rad[0]
+                } else {
+                    s.theta_rad[i - 1]
+                }
+            } else {
+                s.theta_rad[i]
+            };
+            s.desired_rad[i] - measured
+        })
+        .collect();
+    let op = LawOperator::new(&cfg.ilc.to_ilc(lin.ts_s), n).unwrap();
+    let mut a2 = vec![0.0; n];
+    op.apply(&recorded, &vec![0.0; n], &mut a2);
+    let (mut yp, mut yv) = (vec![0.0; n], vec![0.0; n]);
+    // A reset restarts plant and integral, not the learner: its current-cycle term starts
+    // iteration 2 from iteration 1's last recorded error.
+    let mut x0 = [0.0; DIM];
+    x0[S_PREV_OUTPUT] = -recorded[n - 1];
+    lin.simulate(&a2, x0, &mut yp, &mut yv);
+    // Runner: δθ of iteration 2 against iteration 1, at the recorded output.
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..n {
+        let j = if lin.delay { i.saturating_sub(1) } else { i };
+        let d = if lin.delay && i == 0 {
+            0.0
+        } else {
+            s.theta_rad[n + j] - s.theta_rad[j]
+        };
+        num += (d - yp[i]).powi(2);
+        den += d * d;
+    }
+    assert!(den > 0.0, "{name}: the correction moved nothing");
+    (num / den).sqrt()
+}
+
+/// The residual must be small and second order: a tenth of the gain gives about a tenth of
+/// the relative residual (a first-order modelling error would not shrink).
+fn check_against_runner(name: &str, cfg: Config, kp: f64, tol: f64) {
+    let r1 = relative_residual(name, cfg.clone(), kp);
+    let r2 = relative_residual(name, cfg, 0.1 * kp);
+    eprintln!("{name}: relative residual {r1:.3e} at kp {kp}, {r2:.3e} at kp/10");
+    assert!(
+        r1 < tol,
+        "{name}: ‖Δθ_runner − P a₂‖/‖Δθ_runner‖ = {r1:.3e} at kp {kp}"
+    );
+    assert!(
+        r2 < 0.2 * r1,
+        "{name}: residual {r2:.3e} at kp/10 vs {r1:.3e}: not second order"
+    );
+}
+
+#[test]
+fn lifted_plant_matches_finite_differences_of_the_runner() {
+    let base = short_cycle();
+    // kp = 0.01 keeps a₂ ≈ 3e-4 rad; measured residuals 1.3e-4 to 2.4e-3 (parallel, a larger
+    // correction), each ten times smaller at kp/10.
+    check_against_runner("sampled rk4 serial position", base.clone(), 0.01, 2e-3);
+    let mut c = base.clone();
+    c.ilc.injection = Injection::SerialFull;
+    check_against_runner("sampled serial full", c, 0.01, 2e-3);
+    let mut c = base.clone();
+    c.ilc.injection = Injection::ParallelTorque;
+    // N·m per rad: about M̄·Kp·0.01.
+    check_against_runner("sampled parallel torque", c, 0.2, 5e-3);
+    let mut c = base.clone();
+    c.simulation.timing = fourbar::config::Timing::Continuous;
+    c.simulation.integrator = fourbar::core::Integrator::Rk8;
+    check_against_runner("continuous rk8 serial position", c, 0.01, 2e-3);
+    let mut c = base.clone();
+    c.simulation.plant.one_sample_delay = true;
+    c.simulation.substeps = 2;
+    check_against_runner("sampled, one-sample delay, 2 substeps", c, 0.01, 2e-3);
+    let mut c = base;
+    c.ilc.kc = 0.2;
+    check_against_runner("sampled with a current-cycle term", c, 0.01, 2e-3);
 }

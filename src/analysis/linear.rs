@@ -140,15 +140,18 @@ struct CtLin {
 }
 
 impl<P: Model, C: Model> Loop<P, C> {
+    /// The controller at a measured state with a parallel feedforward `ff_nm` (added before
+    /// the clamps, as the runner's controller does).
     fn ct(
         &self,
         reference: &Setpoint,
         theta: f64,
         theta_d: f64,
         z: f64,
+        ff_nm: f64,
     ) -> Result<CtLin, ModelError> {
         let terms = self.ct.evaluate(reference, theta, theta_d, z)?;
-        let unsat = terms.tau_link_unsat_nm;
+        let unsat = terms.tau_link_unsat_nm + ff_nm;
         let tau_c = unsat.clamp(-self.ctrl_limit_nm, self.ctrl_limit_nm);
         let tau = tau_c.clamp(-self.motor_limit_nm, self.motor_limit_nm);
         let saturated = tau != unsat;
@@ -267,10 +270,20 @@ impl LinearCycle {
             sample: i,
             source: e,
         };
+        // The current-cycle term acts in the nominal cycle too: kc × the last recorded error.
+        let mut last_error = 0.0;
         for i in 0..n {
             #[allow(clippy::cast_precision_loss)]
             let t_i = i as f64 * ts;
             let desired = traj.sample(t_i);
+            let current = kc * last_error;
+            let (ref_shift, ff) = if main_channel == U_TAU {
+                (0.0, current)
+            } else {
+                (current, 0.0)
+            };
+            let mut reference = desired;
+            reference.pos_rad += ref_shift;
             let (thm, thdm) = if delay {
                 (prev_th, prev_thd)
             } else {
@@ -280,6 +293,7 @@ impl LinearCycle {
             nom.theta_rad.push(th);
             nom.theta_d_rad_s.push(thd);
             nom.error_rad.push(desired.pos_rad - thm);
+            last_error = desired.pos_rad - thm;
             nom.error_rate_rad_s.push(desired.vel_rad_s - thdm);
             let mut phi: Mat = [[0.0; DIM]; DIM];
             let mut gamma: InMat = [[0.0; CHANNELS]; DIM];
@@ -291,7 +305,9 @@ impl LinearCycle {
             };
             match sim.timing {
                 Timing::Sampled => {
-                    let c = lp.ct(&desired, thm, thdm, z).map_err(|e| sim_err(i, e))?;
+                    let c = lp
+                        .ct(&reference, thm, thdm, z, ff)
+                        .map_err(|e| sim_err(i, e))?;
                     nom.tau_link_nm.push(c.tau_nm);
                     nom.saturated_samples += usize::from(c.saturated);
                     // Plant over the period with τ held: [θ, θ̇, Ψ(2×2) row-major, ψ(2)].
@@ -350,7 +366,7 @@ impl LinearCycle {
                     if !c.hold_integral {
                         phi[S_INTEGRAL][m_pos] -= ts;
                         gamma[S_INTEGRAL][U_POS] = ts;
-                        z += (desired.pos_rad - thm) * ts;
+                        z += (reference.pos_rad - thm) * ts;
                     }
                     prev_th = th;
                     prev_thd = thd;
@@ -358,7 +374,9 @@ impl LinearCycle {
                     thd = s[1];
                 }
                 Timing::Continuous => {
-                    let c0 = lp.ct(&desired, th, thd, z).map_err(|e| sim_err(i, e))?;
+                    let c0 = lp
+                        .ct(&reference, th, thd, z, ff)
+                        .map_err(|e| sim_err(i, e))?;
                     nom.tau_link_nm.push(c0.tau_nm);
                     nom.saturated_samples += usize::from(c0.saturated);
                     // [x(3), Φ(3×3) row-major, Γ(3×4) row-major].
@@ -374,8 +392,9 @@ impl LinearCycle {
                             .integrator
                             .step(
                                 |t, x: &[f64; 24]| -> Result<[f64; 24], ModelError> {
-                                    let r = traj.sample(t_i + t);
-                                    let c = lp.ct(&r, x[0], x[1], x[2])?;
+                                    let mut r = traj.sample(t_i + t);
+                                    r.pos_rad += ref_shift;
+                                    let c = lp.ct(&r, x[0], x[1], x[2], ff)?;
                                     let [acc, a_th, a_thd, a_tau] =
                                         lp.plant(x[0], x[1], c.tau_nm)?;
                                     let zr = if c.hold_integral { 0.0 } else { 1.0 };

@@ -635,6 +635,7 @@ fn predict(
                 *x = d + o;
             }
         }
+        let last_error = e1[n - 1] - yp[n - 1];
         for i in 0..n {
             e[i] = e1[i] - yp[i];
             // Non-finite values are refused by the learner and counted; the metrics show them.
@@ -652,6 +653,12 @@ fn predict(
         let report = learner
             .end_cycle()
             .map_err(|err| config_error("ilc", err.to_string()))?;
+        if cfg.simulation.operation == Operation::Reset {
+            // A reset restarts the plant and the integral but not the learner: its
+            // current-cycle term starts the next cycle from this cycle's last error.
+            x0 = [0.0; DIM];
+            x0[linear::S_PREV_OUTPUT] = -last_error;
+        }
         if report.state != LearningState::Learning {
             break;
         }
