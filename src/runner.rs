@@ -67,7 +67,8 @@ pub struct IterationMetrics {
     pub saturated_samples: usize,
     /// The learner's state after this cycle's update.
     pub learning: ilc::LearningState,
-    /// The watchdog's action at this cycle's end, if any.
+    /// The watchdog's action at this cycle's end, if any (its iteration numbers are the `ilc`
+    /// crate's, 0-based: add 1 to compare with [`IterationMetrics::iteration`]).
     pub watchdog: Option<ilc::WatchdogEvent>,
 }
 

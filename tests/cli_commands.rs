@@ -177,3 +177,21 @@ fn reproduce_prints_one_row_per_thesis_case_and_writes_the_file() {
     assert!(rows.iter().all(|r| cells(r) == cells(header)), "{md}");
     assert!(md.contains("SerialPosition") && md.contains("Rk8") && md.contains("Continuous"));
 }
+
+#[test]
+fn example_configurations_are_valid() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples");
+    for name in [
+        "thesis.toml",
+        "plant-effects.toml",
+        "exact-model.toml",
+        "inertia-minus-50.toml",
+    ] {
+        let p = root.join(name);
+        fourbar(&["config", "--config", p.to_str().unwrap()]);
+    }
+    // The thesis example is the commented default, byte for byte.
+    let text = std::fs::read_to_string(root.join("thesis.toml")).unwrap();
+    let out = fourbar(&["config"]);
+    assert_eq!(String::from_utf8(out.stdout).unwrap(), text);
+}
