@@ -14,7 +14,7 @@ use fourbar::analysis::linear::{DIM, LinearCycle, S_PREV_OUTPUT};
 use fourbar::config::{Config, Derivative, Edge, Injection, LawKind, QFilter};
 use fourbar::controller::Learner;
 
-/// A short cycle keeps the debug-build tests fast: 0.2-s dwells, 0.3-s moves (1.2 s, 1200
+/// A short cycle keeps the debug-build tests fast: 0.2-s dwells, 0.3-s moves (1.4 s, 1400
 /// samples), the thesis robot and controller otherwise.
 fn short_cycle() -> Config {
     let mut cfg = Config::default();

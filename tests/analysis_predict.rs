@@ -1,6 +1,6 @@
 //! `fourbar analyze`'s predictions against simulations with the runner (the nonlinear plant,
 //! computed torque on the perturbed model). A shortened cycle (0.2-s dwells, 0.3-s moves:
-//! 1200 samples) keeps the debug build fast; every other choice is the thesis's or the
+//! 1400 samples) keeps the debug build fast; every other choice is the thesis's or the
 //! default configuration's.
 #![allow(
     clippy::unwrap_used,

@@ -18,6 +18,14 @@
 //! - **2-norms** (largest singular values, by power iteration on `AᵀA` with O(N) products):
 //!   `‖Q(I − LP)‖₂` (monotonic decrease of the correction error) and, for Q = 1, the
 //!   error-domain `‖I − PL‖₂` (monotonic decrease of the error itself).
+//!
+//! `P` is the map within one cycle from rest for `operation = "reset"` (then the lifted
+//! model is the iteration exactly, up to linearisation). For back-to-back cycles it is the
+//! periodic map in which a cycle starts from the state the same correction leaves at its end:
+//! a quasi-static picture, since the real iteration starts cycle k+1 from the end of cycle k
+//! (correction a_k, not a_{k+1}). Where the correction changes much from one iteration to the
+//! next near the cycle's ends the norms are then indicative only; the linear prediction,
+//! which carries the state over exactly, is the check (the tests compare it with the runner).
 //! - **Iterations to divergence**: (a) from the lifted prediction — the linear model run for
 //!   the configured iterations with the real learner — the first iteration whose RMS error
 //!   exceeds the first iteration's; (b) from the frequency factor — the first k at which the
@@ -142,7 +150,8 @@ pub struct FrequencyReport {
 /// Lifted-system results.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct LiftedReport {
-    /// Spectral radius of Q(I − LP) within one cycle (zero initial deviation).
+    /// Spectral radius of Q(I − LP) (P within one cycle from rest for reset operation, the
+    /// periodic P for back-to-back cycles).
     pub spectral_radius: f64,
     /// Whether it is exact (lower-triangular map: from its diagonal) or a power-iteration
     /// estimate.
