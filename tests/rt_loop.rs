@@ -98,7 +98,7 @@ fn ethercat_in_process_matches_the_pure_simulation_within_quantisation() {
     big_stack(|| {
         let cfg = thesis(3);
         let pure = sim_loop(&cfg);
-        let (master, handle) = start_virtual(&cfg, lockstep_master()).unwrap();
+        let (master, handle) = start_virtual(&cfg, lockstep_master(), None).unwrap();
         let q = master.units().position_quantum_rad();
         let mut d = EthercatDrive::new(master);
         let ec = run_loop(
@@ -179,7 +179,7 @@ fn faulty_run(
     tag: &str,
 ) -> (RtSummary, read::RunLog) {
     let cfg = thesis(2);
-    let (master, handle) = start_virtual(&cfg, lockstep_master()).unwrap();
+    let (master, handle) = start_virtual(&cfg, lockstep_master(), None).unwrap();
     let mut d = Injecting {
         inner: EthercatDrive::new(master),
         handle: handle.clone(),

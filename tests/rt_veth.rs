@@ -69,8 +69,11 @@ fn run() {
         cycle_timeout_s: 0.05,
         ..MasterConfig::default()
     };
-    let master = Master::start(master_cfg, Transport::raw_socket(&veth.master_end))
-        .expect("bring-up over veth");
+    let mut transport = Transport::raw_socket(&veth.master_end);
+    if let Some(p) = priority {
+        transport = transport.with_fifo_priority(p);
+    }
+    let master = Master::start(master_cfg, transport).expect("bring-up over veth");
     let q = master.units().position_quantum_rad();
     let mut d = EthercatDrive::new(master);
     let opts = RtOptions {

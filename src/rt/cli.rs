@@ -101,6 +101,7 @@ fn load_master_config(path: Option<&PathBuf>) -> Result<MasterConfig, Error> {
 pub fn start_virtual(
     cfg: &Config,
     master_cfg: MasterConfig,
+    fifo_priority: Option<i32>,
 ) -> Result<(Master, DriveHandle), Error> {
     let model = crate::runner::plant_model(cfg)?;
     let plant = Plant::new(model, cfg.trajectory.theta0_rad, cfg.simulation.integrator);
@@ -118,11 +119,15 @@ pub fn start_virtual(
         .map_err(|e| config_err("virtual drive", e.to_string()))?;
     let handle = DriveHandle::new(drive);
     let h = handle.clone();
-    let transport = Transport::custom(move |tx, rx| {
+    let mut transport = Transport::custom(move |tx, rx| {
         inprocess::run(tx, rx, &[h])
             .map(|_| ())
             .map_err(|e| e.to_string())
     });
+    // The virtual drive answers in the TX/RX thread: it needs the loop's priority too.
+    if let Some(p) = fifo_priority {
+        transport = transport.with_fifo_priority(p);
+    }
     let master = Master::start(master_cfg, transport).map_err(|e| Error::Drive {
         reason: format!("bring-up failed: {e}"),
     })?;
@@ -205,18 +210,21 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
                 DriveKind::Ethercat => {
                     let iface = iface
                         .ok_or_else(|| Error::flag("iface", "--drive ethercat needs --iface IF"))?;
+                    let mut transport = Transport::raw_socket(&iface);
+                    if let Some(p) = opts.fifo_priority {
+                        // Frames leave and arrive in the TX/RX thread: same priority as the loop.
+                        transport = transport.with_fifo_priority(p);
+                    }
                     let master =
-                        Master::start(master_cfg, Transport::raw_socket(&iface)).map_err(|e| {
-                            Error::Drive {
-                                reason: format!("bring-up on {iface} failed: {e}"),
-                            }
+                        Master::start(master_cfg, transport).map_err(|e| Error::Drive {
+                            reason: format!("bring-up on {iface} failed: {e}"),
                         })?;
                     eprintln!("{}", describe(&master));
                     let mut d = EthercatDrive::new(master);
                     run_loop(&cfg, ctrl, &mut d, &opts, sender.as_mut(), flag)
                 }
                 DriveKind::Virtual => {
-                    let (master, handle) = start_virtual(&cfg, master_cfg)?;
+                    let (master, handle) = start_virtual(&cfg, master_cfg, opts.fifo_priority)?;
                     eprintln!("{}", describe(&master));
                     let mut d = EthercatDrive::new(master);
                     let r = run_loop(&cfg, ctrl, &mut d, &opts, sender.as_mut(), flag);
@@ -261,7 +269,8 @@ fn describe(m: &Master) -> String {
     let i = m.info();
     format!(
         "EtherCAT drive '{}' (vendor {:#010x}, product {:#010x}, rev {:#x}, serial {}) in OP, \
-         operation enabled, CST; rated torque {} mN·m; DC {}",
+         operation enabled, CST; rated torque {} mN·m; DC {}; \
+         TX/RX thread {}",
         i.name,
         i.vendor_id,
         i.product_code,
@@ -269,6 +278,11 @@ fn describe(m: &Master) -> String {
         i.serial,
         i.rated_torque_mnm
             .map_or_else(|| "not read".to_owned(), |t| t.to_string()),
-        if i.distributed_clocks { "on" } else { "off" }
+        if i.distributed_clocks { "on" } else { "off" },
+        if m.txrx_priority_granted() {
+            "SCHED_FIFO"
+        } else {
+            "normal scheduling"
+        }
     )
 }

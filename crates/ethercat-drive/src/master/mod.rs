@@ -403,6 +403,8 @@ impl Master {
         let timeouts = Timeouts {
             state_transition: Duration::from_secs_f64(config.state_timeout_s),
             pdu: Duration::from_secs_f64(config.pdu_timeout_s),
+            // ethercrab's 10 ms EEPROM default is too short for a loaded machine.
+            eeprom: Duration::from_secs_f64(config.pdu_timeout_s),
             mailbox_response: Duration::from_secs_f64(config.mailbox_timeout_s),
             ..Timeouts::default()
         };
@@ -754,6 +756,12 @@ impl Master {
             cycles += 1;
             std::thread::sleep(self.config.period());
         }
+    }
+
+    /// Whether the TX/RX thread runs at the SCHED_FIFO priority its [`Transport`] asked for
+    /// (false also when none was asked for).
+    pub fn txrx_priority_granted(&self) -> bool {
+        self.txrx.as_ref().is_some_and(|t| t.fifo_granted)
     }
 
     /// The drive's identity and ratings.

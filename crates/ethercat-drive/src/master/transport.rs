@@ -20,6 +20,7 @@ enum Kind {
 /// The frame transport of a [`super::Master`].
 pub struct Transport {
     kind: Kind,
+    fifo_priority: Option<i32>,
 }
 
 impl core::fmt::Debug for Transport {
@@ -43,6 +44,7 @@ impl Transport {
                 interface: interface.to_owned(),
                 io_uring: true,
             },
+            fifo_priority: None,
         }
     }
 
@@ -54,6 +56,7 @@ impl Transport {
                 interface: interface.to_owned(),
                 io_uring: false,
             },
+            fifo_priority: None,
         }
     }
 
@@ -64,7 +67,17 @@ impl Transport {
     ) -> Self {
         Self {
             kind: Kind::Custom(Box::new(f)),
+            fifo_priority: None,
         }
+    }
+
+    /// Runs the TX/RX thread at SCHED_FIFO `priority` (1–99) when permitted: a frame must not
+    /// wait behind ordinary threads any more than the loop that sends it. Not permitted → the
+    /// thread runs normally ([`super::Master::txrx_priority_granted`] tells).
+    #[must_use]
+    pub fn with_fifo_priority(mut self, priority: i32) -> Self {
+        self.fifo_priority = Some(priority.clamp(1, 99));
+        self
     }
 
     /// Checks what can be checked before starting (interface exists, raw socket permitted).
@@ -79,12 +92,23 @@ impl Transport {
     pub(crate) fn spawn(self, tx: PduTx<'static>, rx: PduRx<'static>) -> Result<TxRxThread, Error> {
         self.preflight()?;
         let (done_tx, done_rx) = mpsc::channel::<Result<(), String>>();
+        let (prio_tx, prio_rx) = mpsc::channel::<bool>();
+        let priority = self.fifo_priority;
+        let set_priority = move || {
+            let granted = priority.is_some_and(|p| {
+                let param = libc::sched_param { sched_priority: p };
+                // SAFETY: valid policy and parameter; pid 0 is the calling thread.
+                unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
+            });
+            let _ = prio_tx.send(granted);
+        };
         let builder = thread::Builder::new().name("ethercat-txrx".into());
         let spawned = match self.kind {
             Kind::RawSocket {
                 interface,
                 io_uring: true,
             } => builder.spawn(move || {
+                set_priority();
                 let r = ethercrab::std::tx_rx_task_io_uring(&interface, tx, rx)
                     .map(|_| ())
                     .map_err(|e| format!("io_uring TX/RX on {interface}: {e}"));
@@ -94,6 +118,7 @@ impl Transport {
                 interface,
                 io_uring: false,
             } => builder.spawn(move || {
+                set_priority();
                 let r = match ethercrab::std::tx_rx_task(&interface, tx, rx) {
                     Ok(fut) => futures_lite::future::block_on(fut)
                         .map(|_| ())
@@ -103,6 +128,7 @@ impl Transport {
                 let _ = done_tx.send(r);
             }),
             Kind::Custom(f) => builder.spawn(move || {
+                set_priority();
                 let r = f(tx, rx);
                 let _ = done_tx.send(r);
             }),
@@ -114,6 +140,7 @@ impl Transport {
         Ok(TxRxThread {
             handle: Some(handle),
             done: done_rx,
+            fifo_granted: prio_rx.recv().unwrap_or(false),
         })
     }
 }
@@ -123,6 +150,8 @@ impl Transport {
 pub(crate) struct TxRxThread {
     handle: Option<thread::JoinHandle<()>>,
     done: mpsc::Receiver<Result<(), String>>,
+    /// Whether the requested SCHED_FIFO priority was granted.
+    pub(crate) fifo_granted: bool,
 }
 
 impl TxRxThread {
