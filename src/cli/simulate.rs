@@ -52,6 +52,15 @@ pub struct SimulateArgs {
     /// Computed-torque response time Tr, s.
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub response_time_s: Option<f64>,
+    /// Overrides the computed-torque Kp, 1/s².
+    #[arg(long, allow_negative_numbers = true)]
+    pub ct_kp: Option<f64>,
+    /// Overrides the computed-torque Ki, 1/s³.
+    #[arg(long, allow_negative_numbers = true)]
+    pub ct_ki: Option<f64>,
+    /// Overrides the computed-torque Kd, 1/s.
+    #[arg(long, allow_negative_numbers = true)]
+    pub ct_kd: Option<f64>,
     /// Controller link-side torque limit, N·m.
     #[arg(long, value_name = "NM", allow_negative_numbers = true)]
     pub torque_limit_nm: Option<f64>,
@@ -99,6 +108,9 @@ pub struct SimulateArgs {
     /// Switch the convergence watchdog off.
     #[arg(long)]
     pub no_watchdog: bool,
+    /// Errors at or below this never trigger the watchdog, rad.
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub watchdog_floor: Option<f64>,
     /// Watchdog action: freeze or rollback.
     #[arg(long, value_parser = parse_enum::<WatchdogAction>)]
     pub watchdog_action: Option<WatchdogAction>,
@@ -140,6 +152,9 @@ pub struct SimulateArgs {
     /// Directory of the MCAP log.
     #[arg(long, value_name = "DIR")]
     pub log_dir: Option<PathBuf>,
+    /// Log only per-iteration metrics, no per-sample channels.
+    #[arg(long)]
+    pub no_samples: bool,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -170,6 +185,15 @@ impl SimulateArgs {
         let c = &mut cfg.controller;
         set(&mut c.law, self.ct_law);
         set(&mut c.response_time_s, self.response_time_s);
+        for (dst, v) in [
+            (&mut c.kp, self.ct_kp),
+            (&mut c.ki, self.ct_ki),
+            (&mut c.kd, self.ct_kd),
+        ] {
+            if v.is_some() {
+                *dst = v;
+            }
+        }
         if self.torque_limit_nm.is_some() {
             c.torque_limit_link_nm = self.torque_limit_nm;
         }
@@ -211,6 +235,10 @@ impl SimulateArgs {
             l.watchdog.enabled = false;
         }
         set(&mut l.watchdog.action, self.watchdog_action);
+        set(&mut l.watchdog.floor, self.watchdog_floor);
+        if self.no_samples {
+            cfg.log.per_sample = false;
+        }
         if self.no_log {
             cfg.log.enabled = false;
         }
