@@ -24,6 +24,14 @@ pyo3::create_exception!(
      of range). A subclass of ValueError."
 );
 
+pyo3::create_exception!(
+    fourbar,
+    SimulationError,
+    PyRuntimeError,
+    "The simulation could not continue (the plant left the reachable range, or a value went \
+     non-finite, typically a diverging learning law). A subclass of RuntimeError."
+);
+
 /// Everything that can go wrong in the binding.
 ///
 /// Not `Copy`: configuration errors carry the parser's message, array errors the offending
@@ -66,6 +74,11 @@ pub enum Error {
         /// The path as given.
         path: String,
         /// The operating system's message.
+        message: String,
+    },
+    /// The simulation failed (the plant left the reachable range or went non-finite).
+    Simulation {
+        /// The runner's message, with iteration and sample.
         message: String,
     },
     /// A Rust panic caught at the binding's edge: a bug in fourbar, never a user error.
@@ -128,6 +141,10 @@ impl fmt::Display for Error {
             Self::Config { message } => f.write_str(message),
             Self::FileNotFound { path } => write!(f, "no such file: {path:?}"),
             Self::Io { path, message } => write!(f, "cannot read {path:?}: {message}"),
+            Self::Simulation { message } => write!(
+                f,
+                "{message}; lower the gains, enable the watchdog, or add a Q filter"
+            ),
             Self::Internal { message } => write!(
                 f,
                 "internal error in fourbar (a bug, please report it): {message}"
@@ -147,6 +164,7 @@ impl From<Error> for PyErr {
             Error::Config { .. } => ConfigError::new_err(msg),
             Error::FileNotFound { .. } => PyFileNotFoundError::new_err(msg),
             Error::Io { .. } => PyOSError::new_err(msg),
+            Error::Simulation { .. } => SimulationError::new_err(msg),
             Error::Internal { .. } => PyRuntimeError::new_err(msg),
         }
     }

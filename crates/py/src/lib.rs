@@ -2,7 +2,9 @@
 
 mod convert;
 mod error;
+mod log;
 mod robot;
+mod simulate;
 mod trajectory;
 pub mod vectorize;
 
@@ -20,6 +22,15 @@ fn fourbar_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<trajectory::PyPoly7>()?;
     m.add_class::<trajectory::PyIlcCycle>()?;
     m.add_class::<trajectory::Setpoints>()?;
+    m.add_function(wrap_pyfunction!(simulate::_simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::_config, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::_bench_simulate_rust, m)?)?;
+    m.add_function(wrap_pyfunction!(log::_read_log, m)?)?;
+    m.add_function(wrap_pyfunction!(robot::_bench_inverse_dynamics_rust, m)?)?;
+    m.add(
+        "SimulationError",
+        m.py().get_type::<error::SimulationError>(),
+    )?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add(
         "FourbarModelError",

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple, PyType};
 
 use crate::convert::{from_toml, py_to_toml, to_toml, toml_to_py};
-use crate::error::Error;
+use crate::error::{Error, no_panic};
 use crate::vectorize::evaluate;
 
 /// An array argument: anything numpy can turn into a float64 array (scalars, lists, arrays of
@@ -49,7 +49,7 @@ fn run<const N: usize, const K: usize>(
     inputs: [ArrayViewD<'_, f64>; N],
     f: impl Fn([f64; N]) -> Result<[f64; K], fourbar_core::ModelError> + Send,
 ) -> Result<ArrayD<f64>, Error> {
-    py.detach(|| crate::error::no_panic(|| evaluate(names, inputs, f)))
+    py.detach(|| no_panic(|| evaluate(names, inputs, f)))
 }
 
 /// The four-bar robot of the thesis (or any parameter set), built from keyword arguments.
@@ -397,4 +397,41 @@ impl Kinematics {
             .to_string();
         Ok(format!("Kinematics(shape={shape})"))
     }
+}
+
+/// Benchmark helper: inverse dynamics of the thesis robot at the given states (1-D arrays of
+/// equal length) in a plain Rust loop over slices, no broadcasting; returns the wall time, s.
+/// `fourbar.Robot.inverse_dynamics` on the same arrays, divided by this, is the binding's
+/// overhead.
+#[pyfunction]
+pub fn _bench_inverse_dynamics_rust(
+    py: Python<'_>,
+    theta1_rad: numpy::PyReadonlyArray1<'_, f64>,
+    theta1d_rad_s: numpy::PyReadonlyArray1<'_, f64>,
+    theta1dd_rad_s2: numpy::PyReadonlyArray1<'_, f64>,
+) -> PyResult<f64> {
+    let (a, b, c) = (
+        theta1_rad.as_slice()?,
+        theta1d_rad_s.as_slice()?,
+        theta1dd_rad_s2.as_slice()?,
+    );
+    let model = FourBarModel::thesis();
+    let elapsed = py.detach(|| {
+        no_panic(|| {
+            let start = std::time::Instant::now();
+            let mut out = vec![0.0; a.len()];
+            for (o, ((&t, &td), &tdd)) in out.iter_mut().zip(a.iter().zip(b).zip(c)) {
+                *o = model
+                    .inverse_dynamics(t, td, tdd)
+                    .map_err(|source| Error::Model {
+                        source,
+                        index: vec![],
+                    })?;
+            }
+            let elapsed = start.elapsed().as_secs_f64();
+            std::hint::black_box(out);
+            Ok(elapsed)
+        })
+    })?;
+    Ok(elapsed)
 }

@@ -22,6 +22,7 @@ True
 3.0
 """
 
+from ._api import config, read_log, simulate
 from ._fourbar import (
     ConfigError,
     FourbarModelError,
@@ -30,8 +31,10 @@ from ._fourbar import (
     Poly7,
     Robot,
     Setpoints,
+    SimulationError,
     __version__,
 )
+from ._result import SimResult
 
 __all__ = [
     "ConfigError",
@@ -41,5 +44,10 @@ __all__ = [
     "Poly7",
     "Robot",
     "Setpoints",
+    "SimResult",
+    "SimulationError",
     "__version__",
+    "config",
+    "read_log",
+    "simulate",
 ]

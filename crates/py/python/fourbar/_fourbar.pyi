@@ -1,6 +1,6 @@
 # Hand-written stubs of the native module (crates/py/src), checked by `mypy.stubtest`.
 from os import PathLike
-from typing import Any, Literal, final
+from typing import Any, Literal, Mapping, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -14,7 +14,13 @@ __all__ = [
     "Poly7",
     "Robot",
     "Setpoints",
+    "SimulationError",
     "__version__",
+    "_bench_inverse_dynamics_rust",
+    "_bench_simulate_rust",
+    "_config",
+    "_read_log",
+    "_simulate",
 ]
 
 _Array = NDArray[np.float64]
@@ -26,6 +32,9 @@ class FourbarModelError(ValueError):
 
 class ConfigError(ValueError):
     """A parameter set or experiment configuration is invalid."""
+
+class SimulationError(RuntimeError):
+    """The simulation could not continue (unreachable state, divergence)."""
 
 @final
 class Kinematics:
@@ -162,3 +171,23 @@ class IlcCycle:
     def sample(self, t_s: ArrayLike) -> Setpoints: ...
     def sampled(self, dt_s: float = 0.001, cycles: int = 1) -> Setpoints: ...
     def __getnewargs__(self) -> tuple[float, float, float, float, str]: ...
+
+def _simulate(
+    config: Mapping[str, Any] | str | PathLike[str] | None = None,
+    sections: Mapping[str, Any] | None = None,
+    keep_series: bool = False,
+) -> dict[str, Any]: ...
+def _config(
+    config: Mapping[str, Any] | str | PathLike[str] | None = None,
+    sections: Mapping[str, Any] | None = None,
+) -> tuple[dict[str, Any], str]: ...
+def _bench_simulate_rust(
+    config: Mapping[str, Any] | str | PathLike[str] | None = None,
+    sections: Mapping[str, Any] | None = None,
+    keep_series: bool = False,
+    repeats: int = 1,
+) -> list[float]: ...
+def _read_log(path: str, samples: bool = True) -> dict[str, Any]: ...
+def _bench_inverse_dynamics_rust(
+    theta1_rad: NDArray[np.float64], theta1d_rad_s: NDArray[np.float64], theta1dd_rad_s2: NDArray[np.float64]
+) -> float: ...
