@@ -78,6 +78,10 @@ pub struct ControllerConfig {
     pub torque_limit_link_nm: Option<f64>,
     /// Integrator anti-windup when the output saturates.
     pub anti_windup: AntiWindup,
+    /// Samples by which the measurement lags the plant (a drive's transport delay): the
+    /// learner then compares each measurement with the desired trajectory that many samples
+    /// earlier, so it learns the tracking error rather than the lag. 0 or 1.
+    pub measurement_delay_samples: u32,
     /// How the controller's model differs from the plant.
     pub model_error: ModelErrorConfig,
 }
@@ -92,6 +96,7 @@ impl Default for ControllerConfig {
             kd: None,
             torque_limit_link_nm: None,
             anti_windup: AntiWindup::Conditional,
+            measurement_delay_samples: 0,
             model_error: ModelErrorConfig::default(),
         }
     }
@@ -471,6 +476,12 @@ impl Config {
                 );
             }
         }
+        if c.measurement_delay_samples > 1 {
+            return bad(
+                "controller.measurement_delay_samples",
+                format!("must be 0 or 1, got {}", c.measurement_delay_samples),
+            );
+        }
         if let Some(v) = c.torque_limit_link_nm
             && !finite_pos(v)
         {
@@ -829,6 +840,10 @@ const FIELD_DOCS: &[(&str, &str)] = &[
     (
         "controller.anti_windup",
         "\"conditional\" (stop integrating while saturated further) or \"none\".",
+    ),
+    (
+        "controller.measurement_delay_samples",
+        "Samples the measurement lags (0 or 1); the learner aligns its error with it\n (set to 1 with simulation.plant.one_sample_delay).",
     ),
     (
         "controller.model_error",

@@ -205,6 +205,7 @@ pub struct Controller<M: Model> {
     injection: Injection,
     torque_limit_link_nm: f64,
     anti_windup: AntiWindup,
+    delay_samples: usize,
     period_s: f64,
     advance_per_cycle_rad: f64,
     position_offset_rad: f64,
@@ -287,6 +288,7 @@ impl<M: Model> Controller<M> {
             injection: cfg.ilc.injection,
             torque_limit_link_nm: cfg.controller.torque_limit_link_nm.unwrap_or(f64::INFINITY),
             anti_windup: cfg.controller.anti_windup,
+            delay_samples: cfg.controller.measurement_delay_samples as usize,
             period_s,
             advance_per_cycle_rad: cfg.trajectory.advance_per_cycle_rad(),
             position_offset_rad: 0.0,
@@ -469,10 +471,28 @@ impl<M: Model> Controller<M> {
             measured_theta_d_rad_s,
             self.integral_rad_s,
         )?;
+        let (j, e, e_d) = if self.delay_samples == 0 {
+            (out.sample_index, out.error_rad, out.error_rad_s)
+        } else {
+            // The measurement shows the plant `delay` samples ago: compare it with the
+            // desired trajectory of that instant (at the start of a cycle that instant is the
+            // previous cycle's end, whose slot is refreshed before the next update).
+            let n = self.samples;
+            let d = self.delay_samples % n;
+            let j = (out.sample_index + n - d) % n;
+            let mut then = self.table.at_sample(j);
+            then.pos_rad += self.position_offset_rad;
+            if out.sample_index < d {
+                then.pos_rad -= self.advance_per_cycle_rad;
+            }
+            (
+                j,
+                then.pos_rad - measured_theta_rad,
+                then.vel_rad_s - measured_theta_d_rad_s,
+            )
+        };
         // A refused sample (non-finite) is stored as 0 and counted by the learner's metrics.
-        let _refused = self
-            .learner
-            .record(out.sample_index, out.error_rad, out.error_rad_s);
+        let _refused = self.learner.record(j, e, e_d);
         self.saturated += usize::from(out.saturated);
         Ok(out)
     }

@@ -142,3 +142,26 @@ fn exact_model_ct_error_is_round_off_with_continuous_timing_only() {
     let s4 = exact_ct(Timing::Sampled, Integrator::Rk4);
     assert!(s4.max_abs_rad > 1e-5, "{s4:?}");
 }
+
+#[test]
+fn every_plant_effect_at_once_with_the_delay_known_to_the_learner() {
+    let mut cfg = with_iterations(60);
+    let p = &mut cfg.simulation.plant;
+    p.viscous_nms_per_rad = 1e-4;
+    p.coulomb_nm = 1e-3;
+    p.rotor_inertia_kgm2 = 1e-5;
+    p.encoder_counts_per_rev = 16_384;
+    p.noise_std_rad = 2e-5;
+    p.one_sample_delay = true;
+    p.motor_torque_limit_nm = Some(0.128);
+    cfg.controller.measurement_delay_samples = 1;
+    cfg.ilc.watchdog.floor = 1e-4;
+    let m = metrics(&cfg);
+    let ratio = m[0].rms_rad / m[59].rms_rad;
+    assert!(ratio >= 10.0, "RMS only {ratio}x lower");
+    // Without telling the learner about the delay it learns the lag instead: it compares
+    // θd(t) with θ(t − Ts) and converges to a one-sample lag (~θ̇·Ts), far above the floor.
+    cfg.controller.measurement_delay_samples = 0;
+    let blind = metrics(&cfg);
+    assert!(blind[59].rms_rad > 10.0 * m[59].rms_rad);
+}

@@ -136,7 +136,7 @@ pub struct SimulateArgs {
     /// Noise seed.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// The controller sees the previous sample's measurement.
+    /// The controller sees the previous sample's measurement (and its learner is told so).
     #[arg(long)]
     pub one_sample_delay: bool,
     /// Motor torque saturation, motor side, N·m.
@@ -178,7 +178,11 @@ impl SimulateArgs {
         set(&mut p.noise_std_rad, self.noise_std_rad);
         set(&mut p.noise_std_rad_s, self.noise_std_rad_s);
         set(&mut p.seed, self.seed);
-        p.one_sample_delay |= self.one_sample_delay;
+        if self.one_sample_delay {
+            // The delay is a property of the drive the controller is told about.
+            p.one_sample_delay = true;
+            cfg.controller.measurement_delay_samples = 1;
+        }
         if self.motor_torque_limit_nm.is_some() {
             p.motor_torque_limit_nm = self.motor_torque_limit_nm;
         }
