@@ -5,7 +5,8 @@
 //!
 //! `cargo bench --bench instructions -- ROUTINE N` with ROUTINE one of `model`
 //! (`FourBarModel::reduced`), `imported` (`PlanarModel::reduced` of examples/fourbar.urdf),
-//! `ct` (`ComputedTorque::step`) and `controller` (`Controller::step`). Without a routine (as
+//! `ct` (`ComputedTorque::step`), `controller` (`Controller::step`) and `scenario` (N
+//! iterations of the thesis scenario, 3000 samples each). Without a routine (as
 //! `cargo bench` runs every bench binary) it prints this usage and exits successfully.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
@@ -21,9 +22,9 @@ use fourbar::core::control::{ComputedTorque, CtOptions, PidGains};
 use fourbar::core::params::RobotParams;
 use fourbar::core::trajectory::{IlcCycle, Trajectory};
 use fourbar::core::{FourBarModel, Model};
-use fourbar::runner::controller_model;
+use fourbar::runner::{RunOptions, controller_model};
 
-const USAGE: &str = "usage: instructions {model|imported|ct|controller} N  \
+const USAGE: &str = "usage: instructions {model|imported|ct|controller|scenario} N  \
                      (run under callgrind by scripts/bench)";
 
 /// Calls `f` for `n` states of the cycle; not inlined so a profile shows it as one frame.
@@ -102,6 +103,14 @@ fn main() -> ExitCode {
                     i = 0;
                 }
             });
+        }
+        "scenario" => {
+            // N iterations (cycles of 3000 samples) of the thesis scenario.
+            let mut cfg = Config::default();
+            cfg.simulation.iterations = u32::try_from(n).unwrap();
+            let r = fourbar::runner::run(&cfg, &RunOptions::default(), &mut ()).unwrap();
+            assert_eq!(r.completed_iterations, n);
+            black_box(r);
         }
         other => {
             eprintln!("unknown routine {other:?}; {USAGE}");
