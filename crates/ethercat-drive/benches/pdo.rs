@@ -19,7 +19,8 @@ fn bench(c: &mut Criterion) {
     let mut in_buf = [0u8; CstInputs::LEN];
     inputs.pack(&mut in_buf).unwrap_or_default();
     let mut out_buf = [0u8; CstOutputs::LEN];
-    c.bench_function("pack CstOutputs (6 bytes: 0x6071, 0x6040, 0x6060)", |b| {
+    // Pack the 6 output bytes (0x6071, 0x6040, 0x6060 + pad).
+    c.bench_function("pdo/pack_cst_outputs", |b| {
         let out = CstOutputs {
             target_torque_per_mille: 42,
             controlword: Controlword::ENABLE_OPERATION_CMD,
@@ -27,15 +28,14 @@ fn bench(c: &mut Criterion) {
         };
         b.iter(|| black_box(&out).pack(black_box(&mut out_buf)));
     });
+    // Unpack the 14 input bytes (0x6064, 0x6077, 0x6041, 0x6061 + pad, 0x606C).
+    c.bench_function("pdo/unpack_cst_inputs", |b| {
+        b.iter(|| CstInputs::unpack(black_box(&in_buf)));
+    });
     c.bench_function(
-        "unpack CstInputs (14 bytes: 0x6064, 0x6077, 0x6041, 0x6061, 0x606C)",
-        |b| {
-            b.iter(|| CstInputs::unpack(black_box(&in_buf)));
-        },
-    );
-    c.bench_function(
-        "one master cycle's data work: unpack inputs, decode state, counts→rad, rad/s, \
-         N·m→‰ with limit, controlword, pack outputs",
+        // One master cycle's data work: unpack inputs, decode the power state, counts → rad
+        // and rad/s, N·m → ‰ with the limit, the controlword, pack outputs.
+        "pdo/master_cycle_data",
         |b| {
             let mut cia = Cia402Master::new();
             b.iter(|| {
