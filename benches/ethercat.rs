@@ -1,5 +1,6 @@
-//! EtherCAT process-data timings: packing and unpacking the CST images exchanged every
-//! cycle (crates/ethercat-drive/src/pdo.rs).
+//! EtherCAT timings: packing and unpacking the CST images exchanged every cycle
+//! (crates/ethercat-drive/src/pdo.rs), and the virtual servo drive processing one cyclic
+//! frame (crates/ethercat-drive/src/slave).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 mod common;
@@ -7,8 +8,13 @@ mod common;
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use ethercat_drive::cia402::PowerState;
 use ethercat_drive::cia402::{Controlword, ModeOfOperation, Statusword};
 use ethercat_drive::pdo::{CstInputs, CstOutputs};
+use ethercat_drive::slave::testing::{bring_to_op_cst, cst_cycle_frame, working_counter};
+use ethercat_drive::slave::{DriveConfig, FrameOutcome, PlantClock, VirtualDrive, four_bar_plant};
+use fourbar::core::Integrator;
+use fourbar::core::params::RobotParams;
 
 fn pdo(c: &mut Criterion) {
     let out = CstOutputs {
@@ -53,9 +59,49 @@ fn pdo(c: &mut Criterion) {
     g.finish();
 }
 
+fn virtual_drive(c: &mut Criterion) {
+    // The drive in OP with the CST mapping, the thesis four-bar as its plant (RK4), one plant
+    // step of 1 ms per cycle frame, as `fourbar virtual-drive` runs it.
+    let config = DriveConfig {
+        clock: PlantClock::Lockstep { dt_s: 1e-3 },
+        ..DriveConfig::default()
+    };
+    let plant = four_bar_plant(RobotParams::THESIS, 0.0, Integrator::Rk4).unwrap();
+    let mut drive = VirtualDrive::new(config, plant).unwrap();
+    let mut now_ns = 0u64;
+    bring_to_op_cst(&mut drive, now_ns).unwrap();
+    // CiA 402: shutdown, switch on, enable operation.
+    for cw in [0x0006u16, 0x0007, 0x000F, 0x000F] {
+        now_ns += 1_000_000;
+        let mut f = cst_cycle_frame(0, cw);
+        assert_eq!(drive.process_frame(&mut f, now_ns), FrameOutcome::Reply);
+    }
+    assert_eq!(drive.status().power_state, PowerState::OperationEnabled);
+    // A small torque so the plant moves (20 ‰ of 128 mN·m at the motor).
+    let template = cst_cycle_frame(20, 0x000F);
+    let mut frame = template.clone();
+    assert_eq!(
+        drive.process_frame(&mut frame, now_ns + 1_000_000),
+        FrameOutcome::Reply
+    );
+    assert_eq!(working_counter(&frame, 0), Some(3));
+    now_ns += 1_000_000;
+    c.benchmark_group("drive").bench_function(
+        "one virtual-drive cycle frame (LRW 20 B + FPRD AL status): ESC datagrams, PDO in/out, CiA 402, four-bar RK4 step 1 ms",
+        |b| {
+            b.iter(|| {
+                frame.copy_from_slice(&template);
+                now_ns += 1_000_000;
+                drive.process_frame(black_box(&mut frame), now_ns)
+            });
+        },
+    );
+    assert!(drive.status().theta1_rad.is_finite());
+}
+
 criterion_group! {
     name = benches;
     config = common::fast();
-    targets = pdo
+    targets = pdo, virtual_drive
 }
 criterion_main!(benches);
