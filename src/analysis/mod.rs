@@ -477,7 +477,12 @@ pub fn analyze(cfg: &Config, options: &AnalysisOptions) -> Result<Analysis, Erro
     let lifted = lifted_report(cfg, &lin, &law_op, &map, options);
 
     // --- Lifted prediction with the real learner.
-    let prediction = predict(cfg, &lin, options)?;
+    let mut prediction = predict(cfg, &lin, options)?;
+    if !learning {
+        // Without learning the error repeats; round-off differences are no divergence.
+        prediction.divergence_rms_iteration = None;
+        prediction.divergence_max_iteration = None;
+    }
 
     let verdict = verdict(learning, &frequency, &lifted, &prediction);
     Ok(Analysis {
@@ -811,7 +816,12 @@ impl Analysis {
             s,
             "  converged error E∞ = (1-Q)/(1-Q(1-LT))·E1: {}",
             f.converged_rms_rad.map_or_else(
-                || "n/a (some bin grows)".to_owned(),
+                || if self.learning {
+                    "n/a (some bin grows)"
+                } else {
+                    "n/a (no learning)"
+                }
+                .to_owned(),
                 |v| format!("{v:.4e} rad RMS")
             )
         );
