@@ -31,6 +31,25 @@ pub struct Config {
     pub simulation: SimulationConfig,
     /// Run logs.
     pub log: LogConfig,
+    /// A mechanism file (URDF or MJCF) to use instead of the hand-derived four-bar.
+    pub model: ModelFileConfig,
+}
+
+/// The mechanism file that replaces the hand-derived model (thesis chapter 3, 6.2.1).
+///
+/// With a file, the plant and the controller are both the planar model imported from it
+/// (`prototype::load`): its geometry, masses, inertias, joint dynamics and transmission ratio
+/// replace those of the `robot` section. The `robot` section's drive terms (viscous and Coulomb
+/// friction, rotor inertia reflected by the file's ratio, Coulomb smoothing) still apply on the
+/// input joint, to both; `simulation.plant` adds its effects to the plant and
+/// `controller.model_error` perturbs the controller, exactly as for the hand-derived model.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelFileConfig {
+    /// URDF (`<robot>`) or MJCF (`<mujoco>`) file; a relative path in a configuration file is
+    /// relative to that file's directory. Absent: the hand-derived four-bar of `robot`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub file: Option<std::path::PathBuf>,
 }
 
 /// Which computed-torque law (thesis 2.5).
@@ -384,7 +403,16 @@ impl Config {
             path: path.display().to_string(),
             reason: e.to_string(),
         })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        let mut cfg = Self::from_toml_str(&text, &path.display().to_string())?;
+        // `model.file` is written relative to the configuration file, so a configuration and
+        // its mechanism file move together.
+        if let Some(file) = &mut cfg.model.file
+            && file.is_relative()
+            && let Some(dir) = path.parent()
+        {
+            *file = dir.join(&*file);
+        }
+        Ok(cfg)
     }
 
     /// Parses and validates TOML text; `origin` names the file in errors.
@@ -593,6 +621,14 @@ impl Config {
             return bad(
                 "simulation.plant.motor_torque_limit_nm",
                 format!("must be > 0 N·m, got {v}"),
+            );
+        }
+        if let Some(file) = &self.model.file
+            && file.as_os_str().is_empty()
+        {
+            return bad(
+                "model.file",
+                "must name a URDF or MJCF file (or be left out)".to_owned(),
             );
         }
         if p.one_sample_delay && s.timing == Timing::Continuous {
@@ -1007,6 +1043,20 @@ const FIELD_DOCS: &[(&str, &str)] = &[
         "simulation.plant.motor_torque_limit_nm",
         "Optional motor torque saturation, motor side, N·m (the thesis motor: 0.128 nominal).",
     ),
+    (
+        "model",
+        "A mechanism file to use instead of the hand-derived four-bar (thesis chapter 3, 6.2.1).\n \
+         With model.file set, the plant and the controller are both the model imported from the\n \
+         file (as `fourbar validate-model` checks it): its geometry, masses, inertias, joint\n \
+         friction and transmission ratio replace the robot section's; the robot section's\n \
+         viscous/Coulomb friction, rotor inertia and Coulomb smoothing still apply on the input\n \
+         joint, simulation.plant adds its effects to the plant and controller.model_error\n \
+         perturbs the controller (the offset goes on the input link). `--model FILE` overrides it.",
+    ),
+    (
+        "model.file",
+        "Optional URDF or MJCF file, relative to this configuration file's directory.",
+    ),
     ("log", "Run logs (MCAP)."),
     ("log.enabled", "Write a log of each simulate run."),
     ("log.directory", "Directory of the logs."),
@@ -1027,6 +1077,7 @@ const OPTIONAL_EXAMPLES: &[(&str, &str)] = &[
     ("controller.kd", "75.24"),
     ("controller.torque_limit_link_nm", "0.512"),
     ("simulation.plant.motor_torque_limit_nm", "0.128"),
+    ("model.file", "\"fourbar.urdf\""),
 ];
 
 fn doc_of(dotted: &str) -> Option<&'static str> {

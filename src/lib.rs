@@ -9,6 +9,7 @@ pub mod cli;
 pub mod config;
 pub mod controller;
 pub mod error;
+pub mod models;
 pub mod reproduce;
 pub mod rt;
 pub mod runner;

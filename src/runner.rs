@@ -238,7 +238,8 @@ fn param_error(field: &str, e: &fourbar_core::ParamError) -> Error {
     })
 }
 
-/// Runs the experiment of `cfg` on the four-bar models it describes.
+/// Runs the experiment of `cfg` on the models it describes: the hand-derived four-bar of its
+/// `robot` section, or the mechanism of its `model.file` ([`crate::models`]).
 ///
 /// # Errors
 /// [`Error::Config`] for a configuration the runner cannot use; [`Error::Simulation`] when the
@@ -249,13 +250,9 @@ pub fn run<S: RunSink>(
     sink: &mut S,
 ) -> Result<RunResult, Error> {
     cfg.validate()?;
-    run_with_models(
-        cfg,
-        plant_model(cfg)?,
-        controller_model(cfg)?,
-        options,
-        sink,
-    )
+    // The hand-derived four-bar, or the model imported from `model.file` (thesis 6.2.1).
+    let (plant, controller) = crate::models::plant_and_controller(cfg)?;
+    run_with_models(cfg, plant, controller, options, sink)
 }
 
 /// Measurement of the plant state: noise, encoder quantisation, one-sample delay.
@@ -275,7 +272,9 @@ struct Sensor {
 }
 
 impl Sensor {
-    fn new(cfg: &Config, theta0_rad: f64) -> Self {
+    /// `ratio`: the plant's transmission ratio (motor turns per link turn), which sets the
+    /// encoder's link-side resolution; an imported model's may differ from `robot`'s.
+    fn new(cfg: &Config, theta0_rad: f64, ratio: f64) -> Self {
         let p = &cfg.simulation.plant;
         let normal = |std: f64| {
             if std > 0.0 {
@@ -285,8 +284,7 @@ impl Sensor {
             }
         };
         let step_rad = if p.encoder_counts_per_rev > 0 {
-            core::f64::consts::TAU
-                / (f64::from(p.encoder_counts_per_rev) * cfg.robot.transmission_ratio)
+            core::f64::consts::TAU / (f64::from(p.encoder_counts_per_rev) * ratio)
         } else {
             0.0
         };
@@ -453,8 +451,9 @@ impl Recorder {
 }
 
 /// Runs the experiment of `cfg` with explicit plant and controller models (a model built from a
-/// mechanism file, say). The configuration's `robot` section is then used only for the
-/// measurement's transmission ratio; validation of `cfg` is the caller's job.
+/// mechanism file, say). The configuration's `robot` section is then not used (the encoder's
+/// resolution follows the plant model's transmission ratio); validation of `cfg` is the
+/// caller's job.
 ///
 /// # Errors
 /// As [`run`].
@@ -482,7 +481,7 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
     let iterations = sim.iterations as usize;
     let theta0 = ctrl.desired(0).pos_rad;
     let mut plant = Plant::new(plant_model, theta0, sim.integrator);
-    let mut sensor = Sensor::new(cfg, theta0);
+    let mut sensor = Sensor::new(cfg, theta0, plant.model.transmission_ratio());
     let motor_limit_link_nm = sim
         .plant
         .motor_torque_limit_nm
@@ -755,7 +754,7 @@ mod tests {
     fn quantised_measurement_is_on_the_encoder_grid() {
         let mut cfg = Config::default();
         cfg.simulation.plant.encoder_counts_per_rev = 1000;
-        let mut s = Sensor::new(&cfg, 0.0);
+        let mut s = Sensor::new(&cfg, 0.0, cfg.robot.transmission_ratio);
         let step = core::f64::consts::TAU / 4000.0;
         let (q, v) = s.sample(0.3 * step + 2.0 * step, 0.0);
         assert!((q - 2.0 * step).abs() < 1e-15);
@@ -767,7 +766,7 @@ mod tests {
     fn one_sample_delay_returns_the_previous_measurement() {
         let mut cfg = Config::default();
         cfg.simulation.plant.one_sample_delay = true;
-        let mut s = Sensor::new(&cfg, 0.0);
+        let mut s = Sensor::new(&cfg, 0.0, cfg.robot.transmission_ratio);
         assert_eq!(s.sample(0.1, 1.0), (0.0, 0.0));
         assert_eq!(s.sample(0.2, 2.0), (0.1, 1.0));
     }

@@ -5,18 +5,31 @@ use std::io::Write as _;
 use std::path::PathBuf;
 
 use clap::Args;
-use fourbar_core::{FourBarModel, Model, Trajectory};
+use fourbar_core::{Model, Trajectory};
+use prototype::PlanarModel;
+use prototype::description::JointKind;
 
 use super::Output;
 use crate::config::{Config, samples_per_cycle};
 use crate::error::{ConfigError, Error};
+use crate::models::AnyModel;
 
 /// Arguments of `fourbar inverse-dynamics`.
 #[derive(Debug, Default, Args)]
 pub struct InverseDynamicsArgs {
-    /// Configuration file (robot and trajectory sections are used).
+    /// Configuration file (robot, trajectory and model sections are used).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Mechanism file (URDF or MJCF) to evaluate instead of the hand-derived four-bar;
+    /// overrides the configuration's `model.file`. The columns keep their names: theta2 is the
+    /// angle, relative to the input link, of the link on the joint mounted on the input link;
+    /// theta3 the absolute angle of the link on the other movable joint (the first in model
+    /// order), so for a four-bar file they are the thesis's θ2 and θ3. A prismatic joint's
+    /// column holds its coordinate instead, m from the file's configuration (slider-crank:
+    /// theta2 = the rod's angle to the crank, theta3 = the slider's travel); a column without
+    /// a joint is NaN.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
     /// Sample period, s (default: simulation.period_s of the configuration, 0.001).
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub period_s: Option<f64>,
@@ -36,9 +49,9 @@ pub struct InverseDynamicsRow {
     pub theta1d_rad_s: f64,
     /// θ̈1, rad/s².
     pub theta1dd_rad_s2: f64,
-    /// θ2 (relative to link 1), rad.
+    /// θ2 (relative to link 1), rad; for an imported model see [`InverseDynamicsArgs::model`].
     pub theta2_rad: f64,
-    /// θ3 (absolute), rad.
+    /// θ3 (absolute), rad; for an imported model see [`InverseDynamicsArgs::model`].
     pub theta3_rad: f64,
     /// Link-side torque, N·m.
     pub tau_link_nm: f64,
@@ -65,14 +78,11 @@ pub fn inverse_dynamics(cfg: &Config, period_s: f64) -> Result<Vec<InverseDynami
         return Err(bad(format!("the period must be > 0 s, got {period_s}")));
     }
     let n = samples_per_cycle(cfg.trajectory.period_s(), period_s).map_err(bad)?;
-    let model = FourBarModel::new(cfg.robot).map_err(|e| {
-        Error::Config(ConfigError {
-            origin: String::new(),
-            field: "robot".to_owned(),
-            line_col: None,
-            reason: e.to_string(),
-        })
-    })?;
+    let model = crate::models::nominal_model(cfg)?;
+    let columns = match &model {
+        AnyModel::Planar(m) => Some(AngleColumns::of(cfg, m)?),
+        AnyModel::FourBar(_) => None,
+    };
     let mut rows = Vec::with_capacity(n + 1);
     for i in 0..=n {
         #[allow(clippy::cast_precision_loss)]
@@ -88,7 +98,17 @@ pub fn inverse_dynamics(cfg: &Config, period_s: f64) -> Result<Vec<InverseDynami
         } else {
             cfg.trajectory.sample(t_s)
         };
-        let pos = model.kinematics(sp.pos_rad).map_err(fail)?;
+        let (theta2_rad, theta3_rad) = match (&model, &columns) {
+            (AnyModel::FourBar(m), _) => {
+                let pos = m.kinematics(sp.pos_rad).map_err(fail)?;
+                (pos.theta2_rad, pos.theta3_rad)
+            }
+            (AnyModel::Planar(m), Some(c)) => {
+                let ev = m.evaluate(sp.pos_rad, sp.vel_rad_s).map_err(fail)?;
+                c.angles(m, &ev)
+            }
+            (AnyModel::Planar(_), None) => (f64::NAN, f64::NAN),
+        };
         let tau = model
             .inverse_dynamics(sp.pos_rad, sp.vel_rad_s, sp.acc_rad_s2)
             .map_err(fail)?;
@@ -97,13 +117,79 @@ pub fn inverse_dynamics(cfg: &Config, period_s: f64) -> Result<Vec<InverseDynami
             theta1_rad: sp.pos_rad,
             theta1d_rad_s: sp.vel_rad_s,
             theta1dd_rad_s2: sp.acc_rad_s2,
-            theta2_rad: pos.theta2_rad,
-            theta3_rad: pos.theta3_rad,
+            theta2_rad,
+            theta3_rad,
             tau_link_nm: tau,
             tau_motor_nm: model.motor_torque_nm(tau),
         });
     }
     Ok(rows)
+}
+
+/// What the theta2 and theta3 columns hold for an imported model (see
+/// [`InverseDynamicsArgs::model`]).
+struct AngleColumns {
+    /// Model index of the input joint.
+    input: usize,
+    /// The model's second and third movable joints, non-input, in model order, with whether
+    /// each is prismatic.
+    joints: [Option<(usize, bool)>; 2],
+}
+
+impl AngleColumns {
+    fn of(cfg: &Config, m: &PlanarModel) -> Result<Self, Error> {
+        // The model does not say which joints are prismatic; the file's description does.
+        let path = cfg
+            .model
+            .file
+            .as_deref()
+            .unwrap_or_else(|| std::path::Path::new(""));
+        let import = |e| Error::Model(prototype::cli::CliError::Import(e));
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        let (_, desc) = prototype::parse_str(&text, &path.display().to_string()).map_err(import)?;
+        let prismatic = |i: usize| {
+            m.joint_name(i).is_some_and(|name| {
+                desc.joints
+                    .iter()
+                    .any(|j| j.name == name && j.kind == JointKind::Prismatic)
+            })
+        };
+        let input = m.input_joint();
+        // The θ2 column: the joint mounted on the input link (the coupler of a four-bar, the
+        // rod of a slider-crank); θ3: the first other one in model order.
+        let desc_of = |i: usize| {
+            m.joint_name(i)
+                .and_then(|name| desc.joints.iter().find(|j| j.name == name))
+        };
+        let input_link = desc_of(input).map(|j| j.child);
+        let others = || (0..m.joint_count()).filter(|&i| i != input);
+        let on_input = others().find(|&i| desc_of(i).map(|j| Some(j.parent)) == Some(input_link));
+        let second = on_input.or_else(|| others().next());
+        let third = others().find(|&i| Some(i) != second);
+        Ok(Self {
+            input,
+            joints: [
+                second.map(|i| (i, prismatic(i))),
+                third.map(|i| (i, prismatic(i))),
+            ],
+        })
+    }
+
+    /// (theta2, theta3) at an evaluated state.
+    fn angles(&self, m: &PlanarModel, ev: &prototype::Evaluation) -> (f64, f64) {
+        let angle = |i| m.link_angle_rad(ev, i).unwrap_or(f64::NAN);
+        let input_angle = angle(self.input);
+        let col = |j: Option<(usize, bool)>, relative: bool| match j {
+            None => f64::NAN,
+            Some((i, true)) => ev.positions[i],
+            Some((i, false)) if relative => angle(i) - input_angle,
+            Some((i, false)) => angle(i),
+        };
+        (col(self.joints[0], true), col(self.joints[1], false))
+    }
 }
 
 /// The CSV text of `rows`, header `t,theta1,theta1d,theta1dd,theta2,theta3,tau_link,tau_motor`.
@@ -133,7 +219,8 @@ pub fn to_csv(rows: &[InverseDynamicsRow]) -> String {
 /// # Errors
 /// Configuration, model or write errors.
 pub fn run(args: &InverseDynamicsArgs) -> Result<(), Error> {
-    let cfg = super::load_config(args.config.as_deref())?;
+    let mut cfg = super::load_config(args.config.as_deref())?;
+    crate::models::apply_flag(&mut cfg, args.model.as_deref());
     let period_s = args.period_s.unwrap_or(cfg.simulation.period_s);
     let rows = inverse_dynamics(&cfg, period_s)?;
     let csv = to_csv(&rows);

@@ -17,7 +17,7 @@ use crate::log::{
     WatchdogEvent as LogWatchdog,
 };
 use crate::runner::{IterationMetrics, RunOptions, RunResult, RunSink, SampleRecord};
-use fourbar_core::Integrator;
+use fourbar_core::{Integrator, Model};
 
 /// Arguments of `fourbar simulate`: every field of the configuration that an experiment varies,
 /// as a flag that overrides the file (or the default).
@@ -27,6 +27,12 @@ pub struct SimulateArgs {
     /// Configuration file; flags override its values.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Mechanism file (URDF `<robot>` or MJCF `<mujoco>`, told apart by the root element) for
+    /// both the simulated plant and the controller, instead of the hand-derived four-bar
+    /// (thesis 6.2.1); overrides the configuration's `model.file`. Plant effects and the
+    /// controller's model error apply to it as to the hand model.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
     /// Number of ILC iterations (cycles).
     #[arg(long)]
     pub iterations: Option<u32>,
@@ -163,6 +169,7 @@ pub struct SimulateArgs {
 impl SimulateArgs {
     /// Applies the flags to `cfg`.
     pub fn apply(&self, cfg: &mut Config) {
+        crate::models::apply_flag(cfg, self.model.as_deref());
         let s = &mut cfg.simulation;
         set(&mut s.iterations, self.iterations);
         set(&mut s.period_s, self.period_s);
@@ -470,7 +477,10 @@ pub fn describe(cfg: &Config) -> String {
         cfg.simulation.operation,
         cfg.controller.model_error.link1_inertia_offset_kgm2,
         cfg.controller.model_error.inertia_scale,
-    )
+    ) + &match &cfg.model.file {
+        Some(f) => format!("; model imported from {}", f.display()),
+        None => String::new(),
+    }
 }
 
 /// Runs `fourbar simulate`.
@@ -480,6 +490,9 @@ pub fn describe(cfg: &Config) -> String {
 /// CSV and log of the completed iterations are still written).
 pub fn run(args: &SimulateArgs) -> Result<(), Error> {
     let cfg = effective_config(args)?;
+    // Import the mechanism file (if any) before anything is written: a bad file is refused
+    // with its line and reason, and no empty log is left behind.
+    let (plant_model, controller_model) = crate::models::plant_and_controller(&cfg)?;
     let iterations = u64::from(cfg.simulation.iterations);
     let bar = if args.quiet {
         ProgressBar::hidden()
@@ -519,13 +532,19 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         first_max: 1.0,
         log: sender,
         per_sample: cfg.log.per_sample,
-        ratio: cfg.robot.transmission_ratio,
+        ratio: plant_model.transmission_ratio(),
         cycle_s: cfg.trajectory.period_s(),
         every: cfg.log.sample_every_iterations.max(1) as usize,
         iterations: cfg.simulation.iterations as usize,
     };
     eprintln!("{}", describe(&cfg));
-    let outcome = crate::runner::run(&cfg, &options, &mut progress);
+    let outcome = crate::runner::run_with_models(
+        &cfg,
+        plant_model,
+        controller_model,
+        &options,
+        &mut progress,
+    );
     progress.bar.finish_and_clear();
     // Close the log whatever happened, so the file is complete.
     drop(progress.log.take());

@@ -20,6 +20,10 @@ pub struct VirtualDriveArgs {
     /// Configuration file: the robot, its start angle and the integrator of the plant.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Mechanism file (URDF or MJCF) simulated inside the drive instead of the hand-derived
+    /// four-bar, with the configuration's plant effects; overrides its `model.file`.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
     /// Encoder counts per motor turn.
     #[arg(long, default_value_t = 4096)]
     pub counts_per_turn: u32,
@@ -49,8 +53,9 @@ fn slave_error(e: &SlaveError) -> Error {
 /// [`Error::Config`] for an unusable configuration or interface; [`Error::Drive`] when the
 /// socket cannot be opened (e.g. without CAP_NET_RAW) or fails.
 pub fn run(args: &VirtualDriveArgs) -> Result<(), Error> {
-    let cfg = crate::cli::load_config(args.config.as_deref())?;
-    let model = crate::runner::plant_model(&cfg)?;
+    let mut cfg = crate::cli::load_config(args.config.as_deref())?;
+    crate::models::apply_flag(&mut cfg, args.model.as_deref());
+    let model = crate::models::plant_model(&cfg)?;
     let plant = Plant::new(model, cfg.trajectory.theta0_rad, cfg.simulation.integrator);
     let drive_cfg = DriveConfig {
         counts_per_motor_turn: args.counts_per_turn,
