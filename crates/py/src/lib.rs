@@ -1,8 +1,10 @@
 #![doc = include_str!("../README.md")]
 
+mod analyze;
 mod convert;
 mod error;
 mod log;
+mod mechanism;
 mod robot;
 mod simulate;
 mod trajectory;
@@ -19,6 +21,7 @@ use pyo3::prelude::*;
 fn fourbar_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyRobot>()?;
     m.add_class::<robot::Kinematics>()?;
+    m.add_class::<mechanism::PyMechanism>()?;
     m.add_class::<trajectory::PyPoly7>()?;
     m.add_class::<trajectory::PyIlcCycle>()?;
     m.add_class::<trajectory::Setpoints>()?;
@@ -26,6 +29,7 @@ fn fourbar_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate::_config, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::_bench_simulate_rust, m)?)?;
     m.add_function(wrap_pyfunction!(log::_read_log, m)?)?;
+    m.add_function(wrap_pyfunction!(analyze::_analyze, m)?)?;
     m.add_function(wrap_pyfunction!(robot::_bench_inverse_dynamics_rust, m)?)?;
     m.add(
         "SimulationError",

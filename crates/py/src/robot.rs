@@ -32,7 +32,7 @@ pub fn rows(py: Python<'_>, out: ArrayD<f64>) -> PyResult<Vec<Bound<'_, PyAny>>>
 }
 
 /// A single-output result, reshaped to the broadcast shape (no copy).
-fn single<'py>(py: Python<'py>, out: ArrayD<f64>) -> PyResult<Bound<'py, PyAny>> {
+pub fn single<'py>(py: Python<'py>, out: ArrayD<f64>) -> PyResult<Bound<'py, PyAny>> {
     let shape = out.shape()[1..].to_vec();
     let out = out
         .into_shape_with_order(shape)

@@ -15,15 +15,13 @@ use pyo3::types::{PyDict, PyList, PyString};
 use crate::convert::{py_to_toml, to_toml, toml_to_py};
 use crate::error::{Error, no_panic};
 
-/// The configuration sections a keyword argument may name (`Config`'s fields).
-const SECTIONS: [&str; 6] = [
-    "robot",
-    "trajectory",
-    "controller",
-    "ilc",
-    "simulation",
-    "log",
-];
+/// The configuration sections a keyword argument may name: `Config`'s top-level tables.
+fn section_names() -> Vec<String> {
+    match to_toml(&Config::default()) {
+        Ok(toml::Value::Table(t)) => t.keys().cloned().collect(),
+        _ => Vec::new(),
+    }
+}
 
 /// Merges `over` into `base` recursively: tables merge key by key, anything else replaces.
 pub fn deep_merge(base: &mut toml::Table, over: toml::Table) {
@@ -37,7 +35,7 @@ pub fn deep_merge(base: &mut toml::Table, over: toml::Table) {
     }
 }
 
-fn app_error(e: fourbar::Error) -> Error {
+pub(crate) fn app_error(e: fourbar::Error) -> Error {
     match e {
         fourbar::Error::Config(mut c) => {
             // Line and column refer to the TOML text generated from the merged arguments,
@@ -97,11 +95,12 @@ pub fn build_config(
         if value.is_none() {
             continue;
         }
-        if !SECTIONS.contains(&key.as_str()) {
+        let known = section_names();
+        if !known.contains(&key) {
             return Err(Error::Config {
                 message: format!(
                     "unknown configuration section `{key}`, expected one of {}",
-                    SECTIONS.join(", ")
+                    known.join(", ")
                 ),
             });
         }

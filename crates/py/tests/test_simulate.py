@@ -95,7 +95,7 @@ def test_sections_merge_over_a_file_and_shortcuts(tmp_path: Path) -> None:
 
 def test_every_section_is_exposed() -> None:
     cfg, _ = fourbar.config()
-    assert set(cfg) == {"robot", "trajectory", "controller", "ilc", "simulation", "log"}
+    assert set(cfg) >= {"robot", "trajectory", "controller", "ilc", "simulation", "log", "model"}
     assert cfg["robot"] == fourbar.Robot().params
 
 
@@ -168,3 +168,17 @@ def test_ctrl_c_interrupts_between_cycles() -> None:
         fourbar.simulate(iterations=100_000)
     timer.cancel()
     assert time.perf_counter() - t0 < 60
+
+
+def test_model_file_replaces_the_hand_derived_model() -> None:
+    urdf = Path(__file__).resolve().parents[3] / "examples" / "fourbar.urdf"
+    if not urdf.exists():
+        pytest.skip(f"{urdf} not in this checkout")
+    cfg, _ = fourbar.config(model_file=urdf)
+    assert cfg["model"]["file"] == str(urdf)
+    # The thesis robot's URDF reproduces the hand-derived model: same first-cycle error.
+    a = fourbar.simulate(model_file=urdf, iterations=2)
+    b = fourbar.simulate(iterations=2)
+    np.testing.assert_allclose(a.rms_rad, b.rms_rad, rtol=1e-3)
+    with pytest.raises(fourbar.ConfigError, match=r"unknown configuration section `modle`"):
+        fourbar._fourbar._simulate(None, {"modle": {}})

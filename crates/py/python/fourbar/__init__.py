@@ -22,12 +22,13 @@ True
 3.0
 """
 
-from ._api import config, read_log, simulate
+from ._api import Analysis, analyze, config, read_log, simulate
 from ._fourbar import (
     ConfigError,
     FourbarModelError,
     IlcCycle,
     Kinematics,
+    Mechanism,
     Poly7,
     Robot,
     Setpoints,
@@ -37,16 +38,19 @@ from ._fourbar import (
 from ._result import SimResult
 
 __all__ = [
+    "Analysis",
     "ConfigError",
     "FourbarModelError",
     "IlcCycle",
     "Kinematics",
+    "Mechanism",
     "Poly7",
     "Robot",
     "Setpoints",
     "SimResult",
     "SimulationError",
     "__version__",
+    "analyze",
     "config",
     "read_log",
     "simulate",

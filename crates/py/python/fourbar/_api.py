@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from typing import Any, Dict, Mapping, Optional, Tuple, Union
+
+import numpy as np
+from numpy.typing import NDArray
 
 from . import _fourbar
 from ._result import SimResult
 
-__all__ = ["simulate", "config", "read_log"]
+__all__ = ["simulate", "config", "read_log", "analyze", "Analysis"]
 
 ConfigSource = Union[Mapping[str, Any], str, "os.PathLike[str]", None]
 Section = Optional[Mapping[str, Any]]
@@ -32,9 +36,15 @@ def _sections(
     simulation: Section,
     iterations: Optional[int],
     seed: Optional[int],
+    model: Section = None,
+    model_file: Union[str, "os.PathLike[str]", None] = None,
 ) -> Dict[str, Any]:
     sections: Dict[str, Any] = {}
+    if model_file is not None:
+        # Absolute: a relative path would otherwise be resolved against no file.
+        model = {**(model or {}), "file": os.path.abspath(os.fspath(model_file))}
     for name, value in (
+        ("model", model),
         ("robot", robot),
         ("trajectory", trajectory),
         ("controller", controller),
@@ -61,6 +71,8 @@ def simulate(
     controller: Section = None,
     ilc: Section = None,
     simulation: Section = None,
+    model: Section = None,
+    model_file: Union[str, "os.PathLike[str]", None] = None,
     iterations: Optional[int] = None,
     seed: Optional[int] = None,
     keep_series: bool = False,
@@ -71,8 +83,9 @@ def simulate(
     thesis scenario), a dict, or the path of a TOML file; each keyword section (``robot``,
     ``trajectory``, ``controller``, ``ilc``, ``simulation``) is a dict merged over it key by
     key, with the same field names as the file (see :func:`config` for every field and its
-    default). ``iterations`` and ``seed`` are shortcuts for ``simulation.iterations`` and
-    ``simulation.plant.seed``. With ``keep_series=True`` the result holds every sample of every
+    default); ``model`` (``{"file": path}``) replaces the hand-derived four-bar by a URDF/MJCF
+    mechanism. ``iterations``, ``seed`` and ``model_file`` are shortcuts for
+    ``simulation.iterations``, ``simulation.plant.seed`` and ``model.file``. With ``keep_series=True`` the result holds every sample of every
     cycle as (iterations × samples) arrays.
 
     The run releases the GIL, so threads and process pools run experiments in parallel; Ctrl-C
@@ -93,7 +106,7 @@ def simulate(
     >>> r.error_rad.shape                           # iterations × samples (3 s at 1 kHz)
     (2, 3000)
     """
-    sections = _sections(robot, trajectory, controller, ilc, simulation, iterations, seed)
+    sections = _sections(robot, trajectory, controller, ilc, simulation, iterations, seed, model, model_file)
     fields = _fourbar._simulate(config, sections, keep_series)
     return SimResult(**fields)
 
@@ -106,6 +119,8 @@ def config(
     controller: Section = None,
     ilc: Section = None,
     simulation: Section = None,
+    model: Section = None,
+    model_file: Union[str, "os.PathLike[str]", None] = None,
     iterations: Optional[int] = None,
     seed: Optional[int] = None,
 ) -> Tuple[Dict[str, Any], str]:
@@ -121,7 +136,7 @@ def config(
     >>> "[ilc]" in text
     True
     """
-    sections = _sections(robot, trajectory, controller, ilc, simulation, iterations, seed)
+    sections = _sections(robot, trajectory, controller, ilc, simulation, iterations, seed, model, model_file)
     return _fourbar._config(config, sections)
 
 
@@ -137,3 +152,104 @@ def read_log(path: Union[str, "os.PathLike[str]"], *, samples: bool = True) -> S
     """
     fields = _fourbar._read_log(os.fspath(path), samples)
     return SimResult(**fields)
+
+
+@dataclass(frozen=True, eq=False)
+class Analysis:
+    """The convergence analysis of ``fourbar analyze``, before running (see :func:`analyze`).
+
+    :attr:`data` holds every field of the Rust report (``frequency``, ``lifted``,
+    ``prediction``, ``verdict``, …); the properties give the commonly plotted ones as arrays.
+    """
+
+    #: The whole report as nested dicts and lists (``None`` where the report has no value).
+    data: Mapping[str, Any]
+    #: The report as ``fourbar analyze`` prints it.
+    text: str
+    #: The effective configuration analysed, as TOML.
+    config_toml: str
+
+    @property
+    def verdict(self) -> str:
+        """One-line verdict."""
+        return str(self.data["verdict"])
+
+    @property
+    def spectral_radius(self) -> float:
+        """Spectral radius of the lifted learning map Q(I − LP) (< 1: converges)."""
+        return float(self.data["lifted"]["spectral_radius"])
+
+    @property
+    def max_gain_worst(self) -> float:
+        """max over frequency and over the cycle of |Q(1 − L·T)| (> 1: some band grows)."""
+        return float(self.data["frequency"]["max_gain_worst"])
+
+    @property
+    def predicted_iteration(self) -> NDArray[np.int64]:
+        """Iterations of the lifted prediction."""
+        return np.array([p["iteration"] for p in self.data["prediction"]["iterations"]], dtype=np.int64)
+
+    @property
+    def predicted_rms_rad(self) -> NDArray[np.float64]:
+        """Predicted RMS error per iteration, rad."""
+        return np.array([p["rms_rad"] for p in self.data["prediction"]["iterations"]], dtype=np.float64)
+
+    @property
+    def predicted_max_abs_rad(self) -> NDArray[np.float64]:
+        """Predicted max |error| per iteration, rad."""
+        return np.array([p["max_abs_rad"] for p in self.data["prediction"]["iterations"]], dtype=np.float64)
+
+    @property
+    def frequency_hz(self) -> NDArray[np.float64]:
+        """Frequencies of the frequency-domain rows, Hz."""
+        return np.array([r["freq_hz"] for r in self.data["frequency"]["rows"]], dtype=np.float64)
+
+    @property
+    def gain_worst(self) -> NDArray[np.float64]:
+        """|Q(1 − L·T)| at each frequency, worst over the cycle."""
+        return np.array([r["gain_worst"] for r in self.data["frequency"]["rows"]], dtype=np.float64)
+
+    @property
+    def gain_mean(self) -> NDArray[np.float64]:
+        """|Q(1 − L·T̄)| at each frequency with the cycle-mean T."""
+        return np.array([r["gain_mean"] for r in self.data["frequency"]["rows"]], dtype=np.float64)
+
+    def __repr__(self) -> str:
+        return f"Analysis({self.verdict!r})"
+
+
+def analyze(
+    config: ConfigSource = None,
+    *,
+    robot: Section = None,
+    trajectory: Section = None,
+    controller: Section = None,
+    ilc: Section = None,
+    simulation: Section = None,
+    model: Section = None,
+    model_file: Union[str, "os.PathLike[str]", None] = None,
+    iterations: Optional[int] = None,
+    seed: Optional[int] = None,
+    stride_samples: int = 10,
+    norm_iterations: int = 100,
+    radius_iterations: int = 400,
+    predict_iterations: Optional[int] = None,
+) -> Analysis:
+    """Predicts, before running, whether and how fast a learning law converges
+    (``fourbar analyze``): the loop linearised along the nominal cycle, frequency factor
+    |Q(1 − L·T)|, lifted spectral radius and 2-norms, iterations to divergence, converged error.
+
+    Configured exactly like :func:`simulate`. Runs without the GIL.
+
+    >>> import fourbar
+    >>> a = fourbar.analyze(ilc={"kp": 0.05, "q_filter": "none"}, iterations=20)
+    >>> a.predicted_rms_rad.shape
+    (20,)
+    >>> isinstance(a.verdict, str) and "frequency" in a.data
+    True
+    """
+    sections = _sections(robot, trajectory, controller, ilc, simulation, iterations, seed, model, model_file)
+    data, text, toml_text = _fourbar._analyze(
+        config, sections, stride_samples, norm_iterations, radius_iterations, predict_iterations
+    )
+    return Analysis(data, text, toml_text)

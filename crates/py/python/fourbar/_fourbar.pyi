@@ -11,11 +11,13 @@ __all__ = [
     "FourbarModelError",
     "IlcCycle",
     "Kinematics",
+    "Mechanism",
     "Poly7",
     "Robot",
     "Setpoints",
     "SimulationError",
     "__version__",
+    "_analyze",
     "_bench_inverse_dynamics_rust",
     "_bench_simulate_rust",
     "_config",
@@ -130,6 +132,23 @@ class Robot:
     def __getnewargs_ex__(self) -> tuple[tuple[()], dict[str, Any]]: ...
 
 @final
+class Mechanism:
+    @classmethod
+    def from_file(cls, path: str | PathLike[str]) -> Mechanism: ...
+    @property
+    def path(self) -> str: ...
+    @property
+    def transmission_ratio(self) -> float: ...
+    def mass(self, theta1_rad: ArrayLike) -> _Array: ...
+    def bias(self, theta1_rad: ArrayLike, theta1d_rad_s: ArrayLike) -> _Array: ...
+    def inverse_dynamics(
+        self, theta1_rad: ArrayLike, theta1d_rad_s: ArrayLike, theta1dd_rad_s2: ArrayLike
+    ) -> _Array: ...
+    def forward_dynamics(
+        self, theta1_rad: ArrayLike, theta1d_rad_s: ArrayLike, tau_link_nm: ArrayLike
+    ) -> _Array: ...
+
+@final
 class Poly7:
     def __new__(
         cls, theta0_rad: float = 0.0, thetaf_rad: float = ..., duration_s: float = 0.5
@@ -191,3 +210,11 @@ def _read_log(path: str, samples: bool = True) -> dict[str, Any]: ...
 def _bench_inverse_dynamics_rust(
     theta1_rad: NDArray[np.float64], theta1d_rad_s: NDArray[np.float64], theta1dd_rad_s2: NDArray[np.float64]
 ) -> float: ...
+def _analyze(
+    config: Mapping[str, Any] | str | PathLike[str] | None = None,
+    sections: Mapping[str, Any] | None = None,
+    stride_samples: int = 10,
+    norm_iterations: int = 100,
+    radius_iterations: int = 400,
+    predict_iterations: int | None = None,
+) -> tuple[dict[str, Any], str, str]: ...

@@ -1,0 +1,46 @@
+"""fourbar.analyze: the convergence analysis of `fourbar analyze`, configured like simulate."""
+
+import numpy as np
+import pytest
+
+import fourbar
+
+
+@pytest.fixture(scope="module")
+def analysis() -> fourbar.Analysis:
+    return fourbar.analyze(ilc={"kp": 0.05, "q_filter": "none"}, iterations=10, radius_iterations=50, norm_iterations=30)
+
+
+def test_report_layout(analysis: fourbar.Analysis) -> None:
+    a = analysis
+    assert set(a.data) >= {"frequency", "lifted", "prediction", "verdict", "first_rms_rad"}
+    assert a.verdict == a.data["verdict"] and a.verdict in a.text
+    assert a.text.startswith("fourbar analyze:")
+    np.testing.assert_array_equal(a.predicted_iteration, np.arange(1, 11))
+    assert a.predicted_rms_rad.shape == a.predicted_max_abs_rad.shape == (10,)
+    assert a.frequency_hz.shape == a.gain_worst.shape == a.gain_mean.shape
+    assert np.all(a.gain_worst >= a.gain_mean - 1e-12)
+    assert "[ilc]" in a.config_toml and "kp = 0.05" in a.config_toml
+    assert repr(a).startswith("Analysis(")
+
+
+def test_nominal_cycle_is_the_runners_first_iteration(analysis: fourbar.Analysis) -> None:
+    # The analysis linearises along the nominal first cycle: computed torque alone, which is
+    # what the runner's iteration 1 does.
+    r = fourbar.simulate(ilc={"kp": 0.05, "q_filter": "none"}, iterations=1)
+    assert analysis.data["first_rms_rad"] == pytest.approx(float(r.rms_rad[0]), rel=1e-6)
+    assert analysis.predicted_rms_rad[0] == pytest.approx(float(r.rms_rad[0]), rel=1e-6)
+
+
+def test_prediction_follows_the_simulation_of_a_converging_law(analysis: fourbar.Analysis) -> None:
+    r = fourbar.simulate(ilc={"kp": 0.05, "q_filter": "none"}, iterations=10)
+    # Small-gain P-type: the linearised prediction tracks the nonlinear run closely.
+    np.testing.assert_allclose(analysis.predicted_rms_rad, r.rms_rad, rtol=0.05)
+    assert analysis.spectral_radius < 1
+
+
+def test_analyze_errors() -> None:
+    with pytest.raises(fourbar.ConfigError, match=r"unknown field `kpp`"):
+        fourbar.analyze(ilc={"kpp": 1.0})
+    with pytest.raises(fourbar.ConfigError, match=r"stride_samples must be >= 1"):
+        fourbar.analyze(stride_samples=0)
