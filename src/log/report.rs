@@ -69,8 +69,12 @@ fn config_summary(text: &str) -> String {
     let lines = text.lines().count();
     match text.parse::<toml::Table>() {
         Ok(table) => {
-            let keys: Vec<String> = table
-                .iter()
+            // Sorted, so the summary does not depend on whether toml's `preserve_order`
+            // feature is on (Cargo unifies it in from the Python binding).
+            let mut entries: Vec<_> = table.iter().collect();
+            entries.sort_by(|a, b| a.0.cmp(b.0));
+            let keys: Vec<String> = entries
+                .into_iter()
                 .map(|(k, v)| {
                     if v.is_table() {
                         format!("[{k}]")
