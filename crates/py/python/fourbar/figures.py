@@ -6,8 +6,9 @@ computed torque with Tr = 0.25 s, the controller's model perturbed by +0.001 kg�
 match its Simulink model and stated here: the controller evaluated continuously with an
 eighth-order Runge–Kutta integrator (``timing = "continuous"``, ``integrator = "rk8"``), and the
 learning laws as printed — no Q filter, no watchdog — so that P-type learning at kp = 0.5 is
-free to diverge as the thesis reports. The correction enters serially (the project default);
-the PD law's ė is the per-sample difference (see ``THESIS_CASES``).
+free to diverge as the thesis reports. The correction enters serially and into the position
+reference only (thesis 4.2, ``injection = "serial_position"``) — the same choices as
+``fourbar reproduce``. The PD law's ė is the per-sample difference (see ``THESIS_CASES``).
 """
 
 from __future__ import annotations
@@ -30,7 +31,12 @@ __all__ = ["THESIS_CASES", "main", "write_figures"]
 def _case(**ilc: Any) -> Dict[str, Any]:
     return {
         "simulation": {"integrator": "rk8", "timing": "continuous"},
-        "ilc": {"q_filter": "none", "watchdog": {"enabled": False}, **ilc},
+        "ilc": {
+            "q_filter": "none",
+            "injection": "serial_position",
+            "watchdog": {"enabled": False},
+            **ilc,
+        },
     }
 
 
