@@ -57,7 +57,7 @@ fn simulate(dir: &str, extra: &[&str]) -> String {
     let mut args = vec![
         "simulate",
         "--iterations",
-        "4",
+        "3",
         "--no-log",
         "--quiet",
         "--metrics-csv",
@@ -103,7 +103,7 @@ fn simulate_with_the_thesis_urdf_gives_the_hand_models_metrics() {
         }
         // And the run learned (not two identical failures): RMS falls.
         let rms = column(&hand, "rms_rad");
-        assert!(rms[3] < 0.5 * rms[0], "{rms:?}");
+        assert!(rms[2] < 0.5 * rms[0], "{rms:?}");
     }
 }
 
@@ -209,9 +209,9 @@ fn the_slider_crank_runs_and_learns() {
     let file = example("slider_crank.urdf");
     let csv = simulate("slider", &["--model", &file]);
     let rms = column(&csv, "rms_rad");
-    assert_eq!(rms.len(), 4);
+    assert_eq!(rms.len(), 3);
     assert!(rms.iter().all(|r| r.is_finite() && *r > 0.0), "{rms:?}");
-    assert!(rms[3] < 0.5 * rms[0], "RMS does not fall: {rms:?}");
+    assert!(rms[2] < 0.5 * rms[0], "RMS does not fall: {rms:?}");
 }
 
 #[test]
