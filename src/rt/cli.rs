@@ -40,6 +40,10 @@ pub struct RunArgs {
     /// Experiment configuration (robot, trajectory, controller, ILC, period).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Mechanism file (URDF or MJCF) for the controller and the simulated or virtual drive's
+    /// plant instead of the hand-derived four-bar; overrides the configuration's `model.file`.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
     /// EtherCAT master settings (TOML of `MasterConfig`: units, limits, fault policy, DC…).
     #[arg(long, value_name = "FILE")]
     pub ethercat_config: Option<PathBuf>,
@@ -103,7 +107,7 @@ pub fn start_virtual(
     master_cfg: MasterConfig,
     fifo_priority: Option<i32>,
 ) -> Result<(Master, DriveHandle), Error> {
-    let model = crate::runner::plant_model(cfg)?;
+    let model = crate::models::plant_model(cfg)?;
     let plant = Plant::new(model, cfg.trajectory.theta0_rad, cfg.simulation.integrator);
     let u = master_cfg.units;
     let drive_cfg = DriveConfig {
@@ -141,6 +145,7 @@ pub fn start_virtual(
 /// run (after the orderly stop), [`Error::Cancelled`] after Ctrl-C (after the orderly stop).
 pub fn run(args: &RunArgs) -> Result<(), Error> {
     let mut cfg = crate::cli::load_config(args.config.as_deref())?;
+    crate::models::apply_flag(&mut cfg, args.model.as_deref());
     if let Some(k) = args.iterations {
         cfg.simulation.iterations = k;
     }

@@ -36,7 +36,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use ethercat_drive::master::{Master, StopReport};
 use ethercat_drive::units::DriveUnits;
-use fourbar_core::dynamics::FourBarModel;
 use fourbar_core::{ModelError, Plant};
 
 use crate::config::Config;
@@ -99,7 +98,7 @@ pub trait Drive {
 /// With `units`, it quantises like the virtual servo drive: the angle to encoder counts, the
 /// velocity to counts/s and the torque to per mille of the torque basis.
 pub struct SimDrive {
-    plant: Plant<FourBarModel>,
+    plant: Plant<crate::models::AnyModel>,
     dt_s: f64,
     substeps: u32,
     units: Option<DriveUnits>,
@@ -111,7 +110,7 @@ impl SimDrive {
     /// # Errors
     /// [`Error::Config`] when the plant parameters are not a valid robot.
     pub fn new(cfg: &Config, units: Option<DriveUnits>) -> Result<Self, Error> {
-        let model = crate::runner::plant_model(cfg)?;
+        let model = crate::models::plant_model(cfg)?;
         let theta0 = cfg.trajectory.theta0_rad;
         Ok(Self {
             plant: Plant::new(model, theta0, cfg.simulation.integrator),
@@ -354,8 +353,10 @@ impl fmt::Display for RtSummary {
 ///
 /// # Errors
 /// [`Error::Config`] as [`Controller::new`].
-pub fn controller_for(cfg: &Config) -> Result<Controller<ScaledModel<FourBarModel>>, Error> {
-    Controller::new(crate::runner::controller_model(cfg)?, cfg, 1)
+pub fn controller_for(
+    cfg: &Config,
+) -> Result<Controller<ScaledModel<crate::models::AnyModel>>, Error> {
+    Controller::new(crate::models::controller_model(cfg)?, cfg, 1)
 }
 
 fn watchdog_event(s: &crate::controller::CycleSummary) -> WatchdogEvent {
