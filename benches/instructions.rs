@@ -75,6 +75,10 @@ fn main() -> ExitCode {
         }
         "ct" => {
             let cycle = IlcCycle::THESIS;
+            #[allow(clippy::cast_precision_loss)]
+            let refs: Vec<_> = (0..STATES)
+                .map(|j| cycle.sample(cycle.period_s() * j as f64 / STATES as f64))
+                .collect();
             let model =
                 FourBarModel::new(RobotParams::THESIS.with_link1_inertia_offset(0.001)).unwrap();
             let mut ct = ComputedTorque::new(
@@ -85,9 +89,7 @@ fn main() -> ExitCode {
             repeat(n, |k| {
                 let j = k & (STATES - 1);
                 let (th, thd, _) = states[j];
-                #[allow(clippy::cast_precision_loss)]
-                let r = cycle.sample(cycle.period_s() * j as f64 / STATES as f64);
-                black_box(ct.step(&r, th, thd, 1e-3).unwrap());
+                black_box(ct.step(&refs[j], th, thd, 1e-3).unwrap());
             });
         }
         "controller" => {
