@@ -146,6 +146,24 @@ pub fn cst_pdo(index: u16) -> Option<Pdo> {
         .copied()
 }
 
+/// The first `N` bytes of a process-data image, or [`Error::BufferTooShort`].
+fn image<const N: usize>(buf: &[u8]) -> Result<&[u8; N], Error> {
+    buf.get(..N)
+        .and_then(|s| s.try_into().ok())
+        .ok_or(Error::BufferTooShort {
+            needed: N,
+            got: buf.len(),
+        })
+}
+
+/// The first `N` bytes of a process-data image to write, or [`Error::BufferTooShort`].
+fn image_mut<const N: usize>(buf: &mut [u8]) -> Result<&mut [u8; N], Error> {
+    let got = buf.len();
+    buf.get_mut(..N)
+        .and_then(|s| s.try_into().ok())
+        .ok_or(Error::BufferTooShort { needed: N, got })
+}
+
 /// Process data master → drive in CST (SM2, 6 bytes): 0x1602 then 0x160B.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CstOutputs {
@@ -174,11 +192,7 @@ impl CstOutputs {
 
     /// Writes the image into `buf[..6]`: bytes 0–1 0x6071, 2–3 0x6040, 4 0x6060, 5 padding (0).
     pub fn pack(&self, buf: &mut [u8]) -> Result<(), Error> {
-        let got = buf.len();
-        let buf = buf.get_mut(..Self::LEN).ok_or(Error::BufferTooShort {
-            needed: Self::LEN,
-            got,
-        })?;
+        let buf = image_mut::<{ Self::LEN }>(buf)?;
         buf[0..2].copy_from_slice(&self.target_torque_per_mille.to_le_bytes());
         buf[2..4].copy_from_slice(&self.controlword.0.to_le_bytes());
         buf[4] = self.mode.raw().to_le_bytes()[0];
@@ -188,13 +202,7 @@ impl CstOutputs {
 
     /// Reads an image packed by [`CstOutputs::pack`] (the padding byte is ignored).
     pub fn unpack(buf: &[u8]) -> Result<Self, Error> {
-        let b: &[u8; Self::LEN] =
-            buf.get(..Self::LEN)
-                .and_then(|s| s.try_into().ok())
-                .ok_or(Error::BufferTooShort {
-                    needed: Self::LEN,
-                    got: buf.len(),
-                })?;
+        let b = image::<{ Self::LEN }>(buf)?;
         Ok(Self {
             target_torque_per_mille: i16::from_le_bytes([b[0], b[1]]),
             controlword: Controlword(u16::from_le_bytes([b[2], b[3]])),
@@ -237,11 +245,7 @@ impl CstInputs {
     /// Writes the image into `buf[..14]`: bytes 0–3 0x6064, 4–5 0x6077, 6–7 0x6041, 8 0x6061,
     /// 9 padding (0), 10–13 0x606C.
     pub fn pack(&self, buf: &mut [u8]) -> Result<(), Error> {
-        let got = buf.len();
-        let buf = buf.get_mut(..Self::LEN).ok_or(Error::BufferTooShort {
-            needed: Self::LEN,
-            got,
-        })?;
+        let buf = image_mut::<{ Self::LEN }>(buf)?;
         buf[0..4].copy_from_slice(&self.position_counts.to_le_bytes());
         buf[4..6].copy_from_slice(&self.torque_actual_per_mille.to_le_bytes());
         buf[6..8].copy_from_slice(&self.statusword.0.to_le_bytes());
@@ -253,13 +257,7 @@ impl CstInputs {
 
     /// Reads an image packed by [`CstInputs::pack`] (the padding byte is ignored).
     pub fn unpack(buf: &[u8]) -> Result<Self, Error> {
-        let b: &[u8; Self::LEN] =
-            buf.get(..Self::LEN)
-                .and_then(|s| s.try_into().ok())
-                .ok_or(Error::BufferTooShort {
-                    needed: Self::LEN,
-                    got: buf.len(),
-                })?;
+        let b = image::<{ Self::LEN }>(buf)?;
         Ok(Self {
             position_counts: i32::from_le_bytes([b[0], b[1], b[2], b[3]]),
             torque_actual_per_mille: i16::from_le_bytes([b[4], b[5]]),
