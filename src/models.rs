@@ -196,14 +196,17 @@ pub fn plant_model(cfg: &Config) -> Result<AnyModel, Error> {
 pub fn controller_model(cfg: &Config) -> Result<ScaledModel<AnyModel>, Error> {
     match load_model_file(cfg)? {
         Some(m) => planar_controller(cfg, m),
-        None => {
-            let c = crate::runner::controller_model(cfg)?;
-            Ok(ScaledModel {
-                inner: AnyModel::FourBar(c.inner),
-                inertia_scale: c.inertia_scale,
-            })
-        }
+        None => hand_controller(cfg),
     }
+}
+
+/// [`crate::runner::controller_model`] as a [`ScaledModel`] of [`AnyModel`].
+fn hand_controller(cfg: &Config) -> Result<ScaledModel<AnyModel>, Error> {
+    let c = crate::runner::controller_model(cfg)?;
+    Ok(ScaledModel {
+        inner: AnyModel::FourBar(c.inner),
+        inertia_scale: c.inertia_scale,
+    })
 }
 
 /// Both models, reading the mechanism file once.
@@ -216,16 +219,10 @@ pub fn plant_and_controller(cfg: &Config) -> Result<(AnyModel, ScaledModel<AnyMo
             AnyModel::Planar(planar_plant(cfg, m.clone())?),
             planar_controller(cfg, m)?,
         )),
-        None => {
-            let c = crate::runner::controller_model(cfg)?;
-            Ok((
-                AnyModel::FourBar(crate::runner::plant_model(cfg)?),
-                ScaledModel {
-                    inner: AnyModel::FourBar(c.inner),
-                    inertia_scale: c.inertia_scale,
-                },
-            ))
-        }
+        None => Ok((
+            AnyModel::FourBar(crate::runner::plant_model(cfg)?),
+            hand_controller(cfg)?,
+        )),
     }
 }
 
