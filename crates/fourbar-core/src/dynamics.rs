@@ -25,6 +25,7 @@
 //! friction (viscous b·θ̇1 plus Coulomb) is returned separately in [`Reduced::friction_nm`].
 
 use crate::error::ModelError;
+use crate::kinematics::{Chain, PARALLEL_SINGULAR_SIN};
 use crate::model::{Model, Reduced};
 use crate::params::{ParamError, RobotParams};
 
@@ -38,24 +39,28 @@ pub struct FourBarModel {
     pub(crate) params: RobotParams,
     /// +1 (up) or −1 (down).
     pub(crate) branch_sign: f64,
+    /// d2², m².
     pub(crate) d2_sq: f64,
-    pub(crate) d2_sq_minus_d3_sq: f64,
-    pub(crate) inv_d2: f64,
-    pub(crate) inv_d3: f64,
-    pub(crate) d1_over_d2: f64,
-    pub(crate) d1_over_d3: f64,
-    pub(crate) d3_over_d2: f64,
-    pub(crate) d2_over_d3: f64,
-    /// J1 + m2 d1² + A2: the constant part of M11.
-    m11_const: f64,
+    /// d3², m².
+    pub(crate) d3_sq: f64,
+    /// ρ² = `rho2_const` + `two_l_d1`·cos θ1 (l² + d1², 2 l d1).
+    pub(crate) rho2_const: f64,
+    pub(crate) two_l_d1: f64,
+    /// a = `a_const` + `l_d1`·cos θ1 ((d2² − d3² + l² + d1²)/2, l d1).
+    pub(crate) a_const: f64,
+    pub(crate) l_d1: f64,
+    /// |h| below this is a parallel singularity: d2 d3 · [`PARALLEL_SINGULAR_SIN`].
+    pub(crate) singular_h: f64,
+    /// J1 + m2 d1² + J_r n²: the part of M̄ carried by link 1 and the rotor.
+    m1_const: f64,
     /// A2 = m2 Lc2² + I2 (M22, constant part of M12).
     a2: f64,
     /// K = m2 d1 Lc2.
     k: f64,
+    /// K / d2.
+    k_over_d2: f64,
     /// J3 = I3 + m3 Lc3² (M33).
     j3: f64,
-    /// Rotor inertia reflected to the link side, J_r n².
-    rotor_reflected: f64,
     inv_coulomb_smoothing: f64,
 }
 
@@ -85,18 +90,19 @@ impl FourBarModel {
             params,
             branch_sign: params.branch.sign(),
             d2_sq: p.d2_m * p.d2_m,
-            d2_sq_minus_d3_sq: p.d2_m * p.d2_m - p.d3_m * p.d3_m,
-            inv_d2: 1.0 / p.d2_m,
-            inv_d3: 1.0 / p.d3_m,
-            d1_over_d2: p.d1_m / p.d2_m,
-            d1_over_d3: p.d1_m / p.d3_m,
-            d3_over_d2: p.d3_m / p.d2_m,
-            d2_over_d3: p.d2_m / p.d3_m,
-            m11_const: j1 + p.m2_kg * p.d1_m * p.d1_m + a2,
+            d3_sq: p.d3_m * p.d3_m,
+            rho2_const: p.l_m * p.l_m + p.d1_m * p.d1_m,
+            two_l_d1: 2.0 * p.l_m * p.d1_m,
+            a_const: 0.5 * (p.d2_m * p.d2_m - p.d3_m * p.d3_m + p.l_m * p.l_m + p.d1_m * p.d1_m),
+            l_d1: p.l_m * p.d1_m,
+            singular_h: p.d2_m * p.d3_m * PARALLEL_SINGULAR_SIN,
+            m1_const: j1
+                + p.m2_kg * p.d1_m * p.d1_m
+                + p.rotor_inertia_kgm2 * p.transmission_ratio * p.transmission_ratio,
             a2,
             k: p.m2_kg * p.d1_m * p.lc2_m,
+            k_over_d2: p.m2_kg * p.d1_m * p.lc2_m / p.d2_m,
             j3,
-            rotor_reflected: p.rotor_inertia_kgm2 * p.transmission_ratio * p.transmission_ratio,
             inv_coulomb_smoothing: if p.coulomb_smoothing_rad_s > 0.0 {
                 1.0 / p.coulomb_smoothing_rad_s
             } else {
@@ -135,19 +141,44 @@ impl FourBarModel {
     #[inline]
     fn mass_and_bias_coefficient(&self, theta1_rad: f64) -> Result<(f64, f64), ModelError> {
         let ch = self.chain(theta1_rad)?;
-        let r = self.rates(&ch);
-        let sigma2 = r.phi2_d - 1.0; // θ2′ (θ2 relative to link 1)
+        Ok(self.mass_and_bias_of(&ch))
+    }
+
+    /// M̄ and F̄/θ̇1² from (sin θ1, cos θ1); `theta1_rad` only names the angle in errors.
+    #[inline]
+    fn mass_and_bias_sc(
+        &self,
+        s1: f64,
+        c1: f64,
+        theta1_rad: f64,
+    ) -> Result<(f64, f64), ModelError> {
+        let ch = self.chain_sc(s1, c1, theta1_rad)?;
+        Ok(self.mass_and_bias_of(&ch))
+    }
+
+    #[inline]
+    fn mass_and_bias_of(&self, ch: &Chain) -> (f64, f64) {
+        let r = self.rates(ch);
+        let phi2_d = r.phi2_d; // φ2′ = 1 + θ2′
+        let sigma2 = phi2_d - 1.0; // θ2′ (θ2 relative to link 1)
         let sigma3 = r.theta3_d; // θ3′
-        let m11 = self.m11_const + 2.0 * self.k * ch.c2;
-        let m12 = self.a2 + self.k * ch.c2;
-        let m22 = self.a2;
-        // eq 2.62: Sᵀ M S.
-        let mass = m11 + 2.0 * m12 * sigma2 + m22 * sigma2 * sigma2 + self.j3 * sigma3 * sigma3;
+        let k_c2 = self.k_over_d2 * ch.x_bc; // K cos θ2
+        let k_s2 = self.k_over_d2 * ch.y_bc; // K sin θ2
+        // eq 2.62: Sᵀ M S = M11 + 2 M12 θ2′ + M22 θ2′² + J3 θ3′², regrouped with
+        // M11 = J1 + m2 d1² + A2 + 2K c2, M12 = A2 + K c2, M22 = A2 around φ2′ = 1 + θ2′
+        // (the chain's kinetic energy per θ̇1²/2):
+        let m12_m22_sigma2 = self.a2 * phi2_d + k_c2; // M12 + M22 θ2′
+        let mass = self.m1_const + phi2_d * (m12_m22_sigma2 + k_c2) + self.j3 * sigma3 * sigma3;
         // eq 2.63 (corrected): Sᵀ F / θ̇1² = −K s2 θ2′ (2 + θ2′) + θ2′ K s2, plus Sᵀ M S′.
-        let bias_coef = -self.k * ch.s2 * sigma2 * (1.0 + sigma2)
-            + r.phi2_dd * (m12 + m22 * sigma2)
-            + self.j3 * sigma3 * r.theta3_dd;
-        Ok((mass + self.rotor_reflected, bias_coef))
+        let bias_coef =
+            -k_s2 * sigma2 * phi2_d + r.phi2_dd * m12_m22_sigma2 + self.j3 * sigma3 * r.theta3_dd;
+        (mass, bias_coef)
+    }
+
+    /// θ̈1 from M̄, F̄/θ̇1², the velocity and the link torque.
+    #[inline]
+    fn acceleration(&self, (mass, bias_coef): (f64, f64), theta1d_rad_s: f64, tau: f64) -> f64 {
+        (tau - bias_coef * theta1d_rad_s * theta1d_rad_s - self.friction_nm(theta1d_rad_s)) / mass
     }
 
     /// M̄(θ1) alone, kg·m² (link side, including the reflected rotor inertia).
@@ -177,4 +208,70 @@ impl Model for FourBarModel {
     fn transmission_ratio(&self) -> f64 {
         self.params.transmission_ratio
     }
+
+    /// The classical RK4 step of [`Model::step_rk4`], with the trigonometry shared across
+    /// stages: one `sincos` of θ1 at the start of the step, and sin/cos of the three stage
+    /// angles θ1 + δ by angle addition with a short series for the small δ (|δ| = |θ̇1|·h/2 or
+    /// |θ̇1|·h, 5 mrad at 10 rad/s and 1 ms). Larger offsets fall back to `sincos`. The stage
+    /// arithmetic is otherwise that of [`crate::Integrator::step`]; tests hold the two to
+    /// round-off.
+    fn step_rk4(
+        &self,
+        theta1_rad: f64,
+        theta1d_rad_s: f64,
+        tau_link_nm: f64,
+        h_s: f64,
+    ) -> Result<[f64; 2], ModelError> {
+        if !(theta1_rad.is_finite() && theta1d_rad_s.is_finite()) {
+            return Err(ModelError::NonFinite);
+        }
+        let (s0, c0) = libm::sincos(theta1_rad);
+        let half = 0.5 * h_s;
+        let terms_at = |delta: f64| {
+            let (s, c) = rotate(s0, c0, theta1_rad, delta);
+            self.mass_and_bias_sc(s, c, theta1_rad + delta)
+        };
+        // Stage 1 at θ, stage 2 at θ + h/2·θ̇ (independent of stage 1's acceleration).
+        let v1 = theta1d_rad_s;
+        let a1 = self.acceleration(self.mass_and_bias_sc(s0, c0, theta1_rad)?, v1, tau_link_nm);
+        let v2 = theta1d_rad_s + half * a1;
+        let a2 = self.acceleration(terms_at(half * v1)?, v2, tau_link_nm);
+        let v3 = theta1d_rad_s + half * a2;
+        let a3 = self.acceleration(terms_at(half * v2)?, v3, tau_link_nm);
+        let v4 = theta1d_rad_s + h_s * a3;
+        let a4 = self.acceleration(terms_at(h_s * v3)?, v4, tau_link_nm);
+        // x + h·(k1/6 + k2/3 + k3/3 + k4/6), summed in the order of Integrator::step.
+        let (h6, h3) = (h_s * (1.0 / 6.0), h_s * (1.0 / 3.0));
+        Ok([
+            theta1_rad + h6 * v1 + h3 * v2 + h3 * v3 + h6 * v4,
+            theta1d_rad_s + h6 * a1 + h3 * a2 + h3 * a3 + h6 * a4,
+        ])
+    }
+}
+
+/// Offsets up to this use the series in [`rotate`]: its first omitted terms, δ¹¹/11! and
+/// δ¹²/12!, are below 2e-22 here, far under one ulp of sin and cos.
+const SMALL_ANGLE_RAD: f64 = 0.05;
+
+/// (sin(θ + δ), cos(θ + δ)) from s = sin θ, c = cos θ by angle addition, with sin δ and
+/// cos δ − 1 from their Taylor series (written so the small corrections are added last).
+#[inline]
+fn rotate(s: f64, c: f64, theta_rad: f64, delta: f64) -> (f64, f64) {
+    if !(delta.abs() <= SMALL_ANGLE_RAD) {
+        return libm::sincos(theta_rad + delta);
+    }
+    let d2 = delta * delta;
+    // sin δ = δ (1 − δ²/3! + δ⁴/5! − δ⁶/7! + δ⁸/9!), cos δ − 1 = −δ²/2! + δ⁴/4! − … + δ¹⁰/10!.
+    let sin_d = delta
+        * (1.0
+            + d2 * (-1.0 / 6.0
+                + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 + d2 * (1.0 / 362_880.0)))));
+    let cos_d_m1 = d2
+        * (-0.5
+            + d2 * (1.0 / 24.0
+                + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40_320.0 + d2 * (-1.0 / 3_628_800.0)))));
+    (
+        s + (s * cos_d_m1 + c * sin_d),
+        c + (c * cos_d_m1 - s * sin_d),
+    )
 }

@@ -1,10 +1,11 @@
 //! Closed-form position and velocity/acceleration ratios of the four-bar (thesis 2.2,
 //! eq 2.1–2.17, solved as a circle–circle intersection instead of the quadratic in cos θ3).
 //!
-//! The position solution needs one `sincos` of θ1, one division and one square root; every
-//! other angle enters through the unit vectors e(θ1), e(φ2), e(θ3), whose dot and cross products
-//! give the cosines and sines of angle differences without further trigonometry. Angles are
-//! only formed (with `atan2`) for [`Position`], off the hot path of the dynamics.
+//! The dynamics needs one `sincos` of θ1, one square root and two divisions (1/ρ² and
+//! 1/h, see `Chain`): every other angle enters through dot and cross products of the
+//! chain's vectors with e(θ1), which give the cosines and sines of angle differences without
+//! further trigonometry. Angles are only formed (with `atan2`) for [`Position`], off the hot
+//! path of the dynamics.
 //!
 //! Derivatives of the loop closure (eq 2.1) `d1 e(θ1) + d2 e(φ2) = P + d3 e(θ3)` with respect
 //! to θ1, writing e⊥(a) = (−sin a, cos a) and ′ for d/dθ1:
@@ -75,28 +76,38 @@ pub struct Ratios {
     pub d2theta3: f64,
 }
 
-/// Internal: the chain at one θ1 as unit vectors, plus the ratios. Everything the dynamics
-/// needs, with no angle formed.
+/// Internal: the chain at one θ1, in the few scalars the dynamics needs (no angle formed, no
+/// point built). With e1 = e(θ1), B = d1 e1, D = P − B and C − B = (a·D + h·n)/ρ², n = (Dy, −Dx):
+///
+/// ```text
+/// ρ² = |D|² = l² + d1² + 2 l d1 cos θ1      e1·D = −(l cos θ1 + d1)      e1 × D = l sin θ1
+/// a  = (C − B)·D = (d2² − d3² + ρ²)/2       h² = d2² ρ² − a²             h = σ √h²
+/// ```
+///
+/// so that e1·(C − B) = d2 cos θ2 and e1 × (C − B) = d2 sin θ2 follow from a, h and these
+/// two projections, and (C − B) × D = h = d2 d3 sin(φ2 − θ3) is twice the area of the
+/// triangle B C P (zero only at a parallel singularity).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Chain {
-    /// e(θ1).
-    pub e1: [f64; 2],
-    /// e(θ3).
-    pub e3: [f64; 2],
-    /// B, m.
-    pub b: [f64; 2],
-    /// C, m.
-    pub c: [f64; 2],
-    /// sin θ2 = e1 × e2.
-    pub s2: f64,
-    /// cos θ2 = e1 · e2.
-    pub c2: f64,
-    /// sin(φ2 − θ3) = e3 × e2.
-    pub s23: f64,
-    /// 1 / sin(φ2 − θ3).
-    pub inv_s23: f64,
-    /// cos(φ2 − θ3) = e2 · e3.
-    pub c23: f64,
+    /// cos θ1, sin θ1.
+    pub c1: f64,
+    pub s1: f64,
+    /// 1/ρ².
+    pub inv_rho2: f64,
+    /// a = (C − B)·(P − B), m².
+    pub a: f64,
+    /// h = (C − B) × (P − B) = d2 d3 sin(φ2 − θ3), m² (signed by the branch).
+    pub h: f64,
+    /// 1/h.
+    pub inv_h: f64,
+    /// e1·(P − B), m.
+    pub p_d: f64,
+    /// e1 × (P − B), m.
+    pub q_d: f64,
+    /// e1·(C − B) = d2 cos θ2, m.
+    pub x_bc: f64,
+    /// e1 × (C − B) = d2 sin θ2, m.
+    pub y_bc: f64,
 }
 
 /// Internal: first and second derivatives of φ2 and θ3 with respect to θ1.
@@ -112,16 +123,6 @@ pub(crate) struct Rates {
     pub theta3_dd: f64,
 }
 
-#[inline]
-fn cross(a: [f64; 2], b: [f64; 2]) -> f64 {
-    a[0] * b[1] - a[1] * b[0]
-}
-
-#[inline]
-fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
-    a[0] * b[0] + a[1] * b[1]
-}
-
 impl FourBarModel {
     /// Solves the loop closure at θ1 (eq 2.1) as the intersection of the circle of radius d2
     /// about B with the circle of radius d3 about P, on this model's branch.
@@ -130,69 +131,68 @@ impl FourBarModel {
         if !theta1_rad.is_finite() {
             return Err(ModelError::NonFinite);
         }
-        let p = &self.params;
         let (s1, c1) = libm::sincos(theta1_rad);
-        let b = [p.d1_m * c1, p.d1_m * s1];
-        // D = P − B.
-        let dx = -p.l_m - b[0];
-        let dy = -b[1];
-        let rho2 = dx * dx + dy * dy;
-        // C = B + α·D + β·σ·n with n = (Dy, −Dx) the clockwise normal of D (|n| = ρ) and
-        // σ = ±1 the branch: α·ρ is the foot of C on B→P and β·ρ its height above that line.
-        let inv_rho2 = 1.0 / rho2;
-        let alpha = 0.5 * (self.d2_sq_minus_d3_sq * inv_rho2 + 1.0);
-        let beta2 = self.d2_sq * inv_rho2 - alpha * alpha;
-        // ρ = 0 (B on P) makes β² NaN.
-        if rho2 <= 0.0 || beta2.is_nan() || beta2 < 0.0 {
+        self.chain_sc(s1, c1, theta1_rad)
+    }
+
+    /// [`FourBarModel::chain`] from sin θ1 and cos θ1 (computed by the caller, for instance by
+    /// angle addition from a nearby angle); `theta1_rad` only names the angle in errors.
+    #[inline]
+    pub(crate) fn chain_sc(&self, s1: f64, c1: f64, theta1_rad: f64) -> Result<Chain, ModelError> {
+        let p = &self.params;
+        // Nothing waits on a division before the square root (see [`Chain`]).
+        let rho2 = self.rho2_const + self.two_l_d1 * c1;
+        let a = self.a_const + self.l_d1 * c1;
+        let h2 = self.d2_sq * rho2 - a * a;
+        // ρ = 0 (B on P) or no intersection; NaN fails the comparison too.
+        if !(rho2 > 0.0 && h2 >= 0.0) {
             return Err(ModelError::Unreachable { theta1_rad });
         }
-        let beta = self.branch_sign * libm::sqrt(beta2);
-        // sin(φ2 − θ3) = e3 × e2 = ((C − B) − D) × (C − B) / (d2 d3) = β ρ² / (d2 d3): twice
-        // the area of triangle B C P over d2 d3. Formed from β directly so that the division
-        // by it starts as soon as the square root is done.
-        let s23 = beta * rho2 * self.inv_d2 * self.inv_d3;
-        if s23.abs() < PARALLEL_SINGULAR_SIN {
+        let h = self.branch_sign * libm::sqrt(h2);
+        // |sin(φ2 − θ3)| = |h| / (d2 d3).
+        if h.abs() < self.singular_h {
             return Err(ModelError::Singular { theta1_rad });
         }
-        let inv_s23 = 1.0 / s23;
-        let bc = [alpha * dx + beta * dy, alpha * dy - beta * dx];
-        let c = [b[0] + bc[0], b[1] + bc[1]];
-        let e1 = [c1, s1];
-        let e2 = [bc[0] * self.inv_d2, bc[1] * self.inv_d2];
-        let e3 = [(c[0] + p.l_m) * self.inv_d3, c[1] * self.inv_d3];
+        let inv_rho2 = 1.0 / rho2;
+        let inv_h = 1.0 / h;
+        let p_d = -(p.l_m * c1 + p.d1_m);
+        let q_d = p.l_m * s1;
+        // e1·n = e1 × D and e1 × n = −e1·D.
         Ok(Chain {
-            e1,
-            e3,
-            b,
-            c,
-            s2: cross(e1, e2),
-            c2: dot(e1, e2),
-            s23,
-            inv_s23,
-            c23: dot(e2, e3),
+            c1,
+            s1,
+            inv_rho2,
+            a,
+            h,
+            inv_h,
+            p_d,
+            q_d,
+            x_bc: (a * p_d + h * q_d) * inv_rho2,
+            y_bc: (a * q_d - h * p_d) * inv_rho2,
         })
     }
 
     /// The derivatives of φ2 and θ3 with respect to θ1 (module doc for the derivation).
     #[inline]
     pub(crate) fn rates(&self, ch: &Chain) -> Rates {
-        let inv_s23 = ch.inv_s23;
+        let d1 = self.params.d1_m;
         // First order, projected on e(θ3) and e(φ2):
-        //   φ2′ = d1 sin(θ3 − θ1) / (d2 sin(φ2 − θ3)),  θ3′ = d1 sin θ2 / (d3 sin(φ2 − θ3)).
-        let s31 = cross(ch.e1, ch.e3);
-        let c31 = dot(ch.e1, ch.e3);
-        let phi2_d = self.d1_over_d2 * s31 * inv_s23;
-        let theta3_d = self.d1_over_d3 * ch.s2 * inv_s23;
+        //   φ2′ = d1 sin(θ3 − θ1) / (d2 sin(φ2 − θ3)),  θ3′ = d1 sin θ2 / (d3 sin(φ2 − θ3)),
+        // and with d3 sin(θ3 − θ1) = e1 × (C − P) = y_bc − q_d, d2 sin θ2 = y_bc,
+        // d2 d3 sin(φ2 − θ3) = h:
+        let phi2_d = d1 * (ch.y_bc - ch.q_d) * ch.inv_h;
+        let theta3_d = d1 * ch.y_bc * ch.inv_h;
         // Second order, same projections:
         //   φ2″ = −(d1 cos(θ1 − θ3) + d2 cos(φ2 − θ3) φ2′² − d3 θ3′²) / (d2 sin(φ2 − θ3))
         //   θ3″ = (−d1 cos θ2 − d2 φ2′² + d3 cos(φ2 − θ3) θ3′²) / (d3 sin(φ2 − θ3))
+        // with d3 cos(θ1 − θ3) = x_bc − p_d, d2 cos θ2 = x_bc and
+        // d2 d3 cos(φ2 − θ3) = (C − B)·(C − P) = d2² − a.
         let phi2_d_sq = phi2_d * phi2_d;
         let theta3_d_sq = theta3_d * theta3_d;
+        let c23 = self.d2_sq - ch.a;
         let phi2_dd =
-            -(self.d1_over_d2 * c31 + ch.c23 * phi2_d_sq - self.d3_over_d2 * theta3_d_sq) * inv_s23;
-        let theta3_dd = (-self.d1_over_d3 * ch.c2 - self.d2_over_d3 * phi2_d_sq
-            + ch.c23 * theta3_d_sq)
-            * inv_s23;
+            -(d1 * (ch.x_bc - ch.p_d) + c23 * phi2_d_sq - self.d3_sq * theta3_d_sq) * ch.inv_h;
+        let theta3_dd = (-d1 * ch.x_bc - self.d2_sq * phi2_d_sq + c23 * theta3_d_sq) * ch.inv_h;
         Rates {
             phi2_d,
             theta3_d,
@@ -231,8 +231,16 @@ impl FourBarModel {
 
     fn position(&self, theta1_rad: f64, ch: &Chain) -> Position {
         let p = &self.params;
-        let theta2_rad = libm::atan2(ch.s2, ch.c2);
-        let theta3_rad = libm::atan2(ch.e3[1], ch.e3[0]);
+        let b = [p.d1_m * ch.c1, p.d1_m * ch.s1];
+        let d = [-p.l_m - b[0], -b[1]];
+        // C = B + (a·D + h·n)/ρ², n = (Dy, −Dx).
+        let bc = [
+            (ch.a * d[0] + ch.h * d[1]) * ch.inv_rho2,
+            (ch.a * d[1] - ch.h * d[0]) * ch.inv_rho2,
+        ];
+        let c = [b[0] + bc[0], b[1] + bc[1]];
+        let theta2_rad = libm::atan2(ch.y_bc, ch.x_bc);
+        let theta3_rad = libm::atan2(c[1], c[0] + p.l_m);
         // Residual of eq 2.1 from the reported angles, so it checks the angles a caller sees.
         let (s1, c1) = libm::sincos(theta1_rad);
         let (s12, c12) = libm::sincos(theta1_rad + theta2_rad);
@@ -240,15 +248,16 @@ impl FourBarModel {
         let rx = p.d1_m * c1 + p.d2_m * c12 + p.l_m - p.d3_m * c3;
         let ry = p.d1_m * s1 + p.d2_m * s12 - p.d3_m * s3;
         let closure_residual_m = libm::sqrt(rx * rx + ry * ry);
-        let transmission_angle_rad = libm::atan2(ch.s23.abs(), ch.c23);
+        // μ = the angle between C − B and C − P: sin μ ∝ |h|, cos μ ∝ d2² − a.
+        let transmission_angle_rad = libm::atan2(ch.h.abs(), self.d2_sq - ch.a);
         Position {
             theta1_rad,
             theta2_rad,
             theta3_rad,
-            b_m: ch.b,
-            c_m: ch.c,
+            b_m: b,
+            c_m: c,
             closure_residual_m,
-            serial_margin_rad: libm::atan2(ch.s2.abs(), ch.c2.abs()),
+            serial_margin_rad: libm::atan2(ch.y_bc.abs(), ch.x_bc.abs()),
             transmission_angle_rad,
             parallel_margin_rad: transmission_angle_rad.min(PI - transmission_angle_rad),
         }

@@ -59,14 +59,20 @@ impl<M: Model> Plant<M> {
             return Err(ModelError::NonFinite);
         }
         let model = &self.model;
-        let x = self.integrator.step(
-            |_t, x: &[f64; 2]| -> Result<[f64; 2], ModelError> {
-                Ok([x[1], model.forward_dynamics(x[0], x[1], tau_link_nm)?])
-            },
-            self.t_s,
-            &self.state(),
-            dt_s,
-        )?;
+        let x = match self.integrator {
+            // The model's own RK4 step: fused for the hand-derived four-bar.
+            Integrator::Rk4 => {
+                model.step_rk4(self.theta1_rad, self.theta1d_rad_s, tau_link_nm, dt_s)?
+            }
+            Integrator::Rk8 => self.integrator.step(
+                |_t, x: &[f64; 2]| -> Result<[f64; 2], ModelError> {
+                    Ok([x[1], model.forward_dynamics(x[0], x[1], tau_link_nm)?])
+                },
+                self.t_s,
+                &self.state(),
+                dt_s,
+            )?,
+        };
         if !(x[0].is_finite() && x[1].is_finite()) {
             return Err(ModelError::NonFinite);
         }
