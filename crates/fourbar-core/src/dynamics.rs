@@ -257,7 +257,7 @@ const SMALL_ANGLE_RAD: f64 = 0.05;
 /// cos δ − 1 from their Taylor series (written so the small corrections are added last).
 #[inline]
 fn rotate(s: f64, c: f64, theta_rad: f64, delta: f64) -> (f64, f64) {
-    if !(delta.abs() <= SMALL_ANGLE_RAD) {
+    if delta.abs() > SMALL_ANGLE_RAD || delta.is_nan() {
         return libm::sincos(theta_rad + delta);
     }
     let d2 = delta * delta;
