@@ -146,51 +146,67 @@ impl Biquad {
         num / den
     }
 
+    /// One sample of the DF-II-T recursion: output y and the new state (z1, z2).
+    #[inline(always)]
+    fn step(&self, x: f64, z: &mut (f64, f64)) -> f64 {
+        let y = self.b0 * x + z.0;
+        z.0 = self.b1 * x - self.a1 * y + z.1;
+        z.1 = self.b2 * x - self.a2 * y;
+        y
+    }
+
+    /// Runs the recursion over `x` (forward, or reversed) discarding the outputs.
+    #[inline(always)]
+    fn run_state(&self, x: &[f64], reverse: bool, z: &mut (f64, f64)) {
+        if reverse {
+            for &xi in x.iter().rev() {
+                self.step(xi, z);
+            }
+        } else {
+            for &xi in x {
+                self.step(xi, z);
+            }
+        }
+    }
+
     /// One causal pass in place, forward or reversed, with the edge handling of `edge`.
     fn pass(&self, x: &mut [f64], reverse: bool, edge: Edge) {
-        let Self {
-            b0, b1, b2, a1, a2, ..
-        } = *self;
-        let (mut z1, mut z2) = (0.0, 0.0);
-        let step = |xi: f64, z1: &mut f64, z2: &mut f64| {
-            let y = b0 * xi + *z1;
-            *z1 = b1 * xi - a1 * y + *z2;
-            *z2 = b2 * xi - a2 * y;
-            y
-        };
+        let n = x.len();
+        let mut z = (0.0, 0.0);
         match edge {
             Edge::Hold => {
                 let c = if reverse { x.last() } else { x.first() };
                 let c = c.copied().unwrap_or(0.0);
                 // Steady state of a constant input c (DC gain 1, so y = c): from the DF-II-T
                 // recursions z2 = (b2 − a2)c and z1 = (b1 − a1)c + z2 = (1 − b0)c.
-                z1 = (1.0 - b0) * c;
-                z2 = (b2 - a2) * c;
+                z = ((1.0 - self.b0) * c, (self.b2 - self.a2) * c);
             }
-            Edge::Periodic => {
-                // Run over earlier periods (the same samples) from rest until the transient
-                // has died out; the state is then the periodic steady state.
-                let passes = self.settle.div_ceil(x.len().max(1));
-                for _ in 0..passes {
-                    if reverse {
-                        for &xi in x.iter().rev() {
-                            step(xi, &mut z1, &mut z2);
-                        }
-                    } else {
-                        for &xi in x.iter() {
-                            step(xi, &mut z1, &mut z2);
-                        }
-                    }
+            Edge::Periodic if n > 0 => {
+                // Run from rest over the `settle` samples that precede the pass in the
+                // periodic extension (the last `settle % n` samples of the cycle, then whole
+                // periods) until the transient has died out (< 1e-16 of its start); the state
+                // is then the periodic steady state. Only what the transient needs is run, not
+                // a whole period.
+                let partial = self.settle % n;
+                let lead_in = if reverse {
+                    x.get(..partial)
+                } else {
+                    x.get(n - partial..)
+                };
+                self.run_state(lead_in.unwrap_or(&[]), reverse, &mut z);
+                for _ in 0..self.settle / n {
+                    self.run_state(x, reverse, &mut z);
                 }
             }
+            Edge::Periodic => {}
         }
         if reverse {
             for v in x.iter_mut().rev() {
-                *v = step(*v, &mut z1, &mut z2);
+                *v = self.step(*v, &mut z);
             }
         } else {
             for v in x.iter_mut() {
-                *v = step(*v, &mut z1, &mut z2);
+                *v = self.step(*v, &mut z);
             }
         }
     }
@@ -341,7 +357,10 @@ impl ZeroPhaseFilter {
                 src.copy_from_slice(x);
                 let w0 = self.kernel.first().copied().unwrap_or(1.0);
                 let taps = self.kernel.get(1..=self.half_taps).unwrap_or(&[]);
-                for (i, out) in x.iter_mut().enumerate() {
+                let h = taps.len();
+                let src = &*src;
+                // Same sum, same order, for every sample: w0·x[i] + Σ_k w_k (x[i−k] + x[i+k]).
+                let edge_sample = |i: usize| {
                     let ii = i as isize;
                     let mut acc = w0 * src.get(i).copied().unwrap_or(0.0);
                     for (k, &w) in taps.iter().enumerate() {
@@ -350,7 +369,26 @@ impl ZeroPhaseFilter {
                         let hi = src.get(edge.index(ii + k, n)).copied().unwrap_or(0.0);
                         acc += w * (lo + hi);
                     }
+                    acc
+                };
+                // Interior samples (the whole window inside the cycle) read straight from the
+                // window slice; only the first and last h samples need the edge extension.
+                let interior = n.saturating_sub(2 * h);
+                for (i, out) in x.iter_mut().enumerate().take(h.min(n)) {
+                    *out = edge_sample(i);
+                }
+                let windows = src.windows(2 * h + 1);
+                for (out, win) in x.iter_mut().skip(h).take(interior).zip(windows) {
+                    let (lo_side, rest) = win.split_at(h);
+                    let mut acc = w0 * rest.first().copied().unwrap_or(0.0);
+                    let hi_side = rest.get(1..).unwrap_or(&[]);
+                    for ((&w, &lo), &hi) in taps.iter().zip(lo_side.iter().rev()).zip(hi_side) {
+                        acc += w * (lo + hi);
+                    }
                     *out = acc;
+                }
+                for (i, out) in x.iter_mut().enumerate().skip(h + interior) {
+                    *out = edge_sample(i);
                 }
             }
         }

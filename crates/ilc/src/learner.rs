@@ -357,7 +357,10 @@ impl<const N: usize> Learner<N> {
         );
         // A cycle that fired the watchdog never becomes the rollback target, even if one of
         // its metrics is a new minimum (peaks can grow while the RMS still falls).
-        if self.history.push(&metrics, trigger.is_none()) {
+        let new_best = self.history.push(&metrics, trigger.is_none());
+        let learning = trigger.is_none() && self.state == LearningState::Learning;
+        // When learning, the copy of u_k into the best buffer rides along the update pass.
+        if new_best && !learning {
             let (dst, src) = (self.best.head_mut(n), self.correction.head(n));
             dst.copy_from_slice(src);
         }
@@ -383,8 +386,8 @@ impl<const N: usize> Learner<N> {
                 action,
                 restored_iteration,
             });
-        } else if self.state == LearningState::Learning {
-            self.learn()?;
+        } else if learning {
+            self.learn(new_best)?;
             self.differentiate_correction();
         }
         self.iteration = self.iteration.saturating_add(1);
@@ -455,39 +458,45 @@ impl<const N: usize> Learner<N> {
         self.error.head(self.n)
     }
 
-    /// `u ← Q(u + L e)`, using `scratch` for L e.
-    fn learn(&mut self) -> Result<(), IlcError> {
+    /// `u ← Q(u + L e)` (using `scratch` for L e unless the law is pure P-type); with
+    /// `save_best`, the old u is copied into the best-correction buffer on the way.
+    fn learn(&mut self, save_best: bool) -> Result<(), IlcError> {
         let n = self.n;
-        let ts = self.config.ts_s;
         let edge = self.config.edge;
         let law = self.config.law;
-        let e = self.error.head(n);
-        let ed = self.error_rate.head(n);
-        let at = |s: &[f64], i: isize| s.get(edge.index(i, n)).copied().unwrap_or(0.0);
-        {
-            let inc = self.scratch.head_mut(n);
-            let mut integral = 0.0;
-            for (j, out) in inc.iter_mut().enumerate() {
-                let ji = j as isize;
-                let ej = at(e, ji);
-                let prev = at(e, ji - 1);
-                let d = match law.derivative {
-                    Derivative::MeasuredVelocityError => at(ed, ji),
-                    Derivative::BackwardDifference => (ej - prev) / ts,
-                    Derivative::CentralDifference => (at(e, ji + 1) - prev) / (2.0 * ts),
-                    Derivative::PerSampleDifference => ej - prev,
-                };
-                // Trapezoid rule from the cycle start (the integral restarts every cycle).
-                if j > 0 {
-                    integral += 0.5 * ts * (ej + prev);
-                }
-                *out = law.kp * ej + law.kd * d + law.ki * integral;
-            }
-        }
-        let m = law.lead_samples as isize;
-        let inc = self.scratch.head(n);
-        for (i, u) in self.correction.head_mut(n).iter_mut().enumerate() {
-            *u += at(inc, i as isize + m);
+        let m = law.lead_samples as usize;
+        let best = if save_best {
+            Some(self.best.head_mut(n))
+        } else {
+            None
+        };
+        if law.kd == 0.0 && law.ki == 0.0 {
+            // P-type (the default law): u[i] += kp·e[i+m], straight from the error buffer.
+            add_shifted(
+                self.correction.head_mut(n),
+                best,
+                law.kp,
+                self.error.head(n),
+                m,
+                edge,
+            );
+        } else {
+            increment(
+                &law,
+                self.config.ts_s,
+                edge,
+                self.error.head(n),
+                self.error_rate.head(n),
+                self.scratch.head_mut(n),
+            );
+            add_shifted(
+                self.correction.head_mut(n),
+                best,
+                1.0,
+                self.scratch.head(n),
+                m,
+                edge,
+            );
         }
         self.filter
             .apply(self.correction.head_mut(n), self.scratch.head_mut(n), edge)
@@ -498,16 +507,130 @@ impl<const N: usize> Learner<N> {
     fn differentiate_correction(&mut self) {
         let n = self.n;
         let ts = self.config.ts_s;
-        let edge = self.config.edge;
         let u = self.correction.head(n);
-        let at = |i: isize| u.get(edge.index(i, n)).copied().unwrap_or(0.0);
+        let (Some(&first), Some(&last)) = (u.first(), u.last()) else {
+            return;
+        };
+        // Neighbours of the two end samples under the edge extension.
+        let (before_first, after_last) = match self.config.edge {
+            Edge::Periodic => (last, first),
+            Edge::Hold => (first, last),
+        };
+        // Multiplications by the reciprocals (same result up to round-off, no divisions).
+        let (inv_2ts, inv_ts2) = (1.0 / (2.0 * ts), 1.0 / (ts * ts));
         let rates = self.correction_rate.head_mut(n);
         let accels = self.correction_accel.head_mut(n);
-        for (i, (r, a)) in rates.iter_mut().zip(accels.iter_mut()).enumerate() {
-            let i = i as isize;
-            let (lo, mid, hi) = (at(i - 1), at(i), at(i + 1));
-            *r = (hi - lo) / (2.0 * ts);
-            *a = (hi - 2.0 * mid + lo) / (ts * ts);
+        let diff =
+            |lo: f64, mid: f64, hi: f64| ((hi - lo) * inv_2ts, (hi - 2.0 * mid + lo) * inv_ts2);
+        if n == 1 {
+            if let (Some(r), Some(a)) = (rates.first_mut(), accels.first_mut()) {
+                (*r, *a) = diff(before_first, first, after_last);
+            }
+            return;
+        }
+        // Interior: every window of three samples.
+        let inner = rates.iter_mut().zip(accels.iter_mut()).skip(1);
+        for ((r, a), w) in inner.zip(u.windows(3)) {
+            if let [lo, mid, hi] = *w {
+                (*r, *a) = diff(lo, mid, hi);
+            }
+        }
+        let second = u.get(1).copied().unwrap_or(first);
+        let penultimate = u.get(n - 2).copied().unwrap_or(last);
+        if let (Some(r), Some(a)) = (rates.first_mut(), accels.first_mut()) {
+            (*r, *a) = diff(before_first, first, second);
+        }
+        if let (Some(r), Some(a)) = (rates.last_mut(), accels.last_mut()) {
+            (*r, *a) = diff(penultimate, last, after_last);
+        }
+    }
+}
+
+/// The learned increment before the lead shift (eqs 4.1, 4.3, 1.2):
+/// `inc[j] = kp·e[j] + kd·ė[j] + ki·∫₀^{jTs} e dt`, with e[−1] and e[n] from `edge`.
+fn increment(law: &LawConfig, ts: f64, edge: Edge, e: &[f64], ed: &[f64], inc: &mut [f64]) {
+    let (Some(&first), Some(&last)) = (e.first(), e.last()) else {
+        return;
+    };
+    let (before_first, after_last) = match edge {
+        Edge::Periodic => (last, first),
+        Edge::Hold => (first, last),
+    };
+    // e[j−1], e[j], e[j+1] for every j.
+    let prevs = core::iter::once(before_first).chain(e.iter().copied());
+    let nexts = e
+        .iter()
+        .copied()
+        .skip(1)
+        .chain(core::iter::once(after_last));
+    let mut integral = 0.0;
+    for (j, ((((out, &ej), prev), next), &edj)) in inc
+        .iter_mut()
+        .zip(e)
+        .zip(prevs)
+        .zip(nexts)
+        .zip(ed)
+        .enumerate()
+    {
+        let d = match law.derivative {
+            Derivative::MeasuredVelocityError => edj,
+            Derivative::BackwardDifference => (ej - prev) / ts,
+            Derivative::CentralDifference => (next - prev) / (2.0 * ts),
+            Derivative::PerSampleDifference => ej - prev,
+        };
+        // Trapezoid rule from the cycle start (the integral restarts every cycle).
+        if j > 0 {
+            integral += 0.5 * ts * (ej + prev);
+        }
+        *out = law.kp * ej + law.kd * d + law.ki * integral;
+    }
+}
+
+/// `u[i] += k·src[i + m]` for every i (indices past the end per `edge`), copying the old
+/// `u` into `best` if given. Works on contiguous runs, so no per-sample index arithmetic.
+fn add_shifted(u: &mut [f64], best: Option<&mut [f64]>, k: f64, src: &[f64], m: usize, edge: Edge) {
+    let n = u.len();
+    if n == 0 || src.len() != n {
+        return;
+    }
+    // u[..n − s] reads src[s..]; u[n − s..] reads src[..s] (periodic) or the last sample
+    // (hold).
+    let s = match edge {
+        Edge::Periodic => m % n,
+        Edge::Hold => m.min(n),
+    };
+    let Some((u_head, u_tail)) = u.split_at_mut_checked(n - s) else {
+        return;
+    };
+    let (src_wrap, src_head) = src.split_at(s.min(n));
+    let (b_head, b_tail) = match best.and_then(|b| b.split_at_mut_checked(n - s)) {
+        Some((h, t)) => (Some(h), Some(t)),
+        None => (None, None),
+    };
+    axpy(u_head, b_head, k, src_head.iter().copied());
+    match edge {
+        Edge::Periodic => axpy(u_tail, b_tail, k, src_wrap.iter().copied()),
+        Edge::Hold => {
+            let held = src.last().copied().unwrap_or(0.0);
+            axpy(u_tail, b_tail, k, core::iter::repeat(held));
+        }
+    }
+}
+
+/// `u += k·x` element-wise, saving the old `u` into `best` if given.
+#[inline(always)]
+fn axpy(u: &mut [f64], best: Option<&mut [f64]>, k: f64, x: impl Iterator<Item = f64>) {
+    match best {
+        Some(best) => {
+            for ((ui, bi), xi) in u.iter_mut().zip(best.iter_mut()).zip(x) {
+                *bi = *ui;
+                *ui += k * xi;
+            }
+        }
+        None => {
+            for (ui, xi) in u.iter_mut().zip(x) {
+                *ui += k * xi;
+            }
         }
     }
 }

@@ -42,20 +42,47 @@ impl CycleMetrics {
 }
 
 /// (RMS per eq 5.1, max |x|, index of the max). Zeros for an empty slice.
+///
+/// Four interleaved partial sums and maxima (so the loop has no carried dependency on one
+/// accumulator and vectorises), then a scan for the first sample at the peak: the index is the
+/// same as a sequential "first strict maximum" search; the RMS can differ from a sequential
+/// sum by round-off only. NaN samples never become the peak (they do poison the RMS).
 pub fn rms_and_peak(x: &[f64]) -> (f64, f64, usize) {
     if x.is_empty() {
         return (0.0, 0.0, 0);
     }
-    let mut sum_sq = 0.0;
-    let mut peak = 0.0;
-    let mut at = 0;
-    for (i, &v) in x.iter().enumerate() {
-        sum_sq += v * v;
-        let a = libm::fabs(v);
-        if a > peak {
-            peak = a;
-            at = i;
+    let mut sq = [0.0_f64; 4];
+    let mut pk = [0.0_f64; 4];
+    let chunks = x.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        if let [a, b, c, d] = *c {
+            for (lane, v) in [a, b, c, d].into_iter().enumerate() {
+                if let (Some(s), Some(p)) = (sq.get_mut(lane), pk.get_mut(lane)) {
+                    *s += v * v;
+                    let m = libm::fabs(v);
+                    // `>` (not f64::max) so a NaN never wins, as in the sequential search.
+                    *p = if m > *p { m } else { *p };
+                }
+            }
         }
     }
+    let [s0, s1, s2, s3] = sq;
+    let mut sum_sq = (s0 + s1) + (s2 + s3);
+    let mut peak = pk.into_iter().fold(0.0, |p, m| if m > p { m } else { p });
+    for &v in rest {
+        sum_sq += v * v;
+        let m = libm::fabs(v);
+        if m > peak {
+            peak = m;
+        }
+    }
+    // The first sample whose |x| equals the peak is where a sequential search would have
+    // stopped improving; a zero peak (all zeros or NaN) is reported at 0 as before.
+    let at = if peak > 0.0 {
+        x.iter().position(|&v| libm::fabs(v) == peak).unwrap_or(0)
+    } else {
+        0
+    };
     (libm::sqrt(sum_sq / x.len() as f64), peak, at)
 }
