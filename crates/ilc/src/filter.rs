@@ -80,13 +80,12 @@ pub enum QFilter {
     },
 }
 
-/// One second-order section in transposed direct form II,
-/// `H(z) = (b0 + b1 z⁻¹ + b2 z⁻²) / (1 + a1 z⁻¹ + a2 z⁻²)`.
+/// One second-order low-pass section in transposed direct form II,
+/// `H(z) = b0 (1 + 2 z⁻¹ + z⁻²) / (1 + a1 z⁻¹ + a2 z⁻²)` (the bilinear transform puts both
+/// zeros at z = −1, so the numerator taps are b0, 2·b0, b0).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Biquad {
     b0: f64,
-    b1: f64,
-    b2: f64,
     a1: f64,
     a2: f64,
     /// Samples for the transient to fall below 1e-16 of its start (periodic warm-up length).
@@ -94,10 +93,9 @@ struct Biquad {
 }
 
 impl Biquad {
-    const IDENTITY: Self = Self {
-        b0: 1.0,
-        b1: 0.0,
-        b2: 0.0,
+    /// Placeholder for the section slots past `n_sections` (never run).
+    const UNUSED: Self = Self {
+        b0: 0.0,
         a1: 0.0,
         a2: 0.0,
         settle: 0,
@@ -129,19 +127,12 @@ impl Biquad {
                 MAX_WARMUP_SAMPLES
             }
         };
-        Self {
-            b0,
-            b1: 2.0 * b0,
-            b2: b0,
-            a1,
-            a2,
-            settle,
-        }
+        Self { b0, a1, a2, settle }
     }
 
     fn response(&self, z_inv: Complex) -> Complex {
         let z_inv2 = z_inv * z_inv;
-        let num = Complex::real(self.b0) + z_inv * self.b1 + z_inv2 * self.b2;
+        let num = Complex::real(self.b0) + z_inv * (2.0 * self.b0) + z_inv2 * self.b0;
         let den = Complex::ONE + z_inv * self.a1 + z_inv2 * self.a2;
         num / den
     }
@@ -149,9 +140,11 @@ impl Biquad {
     /// One sample of the DF-II-T recursion: output y and the new state (z1, z2).
     #[inline(always)]
     fn step(&self, x: f64, z: &mut (f64, f64)) -> f64 {
-        let y = self.b0 * x + z.0;
-        z.0 = self.b1 * x - self.a1 * y + z.1;
-        z.1 = self.b2 * x - self.a2 * y;
+        // b1·x = 2·(b0·x) and b2·x = b0·x exactly: one product serves all three taps.
+        let w = self.b0 * x;
+        let y = w + z.0;
+        z.0 = (w + w) - self.a1 * y + z.1;
+        z.1 = w - self.a2 * y;
         y
     }
 
@@ -178,8 +171,8 @@ impl Biquad {
                 let c = if reverse { x.last() } else { x.first() };
                 let c = c.copied().unwrap_or(0.0);
                 // Steady state of a constant input c (DC gain 1, so y = c): from the DF-II-T
-                // recursions z2 = (b2 − a2)c and z1 = (b1 − a1)c + z2 = (1 − b0)c.
-                z = ((1.0 - self.b0) * c, (self.b2 - self.a2) * c);
+                // recursions z2 = (b2 − a2)c = (b0 − a2)c and z1 = (b1 − a1)c + z2 = (1 − b0)c.
+                z = ((1.0 - self.b0) * c, (self.b0 - self.a2) * c);
             }
             Edge::Periodic if n > 0 => {
                 // Run from rest over the `settle` samples that precede the pass in the
@@ -230,7 +223,7 @@ impl ZeroPhaseFilter {
     pub const IDENTITY: Self = Self {
         spec: QFilter::None,
         ts_s: 1e-3,
-        sections: [Biquad::IDENTITY; MAX_SECTIONS],
+        sections: [Biquad::UNUSED; MAX_SECTIONS],
         n_sections: 0,
         kernel: [0.0; MAX_GAUSSIAN_HALF_TAPS + 1],
         half_taps: 0,

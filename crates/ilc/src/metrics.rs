@@ -27,7 +27,7 @@ impl CycleMetrics {
     /// Metrics of `error` and the `correction` that produced it.
     pub fn compute(iteration: u32, error: &[f64], correction: &[f64], rejected: u32) -> Self {
         let (rms_error, max_abs_error, max_abs_error_index) = rms_and_peak(error);
-        let (rms_correction, max_abs_correction, _) = rms_and_peak(correction);
+        let (rms_correction, max_abs_correction) = rms_and_max(correction);
         Self {
             iteration,
             samples: error.len(),
@@ -48,8 +48,21 @@ impl CycleMetrics {
 /// same as a sequential "first strict maximum" search; the RMS can differ from a sequential
 /// sum by round-off only. NaN samples never become the peak (they do poison the RMS).
 pub fn rms_and_peak(x: &[f64]) -> (f64, f64, usize) {
+    let (rms, peak) = rms_and_max(x);
+    // The first sample whose |x| equals the peak is where a sequential search would have
+    // stopped improving; a zero peak (all zeros or NaN) is reported at 0.
+    let at = if peak > 0.0 {
+        x.iter().position(|&v| libm::fabs(v) == peak).unwrap_or(0)
+    } else {
+        0
+    };
+    (rms, peak, at)
+}
+
+/// (RMS, max |x|) without the index search; zeros for an empty slice.
+fn rms_and_max(x: &[f64]) -> (f64, f64) {
     if x.is_empty() {
-        return (0.0, 0.0, 0);
+        return (0.0, 0.0);
     }
     let mut sq = [0.0_f64; 4];
     let mut pk = [0.0_f64; 4];
@@ -77,12 +90,5 @@ pub fn rms_and_peak(x: &[f64]) -> (f64, f64, usize) {
             peak = m;
         }
     }
-    // The first sample whose |x| equals the peak is where a sequential search would have
-    // stopped improving; a zero peak (all zeros or NaN) is reported at 0 as before.
-    let at = if peak > 0.0 {
-        x.iter().position(|&v| libm::fabs(v) == peak).unwrap_or(0)
-    } else {
-        0
-    };
-    (libm::sqrt(sum_sq / x.len() as f64), peak, at)
+    (libm::sqrt(sum_sq / x.len() as f64), peak)
 }
