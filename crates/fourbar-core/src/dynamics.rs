@@ -26,7 +26,7 @@
 
 use crate::error::ModelError;
 use crate::kinematics::{Chain, PARALLEL_SINGULAR_SIN};
-use crate::model::{Model, Reduced};
+use crate::model::{Model, Reduced, Rk4Prepared};
 use crate::params::{ParamError, RobotParams};
 
 /// The thesis four-bar robot as a [`Model`]: closed-form kinematics and reduced dynamics.
@@ -49,8 +49,8 @@ pub struct FourBarModel {
     /// a = `a_const` + `l_d1`·cos θ1 ((d2² − d3² + l² + d1²)/2, l d1).
     pub(crate) a_const: f64,
     pub(crate) l_d1: f64,
-    /// |h| below this is a parallel singularity: d2 d3 · [`PARALLEL_SINGULAR_SIN`].
-    pub(crate) singular_h: f64,
+    /// h² below this is a parallel singularity: (d2 d3 · [`PARALLEL_SINGULAR_SIN`])².
+    pub(crate) singular_h2: f64,
     /// J1 + m2 d1² + J_r n²: the part of M̄ carried by link 1 and the rotor.
     m1_const: f64,
     /// A2 = m2 Lc2² + I2 (M22, constant part of M12).
@@ -95,7 +95,10 @@ impl FourBarModel {
             two_l_d1: 2.0 * p.l_m * p.d1_m,
             a_const: 0.5 * (p.d2_m * p.d2_m - p.d3_m * p.d3_m + p.l_m * p.l_m + p.d1_m * p.d1_m),
             l_d1: p.l_m * p.d1_m,
-            singular_h: p.d2_m * p.d3_m * PARALLEL_SINGULAR_SIN,
+            singular_h2: {
+                let h = p.d2_m * p.d3_m * PARALLEL_SINGULAR_SIN;
+                h * h
+            },
             m1_const: j1
                 + p.m2_kg * p.d1_m * p.d1_m
                 + p.rotor_inertia_kgm2 * p.transmission_ratio * p.transmission_ratio,
@@ -145,7 +148,7 @@ impl FourBarModel {
     }
 
     /// M̄ and F̄/θ̇1² from (sin θ1, cos θ1); `theta1_rad` only names the angle in errors.
-    #[inline]
+    #[inline(always)]
     fn mass_and_bias_sc(
         &self,
         s1: f64,
@@ -156,7 +159,7 @@ impl FourBarModel {
         Ok(self.mass_and_bias_of(&ch))
     }
 
-    #[inline]
+    #[inline(always)]
     fn mass_and_bias_of(&self, ch: &Chain) -> (f64, f64) {
         let r = self.rates(ch);
         let phi2_d = r.phi2_d; // φ2′ = 1 + θ2′
@@ -167,18 +170,24 @@ impl FourBarModel {
         // eq 2.62: Sᵀ M S = M11 + 2 M12 θ2′ + M22 θ2′² + J3 θ3′², regrouped with
         // M11 = J1 + m2 d1² + A2 + 2K c2, M12 = A2 + K c2, M22 = A2 around φ2′ = 1 + θ2′
         // (the chain's kinetic energy per θ̇1²/2):
+        // M̄ = J1 + m2 d1² + A2 φ2′² + 2K c2 φ2′ + J3 θ3′² (+ the rotor), φ2′² added last.
         let m12_m22_sigma2 = self.a2 * phi2_d + k_c2; // M12 + M22 θ2′
-        let mass = self.m1_const + phi2_d * (m12_m22_sigma2 + k_c2) + self.j3 * sigma3 * sigma3;
-        // eq 2.63 (corrected): Sᵀ F / θ̇1² = −K s2 θ2′ (2 + θ2′) + θ2′ K s2, plus Sᵀ M S′.
+        let mass = ((self.m1_const + self.j3 * sigma3 * sigma3) + 2.0 * k_c2 * phi2_d)
+            + self.a2 * (phi2_d * phi2_d);
+        // eq 2.63 (corrected): Sᵀ F / θ̇1² = −K s2 θ2′ (2 + θ2′) + θ2′ K s2, plus Sᵀ M S′;
+        // φ2″, known last, added last.
         let bias_coef =
-            -k_s2 * sigma2 * phi2_d + r.phi2_dd * m12_m22_sigma2 + self.j3 * sigma3 * r.theta3_dd;
+            (self.j3 * sigma3 * r.theta3_dd - k_s2 * sigma2 * phi2_d) + r.phi2_dd * m12_m22_sigma2;
         (mass, bias_coef)
     }
 
     /// θ̈1 from M̄, F̄/θ̇1², the velocity and the link torque.
-    #[inline]
+    #[inline(always)]
     fn acceleration(&self, (mass, bias_coef): (f64, f64), theta1d_rad_s: f64, tau: f64) -> f64 {
-        (tau - bias_coef * theta1d_rad_s * theta1d_rad_s - self.friction_nm(theta1d_rad_s)) / mass
+        // 1/M̄ first: M̄ is known before F̄, so the division overlaps the rest.
+        let inv_mass = 1.0 / mass;
+        (tau - (bias_coef * theta1d_rad_s * theta1d_rad_s + self.friction_nm(theta1d_rad_s)))
+            * inv_mass
     }
 
     /// M̄(θ1) alone, kg·m² (link side, including the reflected rotor inertia).
@@ -209,45 +218,108 @@ impl Model for FourBarModel {
         self.params.transmission_ratio
     }
 
-    /// The classical RK4 step of [`Model::step_rk4`], with the trigonometry shared across
-    /// stages: one `sincos` of θ1 at the start of the step, and sin/cos of the three stage
-    /// angles θ1 + δ by angle addition with a short series for the small δ (|δ| = |θ̇1|·h/2 or
-    /// |θ̇1|·h, 5 mrad at 10 rad/s and 1 ms). Larger offsets fall back to `sincos`. The stage
-    /// arithmetic is otherwise that of [`crate::Integrator::step`]; tests hold the two to
-    /// round-off.
-    fn step_rk4(
+    /// Stage 1 (at θ) and stage 2 (at θ + h/2·θ̇) of the fused RK4 step, which need no
+    /// torque, and sin/cos at θ + h·θ̇ (stage 4 lies a second-order offset h²/2·θ̈ from it).
+    /// One `sincos` of θ1; the other angles by angle addition with a short series for the small
+    /// offsets (|θ̇1|·h/2 and |θ̇1|·h: 5 and 10 mrad at 10 rad/s and 1 ms; larger offsets fall
+    /// back to `sincos`).
+    fn rk4_prepare(
         &self,
         theta1_rad: f64,
         theta1d_rad_s: f64,
-        tau_link_nm: f64,
         h_s: f64,
-    ) -> Result<[f64; 2], ModelError> {
-        if !(theta1_rad.is_finite() && theta1d_rad_s.is_finite()) {
+    ) -> Result<Rk4Prepared, ModelError> {
+        if !(theta1_rad.is_finite() && theta1d_rad_s.is_finite() && h_s.is_finite()) {
             return Err(ModelError::NonFinite);
         }
         let (s0, c0) = libm::sincos(theta1_rad);
-        let half = 0.5 * h_s;
-        let terms_at = |delta: f64| {
-            let (s, c) = rotate(s0, c0, theta1_rad, delta);
-            self.mass_and_bias_sc(s, c, theta1_rad + delta)
-        };
-        // Stage 1 at θ, stage 2 at θ + h/2·θ̇ (independent of stage 1's acceleration).
-        let v1 = theta1d_rad_s;
-        let a1 = self.acceleration(self.mass_and_bias_sc(s0, c0, theta1_rad)?, v1, tau_link_nm);
-        let v2 = theta1d_rad_s + half * a1;
-        let a2 = self.acceleration(terms_at(half * v1)?, v2, tau_link_nm);
-        let v3 = theta1d_rad_s + half * a2;
-        let a3 = self.acceleration(terms_at(half * v2)?, v3, tau_link_nm);
-        let v4 = theta1d_rad_s + h_s * a3;
-        let a4 = self.acceleration(terms_at(h_s * v3)?, v4, tau_link_nm);
+        let d2 = 0.5 * h_s * theta1d_rad_s;
+        let d4 = h_s * theta1d_rad_s;
+        let (s2, c2) = rotate(s0, c0, theta1_rad, d2);
+        let (s4, c4) = rotate(s0, c0, theta1_rad, d4);
+        let (m1, b1) = self.mass_and_bias_sc(s0, c0, theta1_rad)?;
+        let (m2, b2) = self.mass_and_bias_sc(s2, c2, theta1_rad + d2)?;
+        let mut p = Rk4Prepared::new(theta1_rad, theta1d_rad_s, h_s);
+        // Stage 1 entirely but for the torque: θ̈ = (τ − F̄ − τ_f)/M̄.
+        let v = theta1d_rad_s;
+        p.stages = [
+            1.0 / m1,
+            b1 * v * v + self.friction_nm(v),
+            1.0 / m2,
+            b2,
+            s2,
+            c2,
+            s4,
+            c4,
+            0.0,
+            0.0,
+        ];
+        Ok(p)
+    }
+
+    /// The rest of the fused RK4 step: stage 3 at stage 2's angle plus h²/4·θ̈₁ and stage 4 at
+    /// θ + h·θ̇ plus h²/2·θ̈₂, by angle addition over those second-order offsets. The stage
+    /// arithmetic is otherwise that of [`crate::Integrator::step`]; tests hold the two to
+    /// round-off.
+    fn rk4_finish(&self, prepared: &Rk4Prepared, tau_link_nm: f64) -> Result<[f64; 2], ModelError> {
+        if !tau_link_nm.is_finite() {
+            return Err(ModelError::NonFinite);
+        }
+        let &Rk4Prepared {
+            theta1_rad: theta,
+            theta1d_rad_s: v1,
+            h_s: h,
+            stages: [inv_m1, f1, inv_m2, b2, s2, c2, s4, c4, _, _],
+        } = prepared;
+        let half = 0.5 * h;
+        let a1 = (tau_link_nm - f1) * inv_m1;
+        let v2 = v1 + half * a1;
+        let a2 = (tau_link_nm - b2 * v2 * v2 - self.friction_nm(v2)) * inv_m2;
+        let v3 = v1 + half * a2;
+        // Stage 3: θ + h/2·v2 = (θ + h/2·v1) + h/2·(h/2·a1).
+        let (theta2, e3) = (theta + half * v1, half * (half * a1));
+        let (s3, c3) = rotate_small(s2, c2, theta2, e3);
+        let a3 = self.acceleration(self.mass_and_bias_sc(s3, c3, theta2 + e3)?, v3, tau_link_nm);
+        let v4 = v1 + h * a3;
+        // Stage 4: θ + h·v3 = (θ + h·v1) + h·(h/2·a2).
+        let (theta4, e4) = (theta + h * v1, h * (half * a2));
+        let (s4, c4) = rotate_small(s4, c4, theta4, e4);
+        let a4 = self.acceleration(self.mass_and_bias_sc(s4, c4, theta4 + e4)?, v4, tau_link_nm);
         // x + h·(k1/6 + k2/3 + k3/3 + k4/6), summed in the order of Integrator::step.
-        let (h6, h3) = (h_s * (1.0 / 6.0), h_s * (1.0 / 3.0));
+        let (h6, h3) = (h * (1.0 / 6.0), h * (1.0 / 3.0));
         Ok([
-            theta1_rad + h6 * v1 + h3 * v2 + h3 * v3 + h6 * v4,
-            theta1d_rad_s + h6 * a1 + h3 * a2 + h3 * a3 + h6 * a4,
+            theta + h6 * v1 + h3 * v2 + h3 * v3 + h6 * v4,
+            v1 + h6 * a1 + h3 * a2 + h3 * a3 + h6 * a4,
         ])
     }
 }
+
+/// Second-order offsets up to this use the short series in [`rotate_small`]: the first
+/// omitted terms, ε⁴/4! and ε⁵/5!, are below 5e-18 here, under one ulp of sin and cos.
+const TINY_ANGLE_RAD: f64 = 1e-4;
+
+/// [`rotate`] for the tiny offsets ε = O(h²·θ̈) of stages 3 and 4 (about 1e-5 rad in the
+/// thesis scenario): sin ε = ε − ε³/6, cos ε − 1 = −ε²/2, with the first-order term added
+/// before the smaller ones reach it.
+#[inline(always)]
+fn rotate_small(s: f64, c: f64, theta_rad: f64, eps: f64) -> (f64, f64) {
+    if eps.abs() > TINY_ANGLE_RAD || eps.is_nan() {
+        return rotate(s, c, theta_rad, eps);
+    }
+    if eps.abs() < NEGLIGIBLE_ANGLE_RAD {
+        return (s + c * eps, c - s * eps);
+    }
+    let e2 = eps * eps;
+    let (half_e2, sixth_e3) = (0.5 * e2, eps * e2 * (1.0 / 6.0));
+    (
+        s + (c * eps - (s * half_e2 + c * sixth_e3)),
+        c - (s * eps + (c * half_e2 - s * sixth_e3)),
+    )
+}
+
+/// Below this offset sin ε = ε and cos ε = 1 to far under one ulp; kept apart so that the
+/// squares of the series never go subnormal (slow) as a plant comes to rest.
+const NEGLIGIBLE_ANGLE_RAD: f64 = 1e-30;
 
 /// Offsets up to this use the series in [`rotate`]: its first omitted terms, δ¹¹/11! and
 /// δ¹²/12!, are below 2e-22 here, far under one ulp of sin and cos.
@@ -255,10 +327,13 @@ const SMALL_ANGLE_RAD: f64 = 0.05;
 
 /// (sin(θ + δ), cos(θ + δ)) from s = sin θ, c = cos θ by angle addition, with sin δ and
 /// cos δ − 1 from their Taylor series (written so the small corrections are added last).
-#[inline]
+#[inline(always)]
 fn rotate(s: f64, c: f64, theta_rad: f64, delta: f64) -> (f64, f64) {
     if delta.abs() > SMALL_ANGLE_RAD || delta.is_nan() {
         return libm::sincos(theta_rad + delta);
+    }
+    if delta.abs() < NEGLIGIBLE_ANGLE_RAD {
+        return (s + c * delta, c - s * delta);
     }
     let d2 = delta * delta;
     // sin δ = δ (1 − δ²/3! + δ⁴/5! − δ⁶/7! + δ⁸/9!), cos δ − 1 = −δ²/2! + δ⁴/4! − … + δ¹⁰/10!.

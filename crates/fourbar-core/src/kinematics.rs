@@ -100,14 +100,17 @@ pub(crate) struct Chain {
     pub h: f64,
     /// 1/h.
     pub inv_h: f64,
-    /// e1·(P − B), m.
+    /// e1·(P − B), m. (e1 × (P − B) = l sin θ1 enters only through `ny_q`.)
     pub p_d: f64,
-    /// e1 × (P − B), m.
-    pub q_d: f64,
     /// e1·(C − B) = d2 cos θ2, m.
     pub x_bc: f64,
     /// e1 × (C − B) = d2 sin θ2, m.
     pub y_bc: f64,
+    /// ρ²·y_bc and ρ²·(y_bc − e1 × D), m³: the numerators of the first-order rates.
+    pub ny: f64,
+    pub ny_q: f64,
+    /// d1 / (ρ² h), 1/m³: their common factor.
+    pub g: f64,
 }
 
 /// Internal: first and second derivatives of φ2 and θ3 with respect to θ1.
@@ -137,7 +140,7 @@ impl FourBarModel {
 
     /// [`FourBarModel::chain`] from sin θ1 and cos θ1 (computed by the caller, for instance by
     /// angle addition from a nearby angle); `theta1_rad` only names the angle in errors.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn chain_sc(&self, s1: f64, c1: f64, theta1_rad: f64) -> Result<Chain, ModelError> {
         let p = &self.params;
         // Nothing waits on a division before the square root (see [`Chain`]).
@@ -148,16 +151,20 @@ impl FourBarModel {
         if !(rho2 > 0.0 && h2 >= 0.0) {
             return Err(ModelError::Unreachable { theta1_rad });
         }
-        let h = self.branch_sign * libm::sqrt(h2);
         // |sin(φ2 − θ3)| = |h| / (d2 d3).
-        if h.abs() < self.singular_h {
+        if h2 < self.singular_h2 {
             return Err(ModelError::Singular { theta1_rad });
         }
+        // 1/h as √h²/h², so that the division runs beside the square root.
+        let (root, inv_h2) = (libm::sqrt(h2), 1.0 / h2);
+        let h = self.branch_sign * root;
+        let inv_h = h * inv_h2;
         let inv_rho2 = 1.0 / rho2;
-        let inv_h = 1.0 / h;
         let p_d = -(p.l_m * c1 + p.d1_m);
         let q_d = p.l_m * s1;
-        // e1·n = e1 × D and e1 × n = −e1·D.
+        // e1·n = e1 × D and e1 × n = −e1·D. Terms known before h come first: these products
+        // are on the critical path of a simulation step.
+        let ny = a * q_d - h * p_d;
         Ok(Chain {
             c1,
             s1,
@@ -166,33 +173,36 @@ impl FourBarModel {
             h,
             inv_h,
             p_d,
-            q_d,
             x_bc: (a * p_d + h * q_d) * inv_rho2,
-            y_bc: (a * q_d - h * p_d) * inv_rho2,
+            y_bc: ny * inv_rho2,
+            ny,
+            ny_q: (a * q_d - q_d * rho2) - h * p_d,
+            g: (p.d1_m * inv_rho2) * inv_h,
         })
     }
 
     /// The derivatives of φ2 and θ3 with respect to θ1 (module doc for the derivation).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn rates(&self, ch: &Chain) -> Rates {
         let d1 = self.params.d1_m;
         // First order, projected on e(θ3) and e(φ2):
         //   φ2′ = d1 sin(θ3 − θ1) / (d2 sin(φ2 − θ3)),  θ3′ = d1 sin θ2 / (d3 sin(φ2 − θ3)),
-        // and with d3 sin(θ3 − θ1) = e1 × (C − P) = y_bc − q_d, d2 sin θ2 = y_bc,
+        // and with d3 sin(θ3 − θ1) = e1 × (C − P) = y_bc − e1 × D, d2 sin θ2 = y_bc,
         // d2 d3 sin(φ2 − θ3) = h:
-        let phi2_d = d1 * (ch.y_bc - ch.q_d) * ch.inv_h;
-        let theta3_d = d1 * ch.y_bc * ch.inv_h;
+        let phi2_d = ch.ny_q * ch.g;
+        let theta3_d = ch.ny * ch.g;
         // Second order, same projections:
         //   φ2″ = −(d1 cos(θ1 − θ3) + d2 cos(φ2 − θ3) φ2′² − d3 θ3′²) / (d2 sin(φ2 − θ3))
         //   θ3″ = (−d1 cos θ2 − d2 φ2′² + d3 cos(φ2 − θ3) θ3′²) / (d3 sin(φ2 − θ3))
         // with d3 cos(θ1 − θ3) = x_bc − p_d, d2 cos θ2 = x_bc and
-        // d2 d3 cos(φ2 − θ3) = (C − B)·(C − P) = d2² − a.
+        // d2 d3 cos(φ2 − θ3) = (C − B)·(C − P) = d2² − a; the φ2′² terms, known last, are
+        // added last.
         let phi2_d_sq = phi2_d * phi2_d;
         let theta3_d_sq = theta3_d * theta3_d;
         let c23 = self.d2_sq - ch.a;
         let phi2_dd =
-            -(d1 * (ch.x_bc - ch.p_d) + c23 * phi2_d_sq - self.d3_sq * theta3_d_sq) * ch.inv_h;
-        let theta3_dd = (-d1 * ch.x_bc - self.d2_sq * phi2_d_sq + c23 * theta3_d_sq) * ch.inv_h;
+            -((d1 * (ch.x_bc - ch.p_d) - self.d3_sq * theta3_d_sq) + c23 * phi2_d_sq) * ch.inv_h;
+        let theta3_dd = ((c23 * theta3_d_sq - d1 * ch.x_bc) - self.d2_sq * phi2_d_sq) * ch.inv_h;
         Rates {
             phi2_d,
             theta3_d,
