@@ -19,7 +19,7 @@
 
 use std::path::{Path, PathBuf};
 
-use fourbar_core::{FourBarModel, Model, ModelError, Reduced, Rk4Prepared};
+use fourbar_core::{FourBarModel, Model, ModelError, Reduced};
 use prototype::PlanarModel;
 
 use crate::config::Config;
@@ -56,23 +56,16 @@ impl Model for AnyModel {
     }
 
     #[inline]
-    fn rk4_prepare(
+    fn step_rk4(
         &self,
         theta1_rad: f64,
         theta1d_rad_s: f64,
+        tau_link_nm: f64,
         h_s: f64,
-    ) -> Result<Rk4Prepared, ModelError> {
+    ) -> Result<[f64; 2], ModelError> {
         match self {
-            Self::FourBar(m) => m.rk4_prepare(theta1_rad, theta1d_rad_s, h_s),
-            Self::Planar(m) => m.rk4_prepare(theta1_rad, theta1d_rad_s, h_s),
-        }
-    }
-
-    #[inline]
-    fn rk4_finish(&self, prepared: &Rk4Prepared, tau_link_nm: f64) -> Result<[f64; 2], ModelError> {
-        match self {
-            Self::FourBar(m) => m.rk4_finish(prepared, tau_link_nm),
-            Self::Planar(m) => m.rk4_finish(prepared, tau_link_nm),
+            Self::FourBar(m) => m.step_rk4(theta1_rad, theta1d_rad_s, tau_link_nm, h_s),
+            Self::Planar(m) => m.step_rk4(theta1_rad, theta1d_rad_s, tau_link_nm, h_s),
         }
     }
 }

@@ -528,12 +528,6 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
         let t_cycle0 = (k - 1) as f64 * n as f64 * period_s;
         for i in 0..n {
             let (theta, theta_d) = (plant.theta1_rad, plant.theta1d_rad_s);
-            // The torque-free part of the plant's first sub-step first, so that the processor
-            // overlaps it with the controller (sampled timing holds the torque over the step).
-            let begun = match sim.timing {
-                Timing::Sampled => Some(plant.begin_step(h).map_err(|e| sim_error(k, i, e))?),
-                Timing::Continuous => None,
-            };
             let (tm, tdm) = match sim.timing {
                 Timing::Sampled => sensor.sample(theta, theta_d),
                 Timing::Continuous => {
@@ -577,16 +571,13 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
                     r.push(&record, tau / ratio);
                 }
             }
-            match begun {
-                Some(begun) => {
-                    plant
-                        .finish_step(&begun, tau)
-                        .map_err(|e| sim_error(k, i, e))?;
-                    for _ in 1..substeps {
+            match sim.timing {
+                Timing::Sampled => {
+                    for _ in 0..substeps {
                         plant.step(tau, h).map_err(|e| sim_error(k, i, e))?;
                     }
                 }
-                None => {
+                Timing::Continuous => {
                     let mut x = [plant.theta1_rad, plant.theta1d_rad_s, integral_state];
                     for s in 0..substeps {
                         #[allow(clippy::cast_precision_loss)]

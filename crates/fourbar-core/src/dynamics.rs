@@ -26,7 +26,7 @@
 
 use crate::error::ModelError;
 use crate::kinematics::{Chain, PARALLEL_SINGULAR_SIN};
-use crate::model::{Model, Reduced, Rk4Prepared};
+use crate::model::{Model, Reduced};
 use crate::params::{ParamError, RobotParams};
 
 /// The thesis four-bar robot as a [`Model`]: closed-form kinematics and reduced dynamics.
@@ -218,17 +218,53 @@ impl Model for FourBarModel {
         self.params.transmission_ratio
     }
 
+    /// One classical RK4 step, fused: the torque-free stages first (one `sincos` of θ1; the
+    /// other angles by angle addition), then the rest with the torque. Tests hold it to the
+    /// generic [`crate::Integrator::step`] at round-off.
+    #[inline]
+    fn step_rk4(
+        &self,
+        theta1_rad: f64,
+        theta1d_rad_s: f64,
+        tau_link_nm: f64,
+        h_s: f64,
+    ) -> Result<[f64; 2], ModelError> {
+        let stages = self.rk4_prepare(theta1_rad, theta1d_rad_s, h_s)?;
+        self.rk4_finish(&stages, tau_link_nm)
+    }
+}
+
+/// What the torque-free part of [`FourBarModel`]'s fused RK4 step hands to the rest.
+#[derive(Clone, Copy, Debug)]
+struct Rk4Stages {
+    theta1_rad: f64,
+    theta1d_rad_s: f64,
+    h_s: f64,
+    /// 1/M̄ at stage 1.
+    inv_mass1: f64,
+    /// F̄ + τ_f at stage 1, N·m.
+    load1_nm: f64,
+    /// 1/M̄ and F̄/θ̇1² at stage 2 (whose velocity needs the torque).
+    inv_mass2: f64,
+    bias_coef2: f64,
+    /// sin, cos of stage 2's angle θ + h/2·θ̇ and of θ + h·θ̇ (stage 4 less h²/2·θ̈₂).
+    sc2: (f64, f64),
+    sc4: (f64, f64),
+}
+
+impl FourBarModel {
     /// Stage 1 (at θ) and stage 2 (at θ + h/2·θ̇) of the fused RK4 step, which need no
     /// torque, and sin/cos at θ + h·θ̇ (stage 4 lies a second-order offset h²/2·θ̈ from it).
     /// One `sincos` of θ1; the other angles by angle addition with a short series for the small
     /// offsets (|θ̇1|·h/2 and |θ̇1|·h: 5 and 10 mrad at 10 rad/s and 1 ms; larger offsets fall
     /// back to `sincos`).
+    #[inline(always)]
     fn rk4_prepare(
         &self,
         theta1_rad: f64,
         theta1d_rad_s: f64,
         h_s: f64,
-    ) -> Result<Rk4Prepared, ModelError> {
+    ) -> Result<Rk4Stages, ModelError> {
         if !(theta1_rad.is_finite() && theta1d_rad_s.is_finite() && h_s.is_finite()) {
             return Err(ModelError::NonFinite);
         }
@@ -239,37 +275,40 @@ impl Model for FourBarModel {
         let (s4, c4) = rotate(s0, c0, theta1_rad, d4);
         let (m1, b1) = self.mass_and_bias_sc(s0, c0, theta1_rad)?;
         let (m2, b2) = self.mass_and_bias_sc(s2, c2, theta1_rad + d2)?;
-        let mut p = Rk4Prepared::new(theta1_rad, theta1d_rad_s, h_s);
         // Stage 1 entirely but for the torque: θ̈ = (τ − F̄ − τ_f)/M̄.
         let v = theta1d_rad_s;
-        p.stages = [
-            1.0 / m1,
-            b1 * v * v + self.friction_nm(v),
-            1.0 / m2,
-            b2,
-            s2,
-            c2,
-            s4,
-            c4,
-            0.0,
-            0.0,
-        ];
-        Ok(p)
+        Ok(Rk4Stages {
+            theta1_rad,
+            theta1d_rad_s,
+            h_s,
+            inv_mass1: 1.0 / m1,
+            load1_nm: b1 * v * v + self.friction_nm(v),
+            inv_mass2: 1.0 / m2,
+            bias_coef2: b2,
+            sc2: (s2, c2),
+            sc4: (s4, c4),
+        })
     }
 
     /// The rest of the fused RK4 step: stage 3 at stage 2's angle plus h²/4·θ̈₁ and stage 4 at
     /// θ + h·θ̇ plus h²/2·θ̈₂, by angle addition over those second-order offsets. The stage
     /// arithmetic is otherwise that of [`crate::Integrator::step`]; tests hold the two to
     /// round-off.
-    fn rk4_finish(&self, prepared: &Rk4Prepared, tau_link_nm: f64) -> Result<[f64; 2], ModelError> {
+    #[inline(always)]
+    fn rk4_finish(&self, prepared: &Rk4Stages, tau_link_nm: f64) -> Result<[f64; 2], ModelError> {
         if !tau_link_nm.is_finite() {
             return Err(ModelError::NonFinite);
         }
-        let &Rk4Prepared {
+        let &Rk4Stages {
             theta1_rad: theta,
             theta1d_rad_s: v1,
             h_s: h,
-            stages: [inv_m1, f1, inv_m2, b2, s2, c2, s4, c4, _, _],
+            inv_mass1: inv_m1,
+            load1_nm: f1,
+            inv_mass2: inv_m2,
+            bias_coef2: b2,
+            sc2: (s2, c2),
+            sc4: (s4, c4),
         } = prepared;
         let half = 0.5 * h;
         let a1 = (tau_link_nm - f1) * inv_m1;

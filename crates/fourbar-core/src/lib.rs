@@ -76,7 +76,7 @@ pub use dynamics::FourBarModel;
 pub use error::ModelError;
 pub use integrate::Integrator;
 pub use kinematics::{Position, Ratios};
-pub use model::{Model, Reduced, Rk4Prepared};
+pub use model::{Model, Reduced};
 pub use params::{Branch, Grashof, ParamError, RobotParams};
 pub use plant::Plant;
 pub use trajectory::{CycleShape, IlcCycle, Poly7, Setpoint, Trajectory};

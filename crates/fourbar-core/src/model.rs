@@ -90,47 +90,13 @@ pub trait Model {
         tau_link_nm / self.transmission_ratio()
     }
 
-    /// The part of one classical RK4 step ([`Integrator::Rk4`]) of size `h_s` from (θ1, θ̇1)
-    /// that does not depend on the torque: for a mechanism, stage 1 and the position of stage 2
-    /// (θ1 + h/2·θ̇1) need no acceleration. Call it before the controller computes the torque,
-    /// so that the two evaluations can overlap, then [`Model::rk4_finish`] with the torque.
+    /// One classical RK4 step ([`Integrator::Rk4`]) of size `h_s` of θ̈1 =
+    /// [`Model::forward_dynamics`] under the link torque `tau_link_nm` held constant, from
+    /// (θ1, θ̇1); returns the new `[θ1, θ̇1]`.
     ///
-    /// The default stores the state and defers all the work to `rk4_finish`.
-    ///
-    /// # Errors
-    /// As [`Model::reduced`], at the stages evaluated here.
-    #[inline]
-    fn rk4_prepare(
-        &self,
-        theta1_rad: f64,
-        theta1d_rad_s: f64,
-        h_s: f64,
-    ) -> Result<Rk4Prepared, ModelError> {
-        Ok(Rk4Prepared::new(theta1_rad, theta1d_rad_s, h_s))
-    }
-
-    /// Completes the RK4 step begun by [`Model::rk4_prepare`] under the link torque
-    /// `tau_link_nm` held constant over it; returns the new `[θ1, θ̇1]`.
-    ///
-    /// The default runs [`Integrator::step`] over [`Model::forward_dynamics`]. A model may
-    /// override the pair with a fused evaluation (the hand-derived four-bar shares its
-    /// trigonometry across the stages); an override must return the same step up to round-off.
-    ///
-    /// # Errors
-    /// As [`Model::reduced`], at any stage.
-    #[inline]
-    fn rk4_finish(&self, prepared: &Rk4Prepared, tau_link_nm: f64) -> Result<[f64; 2], ModelError> {
-        Integrator::Rk4.step(
-            |_t, x: &[f64; 2]| -> Result<[f64; 2], ModelError> {
-                Ok([x[1], self.forward_dynamics(x[0], x[1], tau_link_nm)?])
-            },
-            0.0,
-            &[prepared.theta1_rad, prepared.theta1d_rad_s],
-            prepared.h_s,
-        )
-    }
-
-    /// One classical RK4 step: [`Model::rk4_prepare`] then [`Model::rk4_finish`].
+    /// The default runs [`Integrator::step`]. A model may override it with a fused evaluation
+    /// of the four stages (the hand-derived four-bar shares its trigonometry across them); an
+    /// override must return the same step up to round-off.
     ///
     /// # Errors
     /// As [`Model::reduced`], at any stage.
@@ -142,35 +108,14 @@ pub trait Model {
         tau_link_nm: f64,
         h_s: f64,
     ) -> Result<[f64; 2], ModelError> {
-        let prepared = self.rk4_prepare(theta1_rad, theta1d_rad_s, h_s)?;
-        self.rk4_finish(&prepared, tau_link_nm)
-    }
-}
-
-/// An RK4 step begun by [`Model::rk4_prepare`]: the starting state and step, plus whatever the
-/// model computed ahead of the torque.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Rk4Prepared {
-    /// θ1 at the start of the step, rad.
-    pub theta1_rad: f64,
-    /// θ̇1 at the start of the step, rad/s.
-    pub theta1d_rad_s: f64,
-    /// Step, s.
-    pub h_s: f64,
-    /// Values the model's `rk4_prepare` stored for its `rk4_finish` (unused by the default).
-    pub stages: [f64; 10],
-}
-
-impl Rk4Prepared {
-    /// A step from (θ1, θ̇1) of size `h_s` with nothing computed ahead.
-    #[must_use]
-    pub const fn new(theta1_rad: f64, theta1d_rad_s: f64, h_s: f64) -> Self {
-        Self {
-            theta1_rad,
-            theta1d_rad_s,
+        Integrator::Rk4.step(
+            |_t, x: &[f64; 2]| -> Result<[f64; 2], ModelError> {
+                Ok([x[1], self.forward_dynamics(x[0], x[1], tau_link_nm)?])
+            },
+            0.0,
+            &[theta1_rad, theta1d_rad_s],
             h_s,
-            stages: [0.0; 10],
-        }
+        )
     }
 }
 
@@ -184,16 +129,13 @@ impl<M: Model + ?Sized> Model for &M {
         (**self).transmission_ratio()
     }
     #[inline]
-    fn rk4_prepare(
+    fn step_rk4(
         &self,
         theta1_rad: f64,
         theta1d_rad_s: f64,
+        tau_link_nm: f64,
         h_s: f64,
-    ) -> Result<Rk4Prepared, ModelError> {
-        (**self).rk4_prepare(theta1_rad, theta1d_rad_s, h_s)
-    }
-    #[inline]
-    fn rk4_finish(&self, prepared: &Rk4Prepared, tau_link_nm: f64) -> Result<[f64; 2], ModelError> {
-        (**self).rk4_finish(prepared, tau_link_nm)
+    ) -> Result<[f64; 2], ModelError> {
+        (**self).step_rk4(theta1_rad, theta1d_rad_s, tau_link_nm, h_s)
     }
 }

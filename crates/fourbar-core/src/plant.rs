@@ -4,7 +4,7 @@
 
 use crate::error::ModelError;
 use crate::integrate::Integrator;
-use crate::model::{Model, Rk4Prepared};
+use crate::model::Model;
 
 /// A simulated one-degree-of-freedom plant.
 #[derive(Clone, Copy, Debug)]
@@ -55,51 +55,22 @@ impl<M: Model> Plant<M> {
     /// [`ModelError::NonFinite`] for a non-finite torque or step, or a model error at any
     /// integrator stage (for instance [`ModelError::Unreachable`]).
     pub fn step(&mut self, tau_link_nm: f64, dt_s: f64) -> Result<(), ModelError> {
-        let begun = self.begin_step(dt_s)?;
-        self.finish_step(&begun, tau_link_nm)
-    }
-
-    /// The part of the next step of `dt_s` that does not depend on the torque (for RK4,
-    /// [`Model::rk4_prepare`]). A simulation calls it before its controller computes the
-    /// torque, so that the processor can overlap the two, then [`Plant::finish_step`].
-    ///
-    /// # Errors
-    /// [`ModelError::NonFinite`] for a non-finite step, or a model error at a stage
-    /// evaluated here.
-    #[inline]
-    pub fn begin_step(&self, dt_s: f64) -> Result<Rk4Prepared, ModelError> {
-        if !dt_s.is_finite() {
-            return Err(ModelError::NonFinite);
-        }
-        match self.integrator {
-            Integrator::Rk4 => self
-                .model
-                .rk4_prepare(self.theta1_rad, self.theta1d_rad_s, dt_s),
-            // No torque-free stage worth doing ahead: all the work happens in finish_step.
-            Integrator::Rk8 => Ok(Rk4Prepared::new(self.theta1_rad, self.theta1d_rad_s, dt_s)),
-        }
-    }
-
-    /// Completes the step begun by [`Plant::begin_step`] (from the state it saw) under
-    /// `tau_link_nm`. On error the state is unchanged.
-    ///
-    /// # Errors
-    /// As [`Plant::step`].
-    #[inline]
-    pub fn finish_step(&mut self, begun: &Rk4Prepared, tau_link_nm: f64) -> Result<(), ModelError> {
-        if !tau_link_nm.is_finite() {
+        if !tau_link_nm.is_finite() || !dt_s.is_finite() {
             return Err(ModelError::NonFinite);
         }
         let model = &self.model;
         let x = match self.integrator {
-            Integrator::Rk4 => model.rk4_finish(begun, tau_link_nm)?,
+            // The model's own RK4 step: fused for the hand-derived four-bar.
+            Integrator::Rk4 => {
+                model.step_rk4(self.theta1_rad, self.theta1d_rad_s, tau_link_nm, dt_s)?
+            }
             Integrator::Rk8 => self.integrator.step(
                 |_t, x: &[f64; 2]| -> Result<[f64; 2], ModelError> {
                     Ok([x[1], model.forward_dynamics(x[0], x[1], tau_link_nm)?])
                 },
                 self.t_s,
-                &[begun.theta1_rad, begun.theta1d_rad_s],
-                begun.h_s,
+                &self.state(),
+                dt_s,
             )?,
         };
         if !(x[0].is_finite() && x[1].is_finite()) {
@@ -107,7 +78,7 @@ impl<M: Model> Plant<M> {
         }
         self.theta1_rad = x[0];
         self.theta1d_rad_s = x[1];
-        self.t_s += begun.h_s;
+        self.t_s += dt_s;
         Ok(())
     }
 }
