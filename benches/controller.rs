@@ -13,7 +13,8 @@ use criterion::measurement::Measurement;
 use criterion::{Criterion, criterion_group, criterion_main};
 use fourbar::config::Config;
 use fourbar::controller::Controller;
-use fourbar::runner::{RunOptions, controller_model, run};
+use fourbar::core::{Integrator, Plant};
+use fourbar::runner::{RunOptions, controller_model, plant_model, run};
 
 fn controller_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     let cfg = Config::default();
@@ -44,6 +45,36 @@ fn controller_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     );
 }
 
+fn closed_loop_sample<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
+    // The scenario's inner loop without the runner's bookkeeping: the controller on the
+    // plant's state, the plant stepped under its torque, the state fed back to the next
+    // sample (so this is the latency of one sample, which is what the scenario adds up).
+    let cfg = Config::default();
+    let mut ctrl = Controller::new(controller_model(&cfg).unwrap(), &cfg, 1).unwrap();
+    let n = ctrl.samples_per_cycle();
+    let mut plant = Plant::new(
+        plant_model(&cfg).unwrap(),
+        ctrl.desired(0).pos_rad,
+        Integrator::Rk4,
+    );
+    let mut i = 0usize;
+    c.benchmark_group(group("controller", cpu)).bench_function(
+        "one closed-loop sample: Controller::step on the plant state, then Plant::step (RK4, 1 ms) under its torque",
+        |b| {
+            b.iter(|| {
+                let out = ctrl.step(i, plant.theta1_rad, plant.theta1d_rad_s).unwrap();
+                plant.step(black_box(out.tau_link_nm), 1e-3).unwrap();
+                i += 1;
+                if i == n {
+                    i = 0;
+                }
+            });
+        },
+    );
+    // Computed torque keeps the plant on the cycle (tracking error of a few mrad).
+    assert!((plant.theta1_rad - ctrl.desired(i).pos_rad).abs() < 0.05);
+}
+
 fn scenario<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     // The thesis scenario as `cargo run --release` runs it, less the progress bar and log:
     // Table 2.1 plant, controller model +0.001 kg·m² on link 1, PID CT Tr = 0.25 s, the
@@ -62,9 +93,11 @@ fn scenario<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
 
 fn step_wall(c: &mut Criterion) {
     controller_step(c, false);
+    closed_loop_sample(c, false);
 }
 fn step_cpu(c: &mut Criterion<common::ThreadCpuTime>) {
     controller_step(c, true);
+    closed_loop_sample(c, true);
 }
 fn scenario_wall(c: &mut Criterion) {
     scenario(c, false);

@@ -16,7 +16,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use fourbar::core::control::{ComputedTorque, CtOptions, PidGains};
 use fourbar::core::params::RobotParams;
 use fourbar::core::trajectory::{IlcCycle, Setpoint, Trajectory};
-use fourbar::core::{FourBarModel, Model};
+use fourbar::core::{FourBarModel, Integrator, Model, Plant};
 
 fn model<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     let states = cycle_states();
@@ -90,14 +90,36 @@ fn computed_torque<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     );
 }
 
+fn plant_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
+    // The simulated robot under a PD torque towards the far end of the move, state fed back
+    // from one step to the next: this times the step's latency, which is what a simulation
+    // waits for (the benches above time independent evaluations, which overlap).
+    let m = FourBarModel::thesis();
+    let mut plant = Plant::new(m, 0.5, Integrator::Rk4);
+    let (kp, kd) = (0.05, 0.004);
+    c.benchmark_group(group("plant", cpu)).bench_function(
+        "one Plant::step, RK4 at 1 ms (fused: one sincos, four stages), state fed back",
+        |b| {
+            b.iter(|| {
+                let tau = kp * (2.0 - plant.theta1_rad) - kd * plant.theta1d_rad_s;
+                plant.step(black_box(tau), 1e-3).unwrap();
+            });
+        },
+    );
+    // It stays on the reachable, well-conditioned part of the cycle.
+    assert!(plant.theta1_rad.is_finite() && (plant.theta1_rad - 2.0).abs() < 2.0);
+}
+
 fn wall(c: &mut Criterion) {
     model(c, false);
     computed_torque(c, false);
+    plant_step(c, false);
 }
 
 fn cpu(c: &mut Criterion<common::ThreadCpuTime>) {
     model(c, true);
     computed_torque(c, true);
+    plant_step(c, true);
 }
 
 criterion_group! {

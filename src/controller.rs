@@ -367,7 +367,7 @@ impl<M: Model> Controller<M> {
 
     /// Desired, reference, correction and feedforward torque at `offset_s` after sample `i`
     /// (the correction is held over the control period).
-    #[inline]
+    #[inline(always)]
     fn reference_at(&self, i: usize, offset_s: f64) -> (Setpoint, Setpoint, f64, f64) {
         let mut desired = if offset_s == 0.0 {
             self.table.at_sample(i)
@@ -402,7 +402,7 @@ impl<M: Model> Controller<M> {
     ///
     /// # Errors
     /// The controller model's [`ModelError`] at the measured state.
-    #[inline]
+    #[inline(always)]
     pub fn evaluate(
         &self,
         sample_index: usize,
@@ -411,7 +411,12 @@ impl<M: Model> Controller<M> {
         measured_theta_d_rad_s: f64,
         integral_rad_s: f64,
     ) -> Result<StepOutput, ModelError> {
-        let i = sample_index % self.samples;
+        // The index wraps only past the cycle's end: no integer division per sample.
+        let i = if sample_index < self.samples {
+            sample_index
+        } else {
+            sample_index % self.samples
+        };
         let (desired, reference, correction, ff) = self.reference_at(i, offset_s);
         let terms = self.ct.evaluate(
             &reference,
@@ -457,7 +462,7 @@ impl<M: Model> Controller<M> {
     ///
     /// # Errors
     /// The controller model's [`ModelError`].
-    #[inline]
+    #[inline(always)]
     pub fn observe(
         &mut self,
         sample_index: usize,
@@ -504,7 +509,7 @@ impl<M: Model> Controller<M> {
     /// # Errors
     /// The controller model's [`ModelError`] at the measured state; the integral is then
     /// left unchanged.
-    #[inline]
+    #[inline(always)]
     pub fn step(
         &mut self,
         sample_index: usize,

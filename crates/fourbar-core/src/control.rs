@@ -142,6 +142,7 @@ impl<M: Model> ComputedTorque<M> {
     /// # Errors
     /// [`ModelError::NonFinite`] for a non-finite reference or integral; any error of the model
     /// at the measured state.
+    #[inline]
     pub fn evaluate(
         &self,
         reference: &Setpoint,
