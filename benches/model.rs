@@ -91,12 +91,14 @@ fn computed_torque<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
 }
 
 fn plant_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
-    // The simulated robot under a PD torque towards the far end of the move, state fed back
-    // from one step to the next: this times the step's latency, which is what a simulation
-    // waits for (the benches above time independent evaluations, which overlap).
+    // The simulated robot under a spring torque about θ1 = 2 rad, state fed back from one
+    // step to the next: this times the step's latency, which is what a simulation waits for
+    // (the benches above time independent evaluations, which overlap). Undamped, so that it
+    // swings over 0.5–3.5 rad for ever instead of coming to rest (where the velocity decays
+    // into subnormal numbers, which the processor handles slowly).
     let m = FourBarModel::thesis();
     let mut plant = Plant::new(m, 0.5, Integrator::Rk4);
-    let (kp, kd) = (0.05, 0.004);
+    let (kp, kd) = (0.05, 0.0);
     c.benchmark_group(group("plant", cpu)).bench_function(
         "one Plant::step, RK4 at 1 ms (fused: one sincos, four stages), state fed back",
         |b| {
