@@ -214,6 +214,47 @@ fn the_slider_crank_runs_and_learns() {
     assert!(rms[2] < 0.5 * rms[0], "RMS does not fall: {rms:?}");
 }
 
+/// `analyze --json` with `extra` flags, parsed.
+fn analyze(extra: &[&str]) -> serde_json::Value {
+    let mut args = vec!["analyze", "--json", "--stride", "50"];
+    args.extend_from_slice(extra);
+    serde_json::from_slice(&ok(&args).stdout).unwrap()
+}
+
+#[test]
+fn analyze_linearises_the_model_file() {
+    let hand = analyze(&[]);
+    let urdf = analyze(&["--model", &example("fourbar.urdf")]);
+    let slider = analyze(&["--model", &example("slider_crank.urdf")]);
+    let num = |v: &serde_json::Value, path: &[&str]| -> f64 {
+        let mut x = v;
+        for k in path {
+            x = &x[*k];
+        }
+        x.as_f64().unwrap_or_else(|| panic!("{path:?} in {v}"))
+    };
+    // The imported thesis robot is the hand model to round-off, so its predictions match.
+    for path in [
+        &["first_rms_rad"][..],
+        &["first_max_abs_rad"][..],
+        &["lifted", "spectral_radius"][..],
+        &["lifted", "norm2"][..],
+        &["frequency", "max_gain_worst"][..],
+    ] {
+        let (a, b) = (num(&hand, path), num(&urdf, path));
+        assert!(
+            (a - b).abs() <= 1e-8 * a.abs(),
+            "{path:?}: hand {a}, URDF {b}"
+        );
+    }
+    // A different mechanism gives a different nominal cycle: the file is what is analysed.
+    let (a, c) = (
+        num(&hand, &["first_rms_rad"]),
+        num(&slider, &["first_rms_rad"]),
+    );
+    assert!((a - c).abs() > 1e-3 * a, "hand {a}, slider-crank {c}");
+}
+
 #[test]
 fn a_bad_model_file_exits_2_with_file_line_element_and_reason() {
     let dir = temp_dir("bad");
@@ -237,6 +278,7 @@ fn a_bad_model_file_exits_2_with_file_line_element_and_reason() {
             bad,
         ][..],
         &["inverse-dynamics", "--model", bad][..],
+        &["analyze", "--model", bad][..],
     ] {
         let out = fourbar(cmd);
         assert_eq!(out.status.code(), Some(2), "{cmd:?}");

@@ -28,7 +28,6 @@ use ilc::{Complex, Edge, Injection};
 use crate::config::{AntiWindup, Config, Timing, samples_per_cycle};
 use crate::controller::gains_of;
 use crate::error::{ConfigError, Error};
-use crate::runner::{controller_model, plant_model};
 
 /// Dimension of the linearised state.
 pub const DIM: usize = 6;
@@ -205,15 +204,17 @@ impl<P: Model, C: Model> Loop<P, C> {
 
 impl LinearCycle {
     /// Linearises the closed loop of `cfg` along its first cycle (correction 0, from rest,
-    /// zero PID integral), with the plant and controller models the runner builds.
+    /// zero PID integral), with the plant and controller models the runner builds: the
+    /// hand-derived four-bar, or the mechanism of `model.file` ([`crate::models`]).
     ///
     /// # Errors
-    /// [`Error::Config`] for a configuration the runner would refuse; [`Error::Simulation`]
-    /// (iteration 1) when the nominal cycle leaves the model's range.
+    /// [`Error::Config`] for a configuration the runner would refuse; [`Error::Model`] for a
+    /// mechanism file that cannot be imported; [`Error::Simulation`] (iteration 1) when the
+    /// nominal cycle leaves the model's range.
     pub fn new(cfg: &Config) -> Result<Self, Error> {
         cfg.validate()?;
-        let plant = plant_model(cfg)?;
-        let ctrl = controller_model(cfg)?;
+        let (plant, ctrl) = crate::models::plant_and_controller(cfg)?;
+        let ratio = plant.transmission_ratio();
         let gains = gains_of(cfg);
         let sim = &cfg.simulation;
         let ts = sim.period_s;
@@ -234,7 +235,7 @@ impl LinearCycle {
             motor_limit_nm: sim
                 .plant
                 .motor_torque_limit_nm
-                .map_or(f64::INFINITY, |l| l * plant.transmission_ratio()),
+                .map_or(f64::INFINITY, |l| l * ratio),
             anti_windup: cfg.controller.anti_windup,
         };
         let delay = sim.plant.one_sample_delay && sim.timing == Timing::Sampled;
