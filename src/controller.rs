@@ -147,9 +147,10 @@ impl ReferenceTable {
     }
 }
 
-/// Largest cycle the learning buffers hold, samples (8192: 8.2 s at 1 kHz; the thesis cycle
-/// is 3000). The buffers are sized at compile time because the `ilc` crate is no-alloc.
-pub const MAX_CYCLE_SAMPLES: usize = 8192;
+/// Largest cycle the learning buffers hold, samples (16 384: the thesis's 3-s cycle at 4 kHz
+/// is 12 000, 16.4 s fit at 1 kHz). The buffers are sized at compile time because the `ilc`
+/// crate is no-alloc; the controller holds them on the heap (about 0.9 MB).
+pub const MAX_CYCLE_SAMPLES: usize = 16_384;
 
 /// The learner the controller uses.
 pub type Learner = ilc::Learner<MAX_CYCLE_SAMPLES>;

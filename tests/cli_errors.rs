@@ -142,14 +142,49 @@ fn cycle_that_is_not_whole_samples_is_refused() {
 
 #[test]
 fn cycle_longer_than_the_learning_buffers_is_refused() {
-    // 4·5 + 2·0.5 = 21 s at 1 kHz: 21 000 samples > 8192.
+    // 4·5 + 2·0.5 = 21 s at 1 kHz: 21 000 samples > 16 384.
     let (line, _) = fails_with_file(
         "long.toml",
         "[trajectory]\ndwell_s = 5.0\n",
         &["simulate", "--no-log"],
     );
     assert!(line.contains("trajectory"), "{line}");
-    assert!(line.contains("8192"), "{line}");
+    assert!(line.contains("16384"), "{line}");
+}
+
+#[test]
+fn thesis_cycle_at_4_khz_fits_the_learning_buffers() {
+    // 3 s at 0.25 ms: 12 000 samples, within the 16 384 the buffers hold; and it learns.
+    let dir = std::env::temp_dir().join(format!("fourbar-4khz-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("metrics.csv");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_fourbar"))
+        .args([
+            "simulate",
+            "--period-s",
+            "0.00025",
+            "--iterations",
+            "3",
+            "--no-log",
+            "--quiet",
+        ])
+        .arg("--metrics-csv")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rms: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(rms.len(), 3, "{text}");
+    assert!(rms[2] < 0.5 * rms[0], "{rms:?}");
 }
 
 #[test]
