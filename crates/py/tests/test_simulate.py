@@ -147,7 +147,9 @@ def test_gil_is_released_while_simulating() -> None:
     counts = 0
 
     def run() -> None:
-        fourbar.simulate(iterations=20)
+        # Long enough (~0.1 s in release, more in debug) that a counting thread shows whether
+        # it could run meanwhile; 20 iterations became too short once the simulation got faster.
+        fourbar.simulate(iterations=200)
         done.set()
 
     t = threading.Thread(target=run)
