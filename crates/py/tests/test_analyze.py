@@ -1,5 +1,7 @@
 """fourbar.analyze: the convergence analysis of `fourbar analyze`, configured like simulate."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -44,3 +46,25 @@ def test_analyze_errors() -> None:
         fourbar.analyze(ilc={"kpp": 1.0})
     with pytest.raises(fourbar.ConfigError, match=r"stride_samples must be >= 1"):
         fourbar.analyze(stride_samples=0)
+
+
+def test_analyze_linearises_the_model_file() -> None:
+    examples = Path(__file__).resolve().parents[3] / "examples"
+    if not (examples / "slider_crank.urdf").exists():
+        pytest.skip(f"{examples} not in this checkout")
+
+    def first_rms(model_file: Path | None) -> float:
+        a = fourbar.analyze(
+            ilc={"kp": 0.05, "q_filter": "none"},
+            iterations=3,
+            radius_iterations=20,
+            norm_iterations=10,
+            model_file=model_file,
+        )
+        return float(a.data["first_rms_rad"])
+
+    hand, urdf = first_rms(None), first_rms(examples / "fourbar.urdf")
+    slider = first_rms(examples / "slider_crank.urdf")
+    # The thesis robot's URDF is the hand-derived model to round-off; the slider-crank is not.
+    assert urdf == pytest.approx(hand, rel=1e-8)
+    assert slider != pytest.approx(hand, rel=1e-3)
