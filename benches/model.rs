@@ -91,25 +91,27 @@ fn computed_torque<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
 }
 
 fn plant_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
-    // The simulated robot under a spring torque about θ1 = 2 rad, state fed back from one
-    // step to the next: this times the step's latency, which is what a simulation waits for
-    // (the benches above time independent evaluations, which overlap). Undamped, so that it
-    // swings over 0.5–3.5 rad for ever instead of coming to rest (where the velocity decays
-    // into subnormal numbers, which the processor handles slowly).
+    // The simulated robot under a damped spring whose set point jumps between 1 and 3 rad
+    // every 2 s, the state fed back from one step to the next: this times the step's latency,
+    // which is what a simulation waits for (the benches above time independent evaluations,
+    // which overlap). The plant keeps moving over the reachable range, never at rest.
     let m = FourBarModel::thesis();
-    let mut plant = Plant::new(m, 0.5, Integrator::Rk4);
-    let (kp, kd) = (0.05, 0.0);
+    let mut plant = Plant::new(m, 1.0, Integrator::Rk4);
+    let (kp, kd) = (0.05, 0.004);
+    let mut k = 0u32;
     c.benchmark_group(group("plant", cpu)).bench_function(
         "one Plant::step, RK4 at 1 ms (fused: one sincos, four stages), state fed back",
         |b| {
             b.iter(|| {
-                let tau = kp * (2.0 - plant.theta1_rad) - kd * plant.theta1d_rad_s;
+                k = k.wrapping_add(1);
+                let target = if (k / 2000) % 2 == 0 { 1.0 } else { 3.0 };
+                let tau = kp * (target - plant.theta1_rad) - kd * plant.theta1d_rad_s;
                 plant.step(black_box(tau), 1e-3).unwrap();
             });
         },
     );
-    // It stays on the reachable, well-conditioned part of the cycle.
-    assert!(plant.theta1_rad.is_finite() && (plant.theta1_rad - 2.0).abs() < 2.0);
+    assert!(plant.theta1_rad.is_finite() && (0.0..4.0).contains(&plant.theta1_rad));
+    assert!(plant.theta1d_rad_s.abs() < 20.0);
 }
 
 fn wall(c: &mut Criterion) {

@@ -604,8 +604,9 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
                     if !x.iter().all(|v| v.is_finite()) {
                         return Err(sim_error(k, i, ModelError::NonFinite));
                     }
-                    plant.theta1_rad = x[0];
-                    plant.theta1d_rad_s = x[1];
+                    // As Plant::step: no subnormal state when the plant comes to rest.
+                    plant.theta1_rad = fourbar_core::plant::flush_tiny(x[0]);
+                    plant.theta1d_rad_s = fourbar_core::plant::flush_tiny(x[1]);
                     plant.t_s += period_s;
                     integral_state = x[2];
                 }

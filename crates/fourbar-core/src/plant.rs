@@ -76,9 +76,25 @@ impl<M: Model> Plant<M> {
         if !(x[0].is_finite() && x[1].is_finite()) {
             return Err(ModelError::NonFinite);
         }
-        self.theta1_rad = x[0];
-        self.theta1d_rad_s = x[1];
+        self.theta1_rad = flush_tiny(x[0]);
+        self.theta1d_rad_s = flush_tiny(x[1]);
         self.t_s += dt_s;
         Ok(())
     }
+}
+
+/// Magnitudes below this (rad, rad/s) are set to zero in the simulated state.
+///
+/// A plant held at rest decays towards zero exponentially; after tens of simulated seconds the
+/// state and its squares reach the subnormal range (below 2.2e-308), where the processor's
+/// floating-point unit is several times slower (measured here: one RK4 step of the four-bar
+/// 1.07 µs instead of 0.13 µs). 1e-150 keeps every square normal and is far below any
+/// physical meaning.
+pub const TINY_STATE: f64 = 1e-150;
+
+/// `x`, or 0 when |x| < [`TINY_STATE`].
+#[inline]
+#[must_use]
+pub fn flush_tiny(x: f64) -> f64 {
+    if x.abs() < TINY_STATE { 0.0 } else { x }
 }

@@ -108,3 +108,38 @@ fn rk8_integrates_degree_seven_quadrature_exactly() {
     // Simpson's rule, which RK4 reduces to, is not exact for t⁴: 5/24 instead of 1/5.
     assert!((y4[0] - 5.0 / 24.0).abs() < 1e-15);
 }
+
+/// A plant brought to rest never carries subnormal numbers in its state (they make every
+/// later step several times slower): below `TINY_STATE` the state is exactly zero.
+#[test]
+fn a_plant_at_rest_settles_to_zero_not_to_subnormals() {
+    use fourbar_core::plant::TINY_STATE;
+    use fourbar_core::{FourBarModel, Plant};
+    for integrator in [Integrator::Rk4, Integrator::Rk8] {
+        let mut plant = Plant::new(FourBarModel::thesis(), 0.5, integrator);
+        // A damped spring about θ1 = 2 rad: settles in ~5 s, then decays by e every ~0.5 s,
+        // which would reach the subnormal range after a few hundred simulated seconds.
+        let mut settled_at = None;
+        for k in 0..400_000 {
+            let tau = 0.05 * (2.0 - plant.theta1_rad) - 0.004 * plant.theta1d_rad_s;
+            plant.step(tau, 1e-3).unwrap();
+            for x in [plant.theta1_rad - 2.0, plant.theta1d_rad_s] {
+                assert!(!x.is_subnormal(), "{integrator:?} step {k}: {x:e}");
+            }
+            assert!(
+                plant.theta1d_rad_s == 0.0 || plant.theta1d_rad_s.abs() >= TINY_STATE,
+                "{integrator:?} step {k}: {:e}",
+                plant.theta1d_rad_s
+            );
+            if settled_at.is_none() && plant.theta1d_rad_s == 0.0 {
+                settled_at = Some(k);
+            }
+        }
+        // RK4 does come to rest (the case this guards); RK8's round-off leaves an
+        // ulp-level limit cycle about θ1 = 2 instead, which must stay normal all the same.
+        if integrator == Integrator::Rk4 {
+            assert!(settled_at.is_some(), "{integrator:?}: never at rest");
+        }
+        assert!((plant.theta1_rad - 2.0).abs() < 1e-12, "{integrator:?}");
+    }
+}
