@@ -448,14 +448,7 @@ impl Config {
     /// # Errors
     /// [`Error::Config`] naming the field (origin left empty for the caller to fill).
     pub fn validate(&self) -> Result<(), Error> {
-        let bad = |field: &str, reason: String| {
-            Err(Error::Config(ConfigError {
-                origin: String::new(),
-                field: field.to_owned(),
-                line_col: None,
-                reason,
-            }))
-        };
+        let bad = |field: &str, reason: String| Err(Error::field(field, reason));
         let finite_pos = |v: f64| v.is_finite() && v > 0.0;
         let finite_nonneg = |v: f64| v.is_finite() && v >= 0.0;
 

@@ -29,7 +29,7 @@ use fourbar_core::control::{ComputedTorque, CtOptions, CtTerms, PidGains};
 use fourbar_core::trajectory::{IlcCycle, Setpoint, Trajectory};
 
 use crate::config::{AntiWindup, Config, CtLaw, Injection, samples_per_cycle};
-use crate::error::{ConfigError, Error};
+use crate::error::Error;
 
 /// A model whose reduced inertia and bias are scaled by a constant: the controller's
 /// "inertia off by ±x %" model error. Scaling every mass and inertia of a mechanism scales
@@ -233,15 +233,6 @@ pub fn gains_of(cfg: &Config) -> PidGains {
     }
 }
 
-fn config_error(field: &str, reason: String) -> Error {
-    Error::Config(ConfigError {
-        origin: String::new(),
-        field: field.to_owned(),
-        line_col: None,
-        reason,
-    })
-}
-
 impl<M: Model> Controller<M> {
     /// Builds the controller for `cfg` around the controller's `model` (already perturbed as
     /// the caller wants). `points_per_sample` is the reference table's resolution: 1 for
@@ -253,9 +244,9 @@ impl<M: Model> Controller<M> {
     pub fn new(model: M, cfg: &Config, points_per_sample: usize) -> Result<Self, Error> {
         let period_s = cfg.simulation.period_s;
         let n = samples_per_cycle(cfg.trajectory.period_s(), period_s)
-            .map_err(|reason| config_error("simulation.period_s", reason))?;
+            .map_err(|reason| Error::field("simulation.period_s", reason))?;
         if n > MAX_CYCLE_SAMPLES {
-            return Err(config_error(
+            return Err(Error::field(
                 "trajectory",
                 format!(
                     "the cycle of {} s at {period_s} s per sample has {n} samples; the learning \
@@ -269,7 +260,7 @@ impl<M: Model> Controller<M> {
         let mut learner = Box::new(Learner::empty());
         learner
             .configure(cfg.ilc.to_ilc(period_s), n)
-            .map_err(|e| config_error("ilc", e.to_string()))?;
+            .map_err(|e| Error::field("ilc", e.to_string()))?;
         let gains = gains_of(cfg);
         let ct = ComputedTorque::new(
             model,
@@ -356,7 +347,7 @@ impl<M: Model> Controller<M> {
     pub fn load_correction(&mut self, u: &[f64]) -> Result<(), Error> {
         self.learner
             .load_correction(u)
-            .map_err(|e| config_error("correction", e.to_string()))
+            .map_err(|e| Error::field("correction", e.to_string()))
     }
 
     /// Restarts the cycle from its initial setpoint: zero integral, no full-rotation offset
@@ -533,7 +524,7 @@ impl<M: Model> Controller<M> {
         let report = self
             .learner
             .end_cycle()
-            .map_err(|e| config_error("ilc", e.to_string()))?;
+            .map_err(|e| Error::field("ilc", e.to_string()))?;
         let summary = CycleSummary {
             iteration: self.iteration,
             report,

@@ -103,6 +103,18 @@ impl Error {
             reason: reason.into(),
         })
     }
+
+    /// A configuration error naming the dotted `field` (`simulation.period_s`); the origin is
+    /// left for the caller that knows the file to fill in.
+    #[must_use]
+    pub fn field(field: &str, reason: impl fmt::Display) -> Self {
+        Self::Config(ConfigError {
+            origin: String::new(),
+            field: field.to_owned(),
+            line_col: None,
+            reason: reason.to_string(),
+        })
+    }
 }
 
 impl fmt::Display for Error {

@@ -24,7 +24,7 @@ use prototype::PlanarModel;
 
 use crate::config::Config;
 use crate::controller::ScaledModel;
-use crate::error::{ConfigError, Error};
+use crate::error::Error;
 
 /// The hand-derived four-bar or an imported planar mechanism.
 #[derive(Clone, Debug)]
@@ -98,15 +98,6 @@ pub fn load_model_file(cfg: &Config) -> Result<Option<PlanarModel>, Error> {
         .transpose()
 }
 
-fn field_error(field: &str, e: &prototype::ErrorKind) -> Error {
-    Error::Config(ConfigError {
-        origin: String::new(),
-        field: field.to_owned(),
-        line_col: None,
-        reason: e.to_string(),
-    })
-}
-
 /// The imported plant: the file's model plus the `robot` section's drive terms and the
 /// `simulation.plant` effects on the input joint (as `runner::plant_params` adds them to the
 /// hand model).
@@ -121,7 +112,7 @@ fn planar_plant(cfg: &Config, mut m: PlanarModel) -> Result<PlanarModel, Error> 
             r.coulomb_nm + e.coulomb_nm,
             rotor_link,
         )
-        .map_err(|k| field_error("simulation.plant", &k))?;
+        .map_err(|k| Error::field("simulation.plant", k))?;
     // Same rule as the hand plant: the robot's smoothing, else the plant effects'.
     let smoothing = if r.coulomb_smoothing_rad_s == 0.0 {
         e.coulomb_smoothing_rad_s
@@ -129,16 +120,15 @@ fn planar_plant(cfg: &Config, mut m: PlanarModel) -> Result<PlanarModel, Error> 
         r.coulomb_smoothing_rad_s
     };
     m.set_coulomb_smoothing_rad_s(smoothing)
-        .map_err(|k| field_error("simulation.plant.coulomb_smoothing_rad_s", &k))?;
+        .map_err(|k| Error::field("simulation.plant.coulomb_smoothing_rad_s", k))?;
     Ok(m)
 }
 
-/// The imported controller model: the file's model with the `robot` section's drive terms,
-/// the configured inertia offset on the input link (thesis 5.1.2: +0.001 kg·m² on link 1)
-/// and the inertia scale.
-fn planar_controller(cfg: &Config, m: PlanarModel) -> Result<ScaledModel<AnyModel>, Error> {
+/// The file's model with the `robot` section's drive terms on the input joint: viscous and
+/// Coulomb friction, the rotor inertia reflected through the transmission, the Coulomb
+/// smoothing.
+fn with_robot_drive_terms(cfg: &Config, m: PlanarModel) -> Result<PlanarModel, Error> {
     let r = &cfg.robot;
-    let me = &cfg.controller.model_error;
     let ratio = m.transmission_ratio();
     let mut m = m
         .with_input_joint_terms(
@@ -146,11 +136,20 @@ fn planar_controller(cfg: &Config, m: PlanarModel) -> Result<ScaledModel<AnyMode
             r.coulomb_nm,
             r.rotor_inertia_kgm2 * ratio * ratio,
         )
-        .map_err(|k| field_error("robot", &k))?
-        .with_input_link_inertia_offset(me.link1_inertia_offset_kgm2)
-        .map_err(|k| field_error("controller.model_error.link1_inertia_offset_kgm2", &k))?;
+        .map_err(|k| Error::field("robot", k))?;
     m.set_coulomb_smoothing_rad_s(r.coulomb_smoothing_rad_s)
-        .map_err(|k| field_error("robot.coulomb_smoothing_rad_s", &k))?;
+        .map_err(|k| Error::field("robot.coulomb_smoothing_rad_s", k))?;
+    Ok(m)
+}
+
+/// The imported controller model: the file's model with the `robot` section's drive terms,
+/// the configured inertia offset on the input link (thesis 5.1.2: +0.001 kg·m² on link 1)
+/// and the inertia scale.
+fn planar_controller(cfg: &Config, m: PlanarModel) -> Result<ScaledModel<AnyModel>, Error> {
+    let me = &cfg.controller.model_error;
+    let m = with_robot_drive_terms(cfg, m)?
+        .with_input_link_inertia_offset(me.link1_inertia_offset_kgm2)
+        .map_err(|k| Error::field("controller.model_error.link1_inertia_offset_kgm2", k))?;
     Ok(ScaledModel {
         inner: AnyModel::Planar(m),
         inertia_scale: me.inertia_scale,
@@ -166,27 +165,10 @@ fn planar_controller(cfg: &Config, m: PlanarModel) -> Result<ScaledModel<AnyMode
 pub fn nominal_model(cfg: &Config) -> Result<AnyModel, Error> {
     let r = &cfg.robot;
     match load_model_file(cfg)? {
-        Some(m) => {
-            let ratio = m.transmission_ratio();
-            let mut m = m
-                .with_input_joint_terms(
-                    r.viscous_nms_per_rad,
-                    r.coulomb_nm,
-                    r.rotor_inertia_kgm2 * ratio * ratio,
-                )
-                .map_err(|k| field_error("robot", &k))?;
-            m.set_coulomb_smoothing_rad_s(r.coulomb_smoothing_rad_s)
-                .map_err(|k| field_error("robot.coulomb_smoothing_rad_s", &k))?;
-            Ok(AnyModel::Planar(m))
-        }
-        None => FourBarModel::new(*r).map(AnyModel::FourBar).map_err(|e| {
-            Error::Config(ConfigError {
-                origin: String::new(),
-                field: "robot".to_owned(),
-                line_col: None,
-                reason: e.to_string(),
-            })
-        }),
+        Some(m) => Ok(AnyModel::Planar(with_robot_drive_terms(cfg, m)?)),
+        None => FourBarModel::new(*r)
+            .map(AnyModel::FourBar)
+            .map_err(|e| Error::field("robot", e)),
     }
 }
 

@@ -30,7 +30,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::config::{Config, Operation, Timing};
 use crate::controller::{Controller, CycleSummary, ScaledModel, StepOutput};
-use crate::error::{ConfigError, Error};
+use crate::error::Error;
 
 /// How to run (what the configuration does not say).
 #[derive(Clone, Copy, Debug, Default)]
@@ -200,7 +200,7 @@ pub fn controller_model(cfg: &Config) -> Result<ScaledModel<FourBarModel>, Error
     let p = cfg
         .robot
         .with_link1_inertia_offset(cfg.controller.model_error.link1_inertia_offset_kgm2);
-    let inner = FourBarModel::new(p).map_err(|e| param_error("controller.model_error", &e))?;
+    let inner = FourBarModel::new(p).map_err(|e| Error::field("controller.model_error", e))?;
     Ok(ScaledModel {
         inner,
         inertia_scale: cfg.controller.model_error.inertia_scale,
@@ -226,16 +226,7 @@ pub fn plant_params(cfg: &Config) -> RobotParams {
 /// # Errors
 /// [`Error::Config`] when the plant parameters are not a valid robot.
 pub fn plant_model(cfg: &Config) -> Result<FourBarModel, Error> {
-    FourBarModel::new(plant_params(cfg)).map_err(|e| param_error("simulation.plant", &e))
-}
-
-fn param_error(field: &str, e: &fourbar_core::ParamError) -> Error {
-    Error::Config(ConfigError {
-        origin: String::new(),
-        field: field.to_owned(),
-        line_col: None,
-        reason: e.to_string(),
-    })
+    FourBarModel::new(plant_params(cfg)).map_err(|e| Error::field("simulation.plant", e))
 }
 
 /// Runs the experiment of `cfg` on the models it describes: the hand-derived four-bar of its

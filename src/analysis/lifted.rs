@@ -5,7 +5,7 @@
 use ilc::{Derivative, Edge, IlcConfig, LawConfig, ZeroPhaseFilter};
 
 use super::linear::{DIM, LinearCycle};
-use crate::error::{ConfigError, Error};
+use crate::error::Error;
 
 /// The learner's arithmetic as a linear operator on whole cycles.
 #[derive(Clone, Debug)]
@@ -23,14 +23,8 @@ impl LawOperator {
     /// # Errors
     /// [`Error::Config`] (field `ilc`) when the Q filter cannot be designed.
     pub fn new(config: &IlcConfig, n: usize) -> Result<Self, Error> {
-        let filter = ZeroPhaseFilter::new(config.q_filter, config.ts_s).map_err(|e| {
-            Error::Config(ConfigError {
-                origin: String::new(),
-                field: "ilc.q_filter".to_owned(),
-                line_col: None,
-                reason: e.to_string(),
-            })
-        })?;
+        let filter = ZeroPhaseFilter::new(config.q_filter, config.ts_s)
+            .map_err(|e| Error::field("ilc.q_filter", e))?;
         Ok(Self {
             law: config.law,
             edge: config.edge,

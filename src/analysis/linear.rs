@@ -27,7 +27,7 @@ use ilc::{Complex, Edge, Injection};
 
 use crate::config::{AntiWindup, Config, Timing, samples_per_cycle};
 use crate::controller::gains_of;
-use crate::error::{ConfigError, Error};
+use crate::error::Error;
 
 /// Dimension of the linearised state.
 pub const DIM: usize = 6;
@@ -97,15 +97,6 @@ pub struct LinearCycle {
     pub end_offset: [f64; DIM],
     phi: Vec<Mat>,
     gamma: Vec<InMat>,
-}
-
-fn cfg_err(field: &str, reason: String) -> Error {
-    Error::Config(ConfigError {
-        origin: String::new(),
-        field: field.to_owned(),
-        line_col: None,
-        reason,
-    })
 }
 
 /// Central difference step for an argument of size `x`.
@@ -219,7 +210,7 @@ impl LinearCycle {
         let sim = &cfg.simulation;
         let ts = sim.period_s;
         let n = samples_per_cycle(cfg.trajectory.period_s(), ts)
-            .map_err(|reason| cfg_err("simulation.period_s", reason))?;
+            .map_err(|reason| Error::field("simulation.period_s", reason))?;
         let lp = Loop {
             ct: ComputedTorque::new(
                 ctrl,

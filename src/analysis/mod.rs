@@ -53,7 +53,7 @@ use serde::Serialize;
 
 use crate::config::{Config, LawKind, Operation};
 use crate::controller::Learner;
-use crate::error::{ConfigError, Error};
+use crate::error::Error;
 use lifted::{
     LawOperator, LearningMap, LiftedPlant, largest_singular_value, spectral_radius_estimate,
 };
@@ -334,15 +334,6 @@ fn iterations_to_divergence(
         }
     }
     Some(hi)
-}
-
-fn config_error(field: &str, reason: String) -> Error {
-    Error::Config(ConfigError {
-        origin: String::new(),
-        field: field.to_owned(),
-        line_col: None,
-        reason,
-    })
 }
 
 /// Runs the analysis of `cfg`.
@@ -628,7 +619,7 @@ fn predict(
     let mut learner = Box::new(Learner::empty());
     learner
         .configure(ilc_cfg, n)
-        .map_err(|e| config_error("ilc", e.to_string()))?;
+        .map_err(|e| Error::field("ilc", e.to_string()))?;
     let k_max = options
         .predict_iterations
         .unwrap_or(cfg.simulation.iterations as usize)
@@ -666,7 +657,7 @@ fn predict(
         }
         let report = learner
             .end_cycle()
-            .map_err(|err| config_error("ilc", err.to_string()))?;
+            .map_err(|err| Error::field("ilc", err.to_string()))?;
         if cfg.simulation.operation == Operation::Reset {
             // A reset restarts the plant and the integral but not the learner: its
             // current-cycle term starts the next cycle from this cycle's last error.
