@@ -55,9 +55,7 @@ pub struct FourBarModel {
     m1_const: f64,
     /// A2 = m2 Lc2² + I2 (M22, constant part of M12).
     a2: f64,
-    /// K = m2 d1 Lc2.
-    k: f64,
-    /// K / d2.
+    /// K / d2, with K = m2 d1 Lc2 (K enters only as K cos θ2 = (K/d2)·e1·(C − B)).
     k_over_d2: f64,
     /// J3 = I3 + m3 Lc3² (M33).
     j3: f64,
@@ -103,7 +101,6 @@ impl FourBarModel {
                 + p.m2_kg * p.d1_m * p.d1_m
                 + p.rotor_inertia_kgm2 * p.transmission_ratio * p.transmission_ratio,
             a2,
-            k: p.m2_kg * p.d1_m * p.lc2_m,
             k_over_d2: p.m2_kg * p.d1_m * p.lc2_m / p.d2_m,
             j3,
             inv_coulomb_smoothing: if p.coulomb_smoothing_rad_s > 0.0 {

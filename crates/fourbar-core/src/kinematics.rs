@@ -251,8 +251,9 @@ impl FourBarModel {
         let c = [b[0] + bc[0], b[1] + bc[1]];
         let theta2_rad = libm::atan2(ch.y_bc, ch.x_bc);
         let theta3_rad = libm::atan2(c[1], c[0] + p.l_m);
-        // Residual of eq 2.1 from the reported angles, so it checks the angles a caller sees.
-        let (s1, c1) = libm::sincos(theta1_rad);
+        // Residual of eq 2.1 from the reported angles, so it checks the angles a caller sees
+        // (θ1's sine and cosine are the chain's: the same `sincos` of the same angle).
+        let (s1, c1) = (ch.s1, ch.c1);
         let (s12, c12) = libm::sincos(theta1_rad + theta2_rad);
         let (s3, c3) = libm::sincos(theta3_rad);
         let rx = p.d1_m * c1 + p.d2_m * c12 + p.l_m - p.d3_m * c3;
