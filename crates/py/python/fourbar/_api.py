@@ -154,6 +154,11 @@ def read_log(path: Union[str, "os.PathLike[str]"], *, samples: bool = True) -> S
     return SimResult(**fields)
 
 
+def _column(rows: Any, key: str, dtype: Any) -> NDArray[Any]:
+    """One field of a list of JSON rows as a 1-D array."""
+    return np.array([row[key] for row in rows], dtype=dtype)
+
+
 @dataclass(frozen=True, eq=False)
 class Analysis:
     """The convergence analysis of ``fourbar analyze``, before running (see :func:`analyze`).
@@ -187,32 +192,32 @@ class Analysis:
     @property
     def predicted_iteration(self) -> NDArray[np.int64]:
         """Iterations of the lifted prediction."""
-        return np.array([p["iteration"] for p in self.data["prediction"]["iterations"]], dtype=np.int64)
+        return _column(self.data["prediction"]["iterations"], "iteration", np.int64)
 
     @property
     def predicted_rms_rad(self) -> NDArray[np.float64]:
         """Predicted RMS error per iteration, rad."""
-        return np.array([p["rms_rad"] for p in self.data["prediction"]["iterations"]], dtype=np.float64)
+        return _column(self.data["prediction"]["iterations"], "rms_rad", np.float64)
 
     @property
     def predicted_max_abs_rad(self) -> NDArray[np.float64]:
         """Predicted max |error| per iteration, rad."""
-        return np.array([p["max_abs_rad"] for p in self.data["prediction"]["iterations"]], dtype=np.float64)
+        return _column(self.data["prediction"]["iterations"], "max_abs_rad", np.float64)
 
     @property
     def frequency_hz(self) -> NDArray[np.float64]:
         """Frequencies of the frequency-domain rows, Hz."""
-        return np.array([r["freq_hz"] for r in self.data["frequency"]["rows"]], dtype=np.float64)
+        return _column(self.data["frequency"]["rows"], "freq_hz", np.float64)
 
     @property
     def gain_worst(self) -> NDArray[np.float64]:
         """|Q(1 − L·T)| at each frequency, worst over the cycle."""
-        return np.array([r["gain_worst"] for r in self.data["frequency"]["rows"]], dtype=np.float64)
+        return _column(self.data["frequency"]["rows"], "gain_worst", np.float64)
 
     @property
     def gain_mean(self) -> NDArray[np.float64]:
         """|Q(1 − L·T̄)| at each frequency with the cycle-mean T."""
-        return np.array([r["gain_mean"] for r in self.data["frequency"]["rows"]], dtype=np.float64)
+        return _column(self.data["frequency"]["rows"], "gain_mean", np.float64)
 
     def __repr__(self) -> str:
         return f"Analysis({self.verdict!r})"
