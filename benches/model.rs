@@ -45,6 +45,22 @@ fn model<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
             });
         },
     );
+    // The same evaluation with each result fed into the next angle (by 1e-18 of M̄: the angle
+    // does not change, but every evaluation waits for the one before), as in a closed loop:
+    // this times the evaluation's latency, where the bench above lets evaluations overlap.
+    let mut j = 0usize;
+    let mut carry = 0.0f64;
+    g.bench_function(
+        "one FourBarModel::reduced, its M̄ fed into the next angle (latency)",
+        |b| {
+            b.iter(|| {
+                j = (j + 1) & (STATES - 1);
+                let (th, thd, _) = states[j];
+                let r = m.reduced(th + carry, black_box(thd)).unwrap();
+                carry = 1e-18 * r.mass_kgm2;
+            });
+        },
+    );
     let mut j = 0usize;
     g.bench_function(
         "one imported PlanarModel::reduced of examples/fourbar.urdf: Newton positions, S, S', M̄, F̄",

@@ -193,3 +193,20 @@ fn missing_file_is_a_clear_error() {
     assert!(line.contains("/nonexistent/fourbar.toml"), "{line}");
     assert!(line.contains("cannot read"), "{line}");
 }
+
+#[test]
+fn virtual_clock_drift_needs_the_virtual_drive_and_a_sane_value() {
+    let err = fails(&["run", "--drive", "sim", "--virtual-clock-drift-ppm", "50"]);
+    assert!(
+        err.contains("--virtual-clock-drift-ppm") && err.contains("--drive virtual"),
+        "{err}"
+    );
+    let err = fails(&[
+        "run",
+        "--drive",
+        "virtual",
+        "--virtual-clock-drift-ppm",
+        "-20000",
+    ]);
+    assert!(err.contains("clock_drift_ppm = -20000"), "{err}");
+}

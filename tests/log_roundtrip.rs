@@ -93,6 +93,8 @@ fn round_trip_exact_values() {
             wake_latency_ns: 5_000 - c as i64 * 1_000,
             compute_ns: 20_000 + c,
             overrun: c == 7,
+            // Present in DC mode only: both forms must survive the round trip.
+            sync0_offset_ns: (c % 2 == 0).then_some(250_000 + c),
         })
         .collect();
     let mut hist = JitterHistogram::new(1_000);
@@ -358,15 +360,21 @@ fn schemas_list_exactly_the_serialized_fields() {
         assert_eq!(required, fields, "{}", schema["title"]);
         // Type of each field as serialized matches the schema's type.
         for (name, v) in value.as_object().unwrap() {
-            let ty = schema["properties"][name]["type"].as_str().unwrap();
-            let ok = match ty {
+            // One type, or a list of them (a nullable field).
+            let types: Vec<&str> = match &schema["properties"][name]["type"] {
+                serde_json::Value::Array(a) => a.iter().map(|t| t.as_str().unwrap()).collect(),
+                t => vec![t.as_str().unwrap()],
+            };
+            let ty = types.join("|");
+            let ok = types.iter().any(|&t| match t {
                 "number" => v.is_number(),
                 "integer" => v.is_i64() || v.is_u64(),
                 "boolean" => v.is_boolean(),
                 "string" => v.is_string(),
                 "array" => v.is_array(),
+                "null" => v.is_null(),
                 _ => false,
-            };
+            });
             assert!(ok, "{} field {name}: {v} is not {ty}", schema["title"]);
         }
     }

@@ -98,7 +98,7 @@ fn ethercat_in_process_matches_the_pure_simulation_within_quantisation() {
     big_stack(|| {
         let cfg = thesis(3);
         let pure = sim_loop(&cfg);
-        let (master, handle) = start_virtual(&cfg, lockstep_master(), None).unwrap();
+        let (master, handle) = start_virtual(&cfg, lockstep_master(), None, 0.0).unwrap();
         let q = master.units().position_quantum_rad();
         let mut d = EthercatDrive::new(master);
         let ec = run_loop(
@@ -179,7 +179,7 @@ fn faulty_run(
     tag: &str,
 ) -> (RtSummary, read::RunLog) {
     let cfg = thesis(2);
-    let (master, handle) = start_virtual(&cfg, lockstep_master(), None).unwrap();
+    let (master, handle) = start_virtual(&cfg, lockstep_master(), None, 0.0).unwrap();
     let mut d = Injecting {
         inner: EthercatDrive::new(master),
         handle: handle.clone(),
@@ -310,6 +310,9 @@ fn realtime_sim_run_reports_jitter() {
                 && s.latency.p99_ns <= s.latency.max_ns.max(0) + 1000
         );
         assert_eq!(log.timing.len(), 600);
+        // No distributed clock in a simulated drive.
+        assert!(s.sync0_offset.is_none());
+        assert!(log.timing.iter().all(|t| t.sync0_offset_ns.is_none()));
         let counted: u64 = log.jitter.iter().map(|h| h.cycles).sum();
         assert_eq!(counted, 600);
         let overruns = log.timing.iter().filter(|t| t.overrun).count() as u64;
@@ -328,4 +331,70 @@ fn master_config_file_parses_and_refuses_unknown_keys() {
     assert_eq!(c.units.transmission_ratio, 4.0);
     assert_eq!(c.max_consecutive_bad_cycles, 5);
     assert!(toml::from_str::<MasterConfig>("cycle_timeout = 1.0").is_err());
+}
+
+/// Circular distance between two offsets within a period of `p` ns.
+fn phase_gap_ns(a: u64, b: u64, p: u64) -> u64 {
+    let d = a.abs_diff(b) % p;
+    d.min(p - d)
+}
+
+fn median(mut v: Vec<u64>) -> u64 {
+    v.sort_unstable();
+    v[v.len() / 2]
+}
+
+/// With distributed clocks the loop runs on the drive's clock, not the host's: against a
+/// virtual drive whose clock runs 1000 ppm fast, the frames keep their place in the SYNC0
+/// period. On the host's period they would slide by 1 µs per cycle, half a period (0.5 ms)
+/// between the two windows compared here.
+#[test]
+fn dc_loop_follows_a_drifting_drive_clock() {
+    big_stack(|| {
+        let mut cfg = thesis(1);
+        // A 0.8-s cycle: 800 cycles at 1 kHz.
+        cfg.trajectory.dwell_s = 0.1;
+        cfg.trajectory.move_s = 0.2;
+        let master_cfg = MasterConfig {
+            distributed_clocks: true,
+            ..MasterConfig::default()
+        };
+        let (master, handle) = start_virtual(&cfg, master_cfg, None, 1000.0).unwrap();
+        let path = std::env::temp_dir().join(format!("fourbar-rt-dc-{}.mcap", std::process::id()));
+        let (logger, mut tx) = Logger::create(&path, "", &RunInfo::new("test")).unwrap();
+        let mut d = EthercatDrive::new(master);
+        let s = run_loop(
+            &cfg,
+            controller_for(&cfg).unwrap(),
+            &mut d,
+            &RtOptions::default(),
+            Some(&mut tx),
+            None,
+        );
+        handle.stop();
+        logger.finish().unwrap();
+        let log = read::read_log(&path, &read::ReadOptions::default()).unwrap();
+        std::fs::remove_file(&path).ok();
+        let s = s.unwrap();
+        assert_eq!(s.cycles, 800, "{:?}", s.stop_reason);
+        let offsets: Vec<u64> = log
+            .timing
+            .iter()
+            .filter_map(|t| t.sync0_offset_ns)
+            .collect();
+        // Every answered frame read the drive's clock (a lost frame would have none).
+        assert!(offsets.len() + s.stale_cycles as usize >= 800 && offsets.len() > 700);
+        let period = 1_000_000;
+        assert!(offsets.iter().all(|&o| o < period));
+        // Medians over windows: robust to the wake-up jitter of a loaded machine.
+        let early = median(offsets[100..200].to_vec());
+        let late = median(offsets[offsets.len() - 100..].to_vec());
+        let summary = s.sync0_offset.expect("a DC run reports its SYNC0 offsets");
+        assert_eq!(summary.cycles as usize, offsets.len());
+        let gap = phase_gap_ns(early, late, period);
+        assert!(
+            gap < 150_000,
+            "SYNC0 offset moved from {early} ns to {late} ns: the loop does not follow the drive's clock"
+        );
+    });
 }

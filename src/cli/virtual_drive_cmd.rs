@@ -30,6 +30,16 @@ pub struct VirtualDriveArgs {
     /// Leave out the distributed-clock unit.
     #[arg(long)]
     pub no_dc: bool,
+    /// Let the drive's clock (its DC system time) run this many parts per million faster
+    /// than the host's (negative: slower; a quartz is good to about ±100 ppm), to check that
+    /// a master in DC mode follows it.
+    #[arg(
+        long,
+        value_name = "PPM",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
+    pub clock_drift_ppm: f64,
 }
 
 fn slave_error(e: &SlaveError) -> Error {
@@ -60,6 +70,7 @@ pub fn run(args: &VirtualDriveArgs) -> Result<(), Error> {
     let drive_cfg = DriveConfig {
         counts_per_motor_turn: args.counts_per_turn,
         distributed_clocks: !args.no_dc,
+        clock_drift_ppm: args.clock_drift_ppm,
         // A drive on a wire runs on its own clock, frames or not.
         clock: PlantClock::RealTime {
             max_step_s: cfg.simulation.period_s,

@@ -158,6 +158,11 @@ pub struct TimingRecord {
     pub compute_ns: u64,
     /// Whether the cycle missed its deadline.
     pub overrun: bool,
+    /// With distributed clocks: how long after the drive's SYNC0 pulse this cycle's frame
+    /// passed it, ns (steady when the loop follows the drive's clock); `null` without. Logs
+    /// written before the field existed read as `None`.
+    #[serde(default)]
+    pub sync0_offset_ns: Option<u64>,
 }
 
 /// Number of buckets in a [`JitterHistogram`].
@@ -325,9 +330,10 @@ pub const SCHEMA_TIMING: &str = r#"{
     "cycle": {"type": "integer", "description": "cycle counter, from 0"},
     "wake_latency_ns": {"type": "integer", "description": "actual minus scheduled wake-up, ns"},
     "compute_ns": {"type": "integer", "description": "time computing the cycle, ns"},
-    "overrun": {"type": "boolean", "description": "the cycle missed its deadline"}
+    "overrun": {"type": "boolean", "description": "the cycle missed its deadline"},
+    "sync0_offset_ns": {"type": ["integer", "null"], "description": "time from the drive's SYNC0 pulse to this cycle's frame, ns (null without distributed clocks)"}
   },
-  "required": ["t_ns", "cycle", "wake_latency_ns", "compute_ns", "overrun"]
+  "required": ["t_ns", "cycle", "wake_latency_ns", "compute_ns", "overrun", "sync0_offset_ns"]
 }"#;
 
 /// JSON schema of [`JitterHistogram`].

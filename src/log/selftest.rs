@@ -94,6 +94,7 @@ pub fn run(path: &Path, seconds: f64, out: &mut impl Write) -> Result<LogStats, 
             wake_latency_ns: i64::try_from(latency.as_nanos()).unwrap_or(i64::MAX),
             compute_ns: u64::try_from(woke.elapsed().as_nanos()).unwrap_or(u64::MAX),
             overrun: latency > period,
+            sync0_offset_ns: None,
         });
         k += 1;
     }

@@ -75,6 +75,15 @@ pub struct RunArgs {
     /// With `--drive sim`: quantise angle, velocity and torque like the servo drive.
     #[arg(long)]
     pub quantise: bool,
+    /// With `--drive virtual`: let the drive's clock run this many parts per million faster
+    /// than the host's (negative: slower), to watch the loop follow it with `--dc`.
+    #[arg(
+        long,
+        value_name = "PPM",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
+    pub virtual_clock_drift_ppm: f64,
 }
 
 fn config_err(origin: &str, reason: String) -> Error {
@@ -106,6 +115,7 @@ pub fn start_virtual(
     cfg: &Config,
     master_cfg: MasterConfig,
     fifo_priority: Option<i32>,
+    clock_drift_ppm: f64,
 ) -> Result<(Master, DriveHandle), Error> {
     let model = crate::models::plant_model(cfg)?;
     let plant = Plant::new(model, cfg.trajectory.theta0_rad, cfg.simulation.integrator);
@@ -117,6 +127,7 @@ pub fn start_virtual(
         clock: PlantClock::Lockstep {
             dt_s: cfg.simulation.period_s,
         },
+        clock_drift_ppm,
         ..DriveConfig::default()
     };
     let drive = VirtualDrive::new(drive_cfg, Box::new(plant))
@@ -195,6 +206,13 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
     let drive = args.drive;
     let iface = args.iface.clone();
     let quantise = args.quantise;
+    let drift_ppm = args.virtual_clock_drift_ppm;
+    if drift_ppm != 0.0 && drive != DriveKind::Virtual {
+        return Err(Error::flag(
+            "virtual-clock-drift-ppm",
+            "applies to the virtual drive only (--drive virtual)",
+        ));
+    }
     // The loop (and, for EtherCAT, the master) runs in its own thread so that SCHED_FIFO and
     // pinning apply to it alone.
     let worker = std::thread::Builder::new()
@@ -229,7 +247,8 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
                     run_loop(&cfg, ctrl, &mut d, &opts, sender.as_mut(), flag)
                 }
                 DriveKind::Virtual => {
-                    let (master, handle) = start_virtual(&cfg, master_cfg, opts.fifo_priority)?;
+                    let (master, handle) =
+                        start_virtual(&cfg, master_cfg, opts.fifo_priority, drift_ppm)?;
                     eprintln!("{}", describe(&master));
                     let mut d = EthercatDrive::new(master);
                     let r = run_loop(&cfg, ctrl, &mut d, &opts, sender.as_mut(), flag);

@@ -1,11 +1,16 @@
 //! The real-time loop: the same controller step (computed torque + ILC, [`crate::controller`])
 //! as the offline simulation, run against a [`Drive`] at absolute-deadline periodic wake-ups.
 //!
-//! One cycle: sleep until `t0 + k·T` → [`Drive::exchange`] (send the torque computed in the
+//! One cycle: sleep until the deadline → [`Drive::exchange`] (send the torque computed in the
 //! previous cycle, receive the measurement) → [`Controller::step`] → log records into the
 //! bounded queue of the MCAP logger (never waits; a full queue is counted). Nothing in the
 //! cycle allocates, locks or does blocking I/O in this module; the EtherCAT drive's exchange is
 //! one frame through ethercrab (see [`EthercatDrive`] for what that costs).
+//!
+//! The deadlines are `t0 + k·T` on the host's clock, or, when the drive reports where its
+//! frame fell on its distributed clock ([`Measurement::dc`]), the drive's next SYNC0 pulse (plus
+//! the configured shift) counted from that frame's answer: the loop then runs on the drive's
+//! clock and cannot drift against it.
 //!
 //! The torque computed from the measurement of cycle `k` reaches the drive with the frame of
 //! cycle `k + 1`, as on a real bus: the loop has a one-sample actuation delay, the same as the
@@ -34,7 +39,7 @@ pub mod timing;
 use std::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use ethercat_drive::master::{Master, StopReport};
+use ethercat_drive::master::{DcCycle, Master, StopReport};
 use ethercat_drive::units::DriveUnits;
 use fourbar_core::{ModelError, Plant};
 
@@ -56,6 +61,9 @@ pub struct Measurement {
     /// False when the drive could not deliver a new value this cycle (a tolerated lost frame)
     /// and repeats the last one.
     pub fresh: bool,
+    /// Where this cycle's frame fell on the drive's distributed clock (EtherCAT in DC mode):
+    /// the loop then schedules its next wake-up from it, to stay on the drive's SYNC0.
+    pub dc: Option<DcCycle>,
 }
 
 /// Why a drive cannot go on.
@@ -137,6 +145,7 @@ impl Drive for SimDrive {
                     theta_rad_s: u
                         .counts_per_s_to_link_rad_s(u.link_rad_s_to_counts_per_s(theta_d)),
                     fresh: true,
+                    dc: None,
                 };
                 let cmd = u
                     .link_nm_to_command(tau_link_nm, i16::MAX.unsigned_abs())
@@ -148,6 +157,7 @@ impl Drive for SimDrive {
                     theta_rad: theta,
                     theta_rad_s: theta_d,
                     fresh: true,
+                    dc: None,
                 },
                 tau_link_nm,
             ),
@@ -215,6 +225,7 @@ impl Drive for EthercatDrive {
             theta_rad: fb.theta_rad,
             theta_rad_s: fb.theta_rad_s,
             fresh: fb.fresh,
+            dc: fb.dc,
         })
     }
 
@@ -302,6 +313,9 @@ pub struct RtSummary {
     pub stale_cycles: u64,
     /// Wake-latency statistics (all zero when `realtime` was off).
     pub latency: LatencySummary,
+    /// With distributed clocks: where the frames passed the drive in its SYNC0 period, ns
+    /// (in `p50_ns`, `p99_ns`, `min_ns`, `max_ns`; steady while the loop follows the drive).
+    pub sync0_offset: Option<LatencySummary>,
     /// Real-time set-up achieved.
     pub setup: RtSetup,
     /// Why the loop stopped early (`None`: all iterations done, or interrupted).
@@ -336,6 +350,20 @@ impl fmt::Display for RtSummary {
             "cycles: {} (stale measurements: {}); {}",
             self.cycles, self.stale_cycles, self.latency
         )?;
+        if let Some(o) = &self.sync0_offset {
+            #[allow(clippy::cast_precision_loss)]
+            let us = |ns: i64| ns as f64 / 1000.0;
+            writeln!(
+                f,
+                "frames after SYNC0 (distributed clocks, {} cycles): min {:.1} µs, p50 {:.1} µs, \
+                 p99 {:.1} µs, max {:.1} µs",
+                o.cycles,
+                us(o.min_ns),
+                us(o.p50_ns),
+                us(o.p99_ns),
+                us(o.max_ns)
+            )?;
+        }
         if self.log_dropped > 0 {
             writeln!(f, "log records dropped (queue full): {}", self.log_dropped)?;
         }
@@ -394,6 +422,7 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
         RtSetup::default()
     };
     let mut stats = LatencyStats::new();
+    let mut sync0 = LatencyStats::new();
     let mut hist = JitterHistogram::new(opts.jitter_bucket_ns);
     let mut results = Vec::with_capacity(iterations);
     let mut tau = 0.0;
@@ -427,6 +456,10 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
                     break 'outer;
                 }
             };
+            let answered = now_ns();
+            if let Some(dc) = m.dc {
+                sync0.record(i64::try_from(dc.sync0_offset_ns).unwrap_or(i64::MAX), false);
+            }
             stale += u64::from(!m.fresh);
             let out = match ctrl.step(i, m.theta_rad, m.theta_rad_s) {
                 Ok(o) => o,
@@ -441,7 +474,14 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
             };
             tau = out.tau_link_nm;
             let done = now_ns();
-            let next_deadline = deadline + period_ns;
+            // On the host's clock, or, with distributed clocks, on the drive's: the next cycle
+            // starts where the drive's next SYNC0 pulse (plus the shift) falls, measured from
+            // this frame's pass through the drive. The host's clock then never drifts against
+            // the drive's, as it would on its own period (a quartz is off by up to ~100 ppm).
+            let next_deadline = match m.dc {
+                Some(dc) => answered + dc.next_cycle_in_ns,
+                None => deadline + period_ns,
+            };
             let overrun = opts.realtime && done > next_deadline;
             let t_ns = deadline.saturating_sub(t0);
             if let Some(tx) = log.as_deref_mut() {
@@ -475,6 +515,7 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
                         wake_latency_ns: latency_ns,
                         compute_ns: done - woke,
                         overrun,
+                        sync0_offset_ns: m.dc.map(|d| d.sync0_offset_ns),
                     });
                 }
             }
@@ -546,6 +587,7 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
         cycles: cycle,
         stale_cycles: stale,
         latency: stats.summary(),
+        sync0_offset: (sync0.summary().cycles > 0).then(|| sync0.summary()),
         setup,
         stop_reason: stop_reason.map(|e| e.to_string()),
         interrupted,

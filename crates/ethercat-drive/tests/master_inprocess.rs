@@ -38,6 +38,8 @@ fn reaches_op_and_operation_enabled_in_cst() {
     let fb = master.last_feedback();
     assert_eq!(fb.state, PowerState::OperationEnabled);
     assert_eq!(fb.inputs.mode_display, ModeOfOperation::CyclicSyncTorque);
+    // Without distributed clocks no frame reads a DC time.
+    assert!(fb.dc.is_none());
     assert_eq!(master.info().rated_torque_mnm, Some(128));
     let st = drive.status().unwrap();
     assert_eq!(st.al_state, AlState::Op);
@@ -294,9 +296,19 @@ fn distributed_clocks_bring_up_and_cycle() {
         Err(e) => panic!("{e}; drive: {:?}", drive.status().unwrap()),
     };
     assert!(master.info().distributed_clocks);
+    let mut last_time = 0;
     for _ in 0..20 {
         let fb = master.cycle(0.0).unwrap();
         assert!(fb.fresh);
+        // Each frame read the drive's DC system time: advancing, and where it fell in the
+        // 1-ms SYNC0 period with the wait to the next pulse (no shift) making up the rest.
+        let dc = fb
+            .dc
+            .expect("DC mode reports the frame's place on the drive's clock");
+        assert!(dc.system_time_ns > last_time);
+        last_time = dc.system_time_ns;
+        assert!(dc.sync0_offset_ns < 1_000_000);
+        assert_eq!(dc.sync0_offset_ns + dc.next_cycle_in_ns, 1_000_000);
     }
     let report = master.stop(None);
     assert!(report.disabled, "{report}");

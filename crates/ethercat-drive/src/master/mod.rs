@@ -190,6 +190,19 @@ pub struct DriveInfo {
     pub distributed_clocks: bool,
 }
 
+/// Where one cycle's frame fell on the distributed clock (DC mode only), from the DC system
+/// time the frame read on its way through the reference clock (the drive).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DcCycle {
+    /// DC system time when the frame passed the reference clock, ns.
+    pub system_time_ns: u64,
+    /// How long after the last SYNC0 pulse that was, ns (0 … cycle period).
+    pub sync0_offset_ns: u64,
+    /// How long from then until the next cycle should start to keep the frames at the same
+    /// place in the SYNC0 period (the next pulse plus [`MasterConfig::sync0_shift_s`]), ns.
+    pub next_cycle_in_ns: u64,
+}
+
 /// One cycle's feedback, converted to link-side SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Feedback {
@@ -207,6 +220,8 @@ pub struct Feedback {
     pub fresh: bool,
     /// The torque command sent this cycle, after clipping.
     pub command: TorqueCommand,
+    /// This cycle's place on the distributed clock (DC mode, frame answered), else `None`.
+    pub dc: Option<DcCycle>,
 }
 
 /// Why the master stopped, and in what state it left the drive.
@@ -282,6 +297,17 @@ impl core::fmt::Display for StopReport {
         }
         Ok(())
     }
+}
+
+/// What one frame brought back ([`Master::exchange`]).
+struct Exchanged {
+    al: AlState,
+    inputs: Result<CstInputs, BadCycle>,
+    dc: Option<DcCycle>,
+}
+
+fn duration_ns(d: Duration) -> u64 {
+    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
 }
 
 enum OpGroup {
@@ -447,6 +473,7 @@ impl Master {
                     per_mille: 0,
                     saturated: false,
                 },
+                dc: None,
             },
             stopped: false,
         };
@@ -609,12 +636,9 @@ impl Master {
         }
     }
 
-    /// Exchanges one frame. Returns the AL state of the drive and the inputs if the working
-    /// counter was right.
-    fn exchange(
-        &mut self,
-        out: &CstOutputs,
-    ) -> Result<(AlState, Result<CstInputs, BadCycle>), Error> {
+    /// Exchanges one frame. Returns the AL state of the drive, the inputs if the working
+    /// counter was right, and in DC mode where the frame fell on the distributed clock.
+    fn exchange(&mut self, out: &CstOutputs) -> Result<Exchanged, Error> {
         let md = self.maindevice.as_ref().ok_or(Error::TransportEnded)?;
         let group = self.group.as_ref().ok_or(Error::TransportEnded)?;
         let expected = self.expected_wkc;
@@ -622,34 +646,76 @@ impl Master {
         with_group!(group, g => {
             let sd = g.subdevice(md, 0)?;
             out.pack(&mut sd.outputs_raw_mut())?;
-            // Give the frame up at the cycle deadline: dropping ethercrab's future releases
-            // its frame slot, and a late reply is then discarded like a lost one.
-            let resp = block_on(futures_lite::future::or(
-                async { Some(g.tx_rx(md).await) },
-                async {
-                    async_io::Timer::after(deadline).await;
-                    None
-                },
-            ));
-            let resp = match resp {
-                Some(r) => r.map(|r| (r.working_counter, r.subdevice_states.first().copied())),
-                None => return Ok((AlState::Unknown(0), Err(BadCycle::NoAnswer(Error::FrameTimeout {
-                    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-                    timeout_us: (self.config.cycle_timeout_s * 1e6) as u32,
-                })))),
+        });
+        // Give the frame up at the cycle deadline: dropping ethercrab's future releases its
+        // frame slot, and a late reply is then discarded like a lost one. In DC mode the frame
+        // also reads the drive's DC system time (ethercrab's `tx_rx_dc`).
+        let timeout = async {
+            async_io::Timer::after(deadline).await;
+            None
+        };
+        let resp =
+            match group {
+                OpGroup::Plain(g) => block_on(futures_lite::future::or(
+                    async {
+                        Some(g.tx_rx(md).await.map(|r| {
+                            (r.working_counter, r.subdevice_states.first().copied(), None)
+                        }))
+                    },
+                    timeout,
+                )),
+                OpGroup::Dc(g) => block_on(futures_lite::future::or(
+                    async {
+                        Some(g.tx_rx_dc(md).await.map(|r| {
+                            let c = r.extra;
+                            let dc = DcCycle {
+                                system_time_ns: c.dc_system_time,
+                                sync0_offset_ns: duration_ns(c.cycle_start_offset),
+                                next_cycle_in_ns: duration_ns(c.next_cycle_wait),
+                            };
+                            (
+                                r.working_counter,
+                                r.subdevice_states.first().copied(),
+                                Some(dc),
+                            )
+                        }))
+                    },
+                    timeout,
+                )),
             };
-            match resp {
-                Err(e) => Ok((AlState::Unknown(0), Err(BadCycle::NoAnswer(Error::EtherCat(e))))),
-                Ok((wkc, state)) => {
-                    let al = state.map_or(AlState::Unknown(0), al_state_of);
-                    if wkc != expected {
-                        Ok((al, Err(BadCycle::WorkingCounter { expected, received: wkc })))
-                    } else {
-                        Ok((al, CstInputs::unpack(&sd.inputs_raw()).map_err(BadCycle::NoAnswer)))
-                    }
-                }
+        let (wkc, state, dc) = match resp {
+            None => {
+                return Ok(Exchanged {
+                    al: AlState::Unknown(0),
+                    inputs: Err(BadCycle::NoAnswer(Error::FrameTimeout {
+                        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                        timeout_us: (self.config.cycle_timeout_s * 1e6) as u32,
+                    })),
+                    dc: None,
+                });
             }
-        })
+            Some(Err(e)) => {
+                return Ok(Exchanged {
+                    al: AlState::Unknown(0),
+                    inputs: Err(BadCycle::NoAnswer(Error::EtherCat(e))),
+                    dc: None,
+                });
+            }
+            Some(Ok(r)) => r,
+        };
+        let al = state.map_or(AlState::Unknown(0), al_state_of);
+        let inputs = if wkc == expected {
+            with_group!(group, g => {
+                let sd = g.subdevice(md, 0)?;
+                CstInputs::unpack(&sd.inputs_raw()).map_err(BadCycle::NoAnswer)
+            })
+        } else {
+            Err(BadCycle::WorkingCounter {
+                expected,
+                received: wkc,
+            })
+        };
+        Ok(Exchanged { al, inputs, dc })
     }
 
     fn al_status_code(&self) -> AlStatusCode {
@@ -670,9 +736,15 @@ impl Master {
         })
     }
 
-    fn feedback_of(&self, inputs: CstInputs, command: TorqueCommand) -> Feedback {
+    fn feedback_of(
+        &self,
+        inputs: CstInputs,
+        command: TorqueCommand,
+        dc: Option<DcCycle>,
+    ) -> Feedback {
         let u = &self.units;
         Feedback {
+            dc,
             theta_rad: u.counts_to_link_rad(inputs.position_counts),
             theta_rad_s: u.counts_per_s_to_link_rad_s(inputs.velocity_counts_per_s),
             torque_actual_link_nm: u.per_mille_to_link_nm(inputs.torque_actual_per_mille),
@@ -688,10 +760,10 @@ impl Master {
         let deadline = Instant::now() + Duration::from_secs_f64(self.config.state_timeout_s);
         let out = CstOutputs::default();
         loop {
-            let (al, inputs) = self.exchange(&out)?;
+            let Exchanged { al, inputs, dc } = self.exchange(&out)?;
             if al == AlState::Op {
                 if let Ok(i) = inputs {
-                    self.last = self.feedback_of(i, self.last.command);
+                    self.last = self.feedback_of(i, self.last.command, dc);
                     return Ok(());
                 }
             }
@@ -742,7 +814,7 @@ impl Master {
                 controlword: cw,
                 mode: ModeOfOperation::CyclicSyncTorque,
             };
-            let (al, inputs) = self.exchange(&out)?;
+            let Exchanged { al, inputs, dc } = self.exchange(&out)?;
             if al != AlState::Op {
                 return Err(Error::AlState {
                     expected: AlState::Op,
@@ -751,7 +823,7 @@ impl Master {
                 });
             }
             if let Ok(i) = inputs {
-                self.last = self.feedback_of(i, self.last.command);
+                self.last = self.feedback_of(i, self.last.command, dc);
             }
             cycles += 1;
             std::thread::sleep(self.config.period());
@@ -809,12 +881,14 @@ impl Master {
             controlword: Controlword::ENABLE_OPERATION_CMD,
             mode: ModeOfOperation::CyclicSyncTorque,
         };
-        let (al, inputs) = self.exchange(&out)?;
+        let Exchanged { al, inputs, dc } = self.exchange(&out)?;
         match inputs {
             Err(BadCycle::NoAnswer(e)) => {
                 self.policy.bad(BadCycle::NoAnswer(e))?;
                 self.last.fresh = false;
                 self.last.command = command;
+                // A frame that came back (wrong working counter) still read the clock.
+                self.last.dc = dc;
                 Ok(self.last)
             }
             Err(bad @ BadCycle::WorkingCounter { .. }) => {
@@ -830,6 +904,8 @@ impl Master {
                 self.policy.bad(bad)?;
                 self.last.fresh = false;
                 self.last.command = command;
+                // A frame that came back (wrong working counter) still read the clock.
+                self.last.dc = dc;
                 Ok(self.last)
             }
             Ok(i) => {
@@ -841,7 +917,7 @@ impl Master {
                     });
                 }
                 self.policy.good();
-                let fb = self.feedback_of(i, command);
+                let fb = self.feedback_of(i, command, dc);
                 self.last = fb;
                 match fb.state {
                     PowerState::OperationEnabled => Ok(fb),
@@ -914,7 +990,7 @@ impl Master {
                     controlword: cw,
                     mode: ModeOfOperation::CyclicSyncTorque,
                 };
-                match self.exchange(&out) {
+                match self.exchange(&out).map(|x| (x.al, x.inputs)) {
                     Ok((al, Ok(i))) => {
                         no_answer = 0;
                         last_al = Some(al);
@@ -925,6 +1001,7 @@ impl Master {
                                 per_mille: 0,
                                 saturated: false,
                             },
+                            None,
                         );
                     }
                     Ok((al, Err(bad))) => {

@@ -127,8 +127,9 @@ pub enum SlaveError {
 impl fmt::Display for SlaveError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            // Callers name the virtual drive (their configuration error's origin).
             Self::InvalidConfig { field, value } => {
-                write!(f, "virtual drive: invalid {field} = {value}")
+                write!(f, "invalid setting {field} = {value}")
             }
             Self::NotPermitted { what } => write!(
                 f,
@@ -182,6 +183,10 @@ pub struct DriveConfig {
     pub torque_basis: TorqueBasis,
     /// How the plant advances in time.
     pub clock: PlantClock,
+    /// How much faster the drive's own clock, and so its DC system time, runs than the host's,
+    /// parts per million (a quartz is good to about ±100 ppm): a master in DC mode must
+    /// follow it. Within ±10 000.
+    pub clock_drift_ppm: f64,
 }
 
 impl Default for DriveConfig {
@@ -200,6 +205,7 @@ impl Default for DriveConfig {
             max_torque_per_mille: 3000,
             torque_basis: TorqueBasis::RatedTorque,
             clock: PlantClock::Lockstep { dt_s: 1e-3 },
+            clock_drift_ppm: 0.0,
         }
     }
 }
@@ -215,6 +221,9 @@ impl DriveConfig {
         }
         if self.rated_torque_mnm == 0 {
             return bad("rated_torque_mnm", 0.0);
+        }
+        if self.clock_drift_ppm.is_nan() || self.clock_drift_ppm.abs() > 1e4 {
+            return bad("clock_drift_ppm", self.clock_drift_ppm);
         }
         match self.clock {
             PlantClock::Lockstep { dt_s } if !(dt_s.is_finite() && dt_s > 0.0) => {
@@ -353,6 +362,8 @@ pub struct VirtualDrive {
     drop_replies: u32,
     corrupt_wkc: u32,
     link_down: bool,
+    /// [`DriveConfig::clock_drift_ppm`] × 1e-6.
+    clock_drift: f64,
 }
 
 impl fmt::Debug for VirtualDrive {
@@ -441,9 +452,25 @@ impl VirtualDrive {
             drop_replies: 0,
             corrupt_wkc: 0,
             link_down: false,
+            clock_drift: config.clock_drift_ppm * 1e-6,
         };
         vd.app.enter_init(&mut vd.esc);
         Ok(vd)
+    }
+
+    /// The ESC's own clock at host time `now_ns` (DC local time: drifts by
+    /// [`DriveConfig::clock_drift_ppm`]).
+    fn local_time_ns(&self, now_ns: u64) -> u64 {
+        if self.clock_drift == 0.0 {
+            return now_ns;
+        }
+        #[allow(
+            clippy::cast_precision_loss,
+            clippy::cast_possible_truncation,
+            clippy::cast_sign_loss
+        )]
+        let t = (now_ns as f64 * (1.0 + self.clock_drift)) as u64;
+        t
     }
 
     /// Processes one Ethernet frame in place at local time `now_ns` (monotonic ns, any
@@ -463,7 +490,7 @@ impl VirtualDrive {
             self.tick(now_ns);
             return FrameOutcome::Dropped;
         }
-        self.esc.local_time_ns = now_ns;
+        self.esc.local_time_ns = self.local_time_ns(now_ns);
         self.app.now_ns = now_ns;
         let original = if self.corrupt_wkc > 0 {
             Some(frame.to_vec())
@@ -495,7 +522,7 @@ impl VirtualDrive {
 
     /// Lets time pass without a frame: the SM watchdog and a real-time plant advance.
     pub fn tick(&mut self, now_ns: u64) {
-        self.esc.local_time_ns = now_ns;
+        self.esc.local_time_ns = self.local_time_ns(now_ns);
         self.app.now_ns = now_ns;
         self.app.background(&mut self.esc);
     }
