@@ -51,7 +51,7 @@ fn model<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     let mut j = 0usize;
     let mut carry = 0.0f64;
     g.bench_function(
-        "one FourBarModel::reduced, its M̄ fed into the next angle (latency)",
+        "latency of one FourBarModel::reduced: its M̄ fed into the next angle",
         |b| {
             b.iter(|| {
                 j = (j + 1) & (STATES - 1);
