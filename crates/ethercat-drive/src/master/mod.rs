@@ -15,7 +15,10 @@
 //!
 //! [`Master::cycle`] then exchanges one frame per period: it converts and clips the link torque,
 //! checks the AL state, the working counter and the statusword, and applies the
-//! [`FaultPolicy`]. [`Master::stop`] is the orderly stop used on every exit path (end of run,
+//! [`FaultPolicy`]. With distributed clocks every frame also reads the drive's DC system time
+//! (ethercrab's `tx_rx_dc`), and [`Feedback::dc`] says where the frame fell in the SYNC0 period
+//! and when the next cycle should start to stay there: a caller that schedules its cycles by it
+//! runs on the drive's clock (the real-time loop does). [`Master::stop`] is the orderly stop used on every exit path (end of run,
 //! Ctrl-C, fault): quick stop with zero torque, disable voltage (fault reset first if the drive
 //! is faulted), OP → SAFE-OP → PRE-OP → INIT, release of the PDU loop.
 //!
