@@ -16,6 +16,17 @@ use fourbar_core::Plant;
 
 #[test]
 fn ilc_run_over_veth_matches_the_simulation() {
+    on_veth(false);
+}
+
+/// The same with distributed clocks and a drive whose clock runs 500 ppm fast: the loop runs
+/// on the drive's SYNC0 over real frames, and the learning is the same.
+#[test]
+fn dc_ilc_run_over_veth_follows_the_drive_clock() {
+    on_veth(true);
+}
+
+fn on_veth(dc: bool) {
     if let Some(why) = net::veth_skip_reason() {
         eprintln!("SKIPPED rt_veth: {why}");
         return;
@@ -23,14 +34,14 @@ fn ilc_run_over_veth_matches_the_simulation() {
     std::thread::scope(|s| {
         std::thread::Builder::new()
             .stack_size(64 << 20)
-            .spawn_scoped(s, run)
+            .spawn_scoped(s, move || run(dc))
             .unwrap()
             .join()
             .unwrap();
     });
 }
 
-fn run() {
+fn run(dc: bool) {
     let mut cfg = Config::default();
     // FOURBAR_VETH_ITERATIONS=20 runs 20 full thesis cycles (60 s at 1 kHz) for the timing
     // figures; by default two shortened cycles (1.2 s each) keep the test near 3 s.
@@ -52,6 +63,7 @@ fn run() {
                 clock: PlantClock::Lockstep {
                     dt_s: cfg.simulation.period_s,
                 },
+                clock_drift_ppm: if dc { 500.0 } else { 0.0 },
                 ..DriveConfig::default()
             },
             Box::new(Plant::new(
@@ -62,11 +74,13 @@ fn run() {
         )
         .unwrap(),
     );
-    let veth = net::Veth::new("r").expect("create the veth pair and namespace");
+    let veth =
+        net::Veth::new(if dc { "rd" } else { "r" }).expect("create the veth pair and namespace");
     let server = net::serve_in_namespace(&veth, drive.clone());
     let master_cfg = MasterConfig {
         // Slack for a loaded CI machine: a late frame is waited for, not lost.
         cycle_timeout_s: 0.05,
+        distributed_clocks: dc,
         ..MasterConfig::default()
     };
     let mut transport = Transport::raw_socket(&veth.master_end);
@@ -116,6 +130,15 @@ fn run() {
     )
     .unwrap();
     assert_eq!(ec.iterations.len(), cfg.simulation.iterations as usize);
+    // Every answered frame read the drive's clock, and its place in the SYNC0 period.
+    match ec.sync0_offset {
+        Some(o) if dc => {
+            assert_eq!(o.cycles, ec.cycles - ec.stale_cycles, "{ec}");
+            assert!(o.max_ns < 1_000_000, "{ec}");
+        }
+        None if !dc => {}
+        other => panic!("DC {dc}, SYNC0 offsets {other:?}"),
+    }
     for (e, p) in ec.iterations.iter().zip(&pure.iterations) {
         assert!(
             (e.rms_rad - p.rms_rad).abs() <= q / 12f64.sqrt(),
