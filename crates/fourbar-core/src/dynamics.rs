@@ -215,9 +215,13 @@ impl Model for FourBarModel {
         self.params.transmission_ratio
     }
 
-    /// One classical RK4 step, fused: the torque-free stages first (one `sincos` of θ1; the
-    /// other angles by angle addition), then the rest with the torque. Tests hold it to the
-    /// generic [`crate::Integrator::step`] at round-off.
+    /// One classical RK4 step, fused: one `sincos` of θ1; stage 2 at θ + h/2·θ̇ and θ + h·θ̇
+    /// by angle addition with a short series for those offsets (|θ̇1|·h/2 and |θ̇1|·h: 5 and
+    /// 10 mrad at 10 rad/s and 1 ms; larger offsets fall back to `sincos`); stage 3 at stage
+    /// 2's angle plus h²/4·θ̈₁ and stage 4 at θ + h·θ̇ plus h²/2·θ̈₂, by angle addition over
+    /// those second-order offsets. The torque-free work (stages 1 and 2 but for the torque)
+    /// comes first, reciprocal masses before the loads. The stage arithmetic is otherwise
+    /// that of [`crate::Integrator::step`]; tests hold the two to round-off.
     #[inline]
     fn step_rk4(
         &self,
@@ -226,99 +230,35 @@ impl Model for FourBarModel {
         tau_link_nm: f64,
         h_s: f64,
     ) -> Result<[f64; 2], ModelError> {
-        let stages = self.rk4_prepare(theta1_rad, theta1d_rad_s, h_s)?;
-        self.rk4_finish(&stages, tau_link_nm)
-    }
-}
-
-/// What the torque-free part of [`FourBarModel`]'s fused RK4 step hands to the rest.
-#[derive(Clone, Copy, Debug)]
-struct Rk4Stages {
-    theta1_rad: f64,
-    theta1d_rad_s: f64,
-    h_s: f64,
-    /// 1/M̄ at stage 1.
-    inv_mass1: f64,
-    /// F̄ + τ_f at stage 1, N·m.
-    load1_nm: f64,
-    /// 1/M̄ and F̄/θ̇1² at stage 2 (whose velocity needs the torque).
-    inv_mass2: f64,
-    bias_coef2: f64,
-    /// sin, cos of stage 2's angle θ + h/2·θ̇ and of θ + h·θ̇ (stage 4 less h²/2·θ̈₂).
-    sc2: (f64, f64),
-    sc4: (f64, f64),
-}
-
-impl FourBarModel {
-    /// Stage 1 (at θ) and stage 2 (at θ + h/2·θ̇) of the fused RK4 step, which need no
-    /// torque, and sin/cos at θ + h·θ̇ (stage 4 lies a second-order offset h²/2·θ̈ from it).
-    /// One `sincos` of θ1; the other angles by angle addition with a short series for the small
-    /// offsets (|θ̇1|·h/2 and |θ̇1|·h: 5 and 10 mrad at 10 rad/s and 1 ms; larger offsets fall
-    /// back to `sincos`).
-    #[inline(always)]
-    fn rk4_prepare(
-        &self,
-        theta1_rad: f64,
-        theta1d_rad_s: f64,
-        h_s: f64,
-    ) -> Result<Rk4Stages, ModelError> {
         if !(theta1_rad.is_finite() && theta1d_rad_s.is_finite() && h_s.is_finite()) {
             return Err(ModelError::NonFinite);
         }
-        let (s0, c0) = libm::sincos(theta1_rad);
-        let d2 = 0.5 * h_s * theta1d_rad_s;
-        let d4 = h_s * theta1d_rad_s;
-        let (s2, c2) = rotate(s0, c0, theta1_rad, d2);
-        let (s4, c4) = rotate(s0, c0, theta1_rad, d4);
-        let (m1, b1) = self.mass_and_bias_sc(s0, c0, theta1_rad)?;
-        let (m2, b2) = self.mass_and_bias_sc(s2, c2, theta1_rad + d2)?;
+        let (theta, v1, h) = (theta1_rad, theta1d_rad_s, h_s);
+        let half = 0.5 * h;
+        let (s0, c0) = libm::sincos(theta);
+        let d2 = half * v1;
+        let d4 = h * v1;
+        let (s2, c2) = rotate(s0, c0, theta, d2);
+        let (s4, c4) = rotate(s0, c0, theta, d4);
+        let (m1, b1) = self.mass_and_bias_sc(s0, c0, theta)?;
+        let (m2, b2) = self.mass_and_bias_sc(s2, c2, theta + d2)?;
         // Stage 1 entirely but for the torque: θ̈ = (τ − F̄ − τ_f)/M̄.
-        let v = theta1d_rad_s;
-        Ok(Rk4Stages {
-            theta1_rad,
-            theta1d_rad_s,
-            h_s,
-            inv_mass1: 1.0 / m1,
-            load1_nm: b1 * v * v + self.friction_nm(v),
-            inv_mass2: 1.0 / m2,
-            bias_coef2: b2,
-            sc2: (s2, c2),
-            sc4: (s4, c4),
-        })
-    }
-
-    /// The rest of the fused RK4 step: stage 3 at stage 2's angle plus h²/4·θ̈₁ and stage 4 at
-    /// θ + h·θ̇ plus h²/2·θ̈₂, by angle addition over those second-order offsets. The stage
-    /// arithmetic is otherwise that of [`crate::Integrator::step`]; tests hold the two to
-    /// round-off.
-    #[inline(always)]
-    fn rk4_finish(&self, prepared: &Rk4Stages, tau_link_nm: f64) -> Result<[f64; 2], ModelError> {
+        let (inv_m1, f1) = (1.0 / m1, b1 * v1 * v1 + self.friction_nm(v1));
+        let inv_m2 = 1.0 / m2;
         if !tau_link_nm.is_finite() {
             return Err(ModelError::NonFinite);
         }
-        let &Rk4Stages {
-            theta1_rad: theta,
-            theta1d_rad_s: v1,
-            h_s: h,
-            inv_mass1: inv_m1,
-            load1_nm: f1,
-            inv_mass2: inv_m2,
-            bias_coef2: b2,
-            sc2: (s2, c2),
-            sc4: (s4, c4),
-        } = prepared;
-        let half = 0.5 * h;
         let a1 = (tau_link_nm - f1) * inv_m1;
         let v2 = v1 + half * a1;
         let a2 = (tau_link_nm - b2 * v2 * v2 - self.friction_nm(v2)) * inv_m2;
         let v3 = v1 + half * a2;
         // Stage 3: θ + h/2·v2 = (θ + h/2·v1) + h/2·(h/2·a1).
-        let (theta2, e3) = (theta + half * v1, half * (half * a1));
+        let (theta2, e3) = (theta + d2, half * (half * a1));
         let (s3, c3) = rotate_small(s2, c2, theta2, e3);
         let a3 = self.acceleration(self.mass_and_bias_sc(s3, c3, theta2 + e3)?, v3, tau_link_nm);
         let v4 = v1 + h * a3;
         // Stage 4: θ + h·v3 = (θ + h·v1) + h·(h/2·a2).
-        let (theta4, e4) = (theta + h * v1, h * (half * a2));
+        let (theta4, e4) = (theta + d4, h * (half * a2));
         let (s4, c4) = rotate_small(s4, c4, theta4, e4);
         let a4 = self.acceleration(self.mass_and_bias_sc(s4, c4, theta4 + e4)?, v4, tau_link_nm);
         // x + h·(k1/6 + k2/3 + k3/3 + k4/6), summed in the order of Integrator::step.
