@@ -18,9 +18,10 @@
 //! [`FaultPolicy`]. With distributed clocks every frame also reads the drive's DC system time
 //! (ethercrab's `tx_rx_dc`), and [`Feedback::dc`] says where the frame fell in the SYNC0 period
 //! and when the next cycle should start to stay there: a caller that schedules its cycles by it
-//! runs on the drive's clock (the real-time loop does). [`Master::stop`] is the orderly stop used on every exit path (end of run,
-//! Ctrl-C, fault): quick stop with zero torque, disable voltage (fault reset first if the drive
-//! is faulted), OP → SAFE-OP → PRE-OP → INIT, release of the PDU loop.
+//! runs on the drive's clock (the real-time loop does). [`Master::stop`] is the orderly stop
+//! used on every exit path (end of run, Ctrl-C, fault): quick stop with zero torque, disable
+//! voltage (fault reset first if the drive is faulted), OP → SAFE-OP → PRE-OP → INIT, release
+//! of the PDU loop.
 //!
 //! The async ethercrab API is driven with `futures_lite::future::block_on` from the calling
 //! thread; frames are sent by a [`Transport`] thread.
@@ -309,8 +310,34 @@ struct Exchanged {
     dc: Option<DcCycle>,
 }
 
-fn duration_ns(d: Duration) -> u64 {
-    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
+impl Exchanged {
+    /// A frame that did not come back (or not in time).
+    fn no_answer(e: Error) -> Self {
+        Self {
+            al: AlState::Unknown(0),
+            inputs: Err(BadCycle::NoAnswer(e)),
+            dc: None,
+        }
+    }
+}
+
+/// `fut`'s output, or `None` once `deadline` has passed: the future is then dropped, which
+/// releases ethercrab's frame slot, and a late reply is discarded like a lost one.
+fn within<T>(deadline: Duration, fut: impl core::future::Future<Output = T>) -> Option<T> {
+    block_on(futures_lite::future::or(async { Some(fut.await) }, async {
+        async_io::Timer::after(deadline).await;
+        None
+    }))
+}
+
+/// ethercrab's account of a DC cycle in this crate's terms.
+fn dc_cycle(c: &ethercrab::subdevice_group::CycleInfo) -> DcCycle {
+    let ns = |d: Duration| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX);
+    DcCycle {
+        system_time_ns: c.dc_system_time,
+        sync0_offset_ns: ns(c.cycle_start_offset),
+        next_cycle_in_ns: ns(c.next_cycle_wait),
+    }
 }
 
 enum OpGroup {
@@ -650,60 +677,29 @@ impl Master {
             let sd = g.subdevice(md, 0)?;
             out.pack(&mut sd.outputs_raw_mut())?;
         });
-        // Give the frame up at the cycle deadline: dropping ethercrab's future releases its
-        // frame slot, and a late reply is then discarded like a lost one. In DC mode the frame
-        // also reads the drive's DC system time (ethercrab's `tx_rx_dc`).
-        let timeout = async {
-            async_io::Timer::after(deadline).await;
-            None
+        // In DC mode the frame also reads the drive's DC system time (ethercrab's `tx_rx_dc`).
+        let resp = match group {
+            OpGroup::Plain(g) => within(deadline, g.tx_rx(md))
+                .map(|r| r.map(|r| (r.working_counter, r.subdevice_states.first().copied(), None))),
+            OpGroup::Dc(g) => within(deadline, g.tx_rx_dc(md)).map(|r| {
+                r.map(|r| {
+                    let dc = dc_cycle(&r.extra);
+                    (
+                        r.working_counter,
+                        r.subdevice_states.first().copied(),
+                        Some(dc),
+                    )
+                })
+            }),
         };
-        let resp =
-            match group {
-                OpGroup::Plain(g) => block_on(futures_lite::future::or(
-                    async {
-                        Some(g.tx_rx(md).await.map(|r| {
-                            (r.working_counter, r.subdevice_states.first().copied(), None)
-                        }))
-                    },
-                    timeout,
-                )),
-                OpGroup::Dc(g) => block_on(futures_lite::future::or(
-                    async {
-                        Some(g.tx_rx_dc(md).await.map(|r| {
-                            let c = r.extra;
-                            let dc = DcCycle {
-                                system_time_ns: c.dc_system_time,
-                                sync0_offset_ns: duration_ns(c.cycle_start_offset),
-                                next_cycle_in_ns: duration_ns(c.next_cycle_wait),
-                            };
-                            (
-                                r.working_counter,
-                                r.subdevice_states.first().copied(),
-                                Some(dc),
-                            )
-                        }))
-                    },
-                    timeout,
-                )),
-            };
         let (wkc, state, dc) = match resp {
             None => {
-                return Ok(Exchanged {
-                    al: AlState::Unknown(0),
-                    inputs: Err(BadCycle::NoAnswer(Error::FrameTimeout {
-                        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-                        timeout_us: (self.config.cycle_timeout_s * 1e6) as u32,
-                    })),
-                    dc: None,
-                });
+                return Ok(Exchanged::no_answer(Error::FrameTimeout {
+                    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                    timeout_us: (self.config.cycle_timeout_s * 1e6) as u32,
+                }));
             }
-            Some(Err(e)) => {
-                return Ok(Exchanged {
-                    al: AlState::Unknown(0),
-                    inputs: Err(BadCycle::NoAnswer(Error::EtherCat(e))),
-                    dc: None,
-                });
-            }
+            Some(Err(e)) => return Ok(Exchanged::no_answer(Error::EtherCat(e))),
             Some(Ok(r)) => r,
         };
         let al = state.map_or(AlState::Unknown(0), al_state_of);
@@ -737,6 +733,15 @@ impl Master {
                 .and_then(|sd| block_on(sd.sdo_read::<u16>(object::ERROR_CODE, 0)).ok())
                 .map_or(ErrorCode(0), ErrorCode)
         })
+    }
+
+    /// A tolerated bad cycle: the last good values again, marked stale, with this cycle's
+    /// command and, if the frame came back at all, its place on the distributed clock.
+    fn stale(&mut self, command: TorqueCommand, dc: Option<DcCycle>) -> Feedback {
+        self.last.fresh = false;
+        self.last.command = command;
+        self.last.dc = dc;
+        self.last
     }
 
     fn feedback_of(
@@ -888,11 +893,7 @@ impl Master {
         match inputs {
             Err(BadCycle::NoAnswer(e)) => {
                 self.policy.bad(BadCycle::NoAnswer(e))?;
-                self.last.fresh = false;
-                self.last.command = command;
-                // A frame that came back (wrong working counter) still read the clock.
-                self.last.dc = dc;
-                Ok(self.last)
+                Ok(self.stale(command, dc))
             }
             Err(bad @ BadCycle::WorkingCounter { .. }) => {
                 // A wrong working counter with the drive out of OP is the drive's doing
@@ -905,11 +906,7 @@ impl Master {
                     });
                 }
                 self.policy.bad(bad)?;
-                self.last.fresh = false;
-                self.last.command = command;
-                // A frame that came back (wrong working counter) still read the clock.
-                self.last.dc = dc;
-                Ok(self.last)
+                Ok(self.stale(command, dc))
             }
             Ok(i) => {
                 if al != AlState::Op {
