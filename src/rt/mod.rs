@@ -49,7 +49,7 @@ use crate::error::Error;
 use crate::log::{
     IterationRecord, JitterHistogram, LogSender, SampleRecord, TimingRecord, WatchdogEvent,
 };
-use timing::{LatencyStats, LatencySummary, RtSetup, now_ns, setup_realtime, sleep_until};
+use timing::{LatencyStats, LatencySummary, RtSetup, now_ns, setup_realtime, sleep_until, us};
 
 /// A measurement returned by a drive.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -351,8 +351,6 @@ impl fmt::Display for RtSummary {
             self.cycles, self.stale_cycles, self.latency
         )?;
         if let Some(o) = &self.sync0_offset {
-            #[allow(clippy::cast_precision_loss)]
-            let us = |ns: i64| ns as f64 / 1000.0;
             writeln!(
                 f,
                 "frames after SYNC0 (distributed clocks, {} cycles): min {:.1} µs, p50 {:.1} µs, \
@@ -587,7 +585,7 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
         cycles: cycle,
         stale_cycles: stale,
         latency: stats.summary(),
-        sync0_offset: (sync0.summary().cycles > 0).then(|| sync0.summary()),
+        sync0_offset: Some(sync0.summary()).filter(|s| s.cycles > 0),
         setup,
         stop_reason: stop_reason.map(|e| e.to_string()),
         interrupted,

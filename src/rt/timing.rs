@@ -172,10 +172,14 @@ pub struct LatencySummary {
     pub overruns: u64,
 }
 
+/// Nanoseconds as microseconds, for printing.
+#[allow(clippy::cast_precision_loss)]
+pub(crate) fn us(ns: i64) -> f64 {
+    ns as f64 / 1000.0
+}
+
 impl fmt::Display for LatencySummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        #[allow(clippy::cast_precision_loss)]
-        let us = |ns: i64| ns as f64 / 1000.0;
         write!(
             f,
             "wake latency over {} cycles: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs; {} overruns",
