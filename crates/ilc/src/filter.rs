@@ -38,6 +38,16 @@ pub enum Edge {
 }
 
 impl Edge {
+    /// The samples just outside a cycle whose first and last samples are `first` and `last`:
+    /// (x[−1], x[n]) after extension.
+    #[inline]
+    pub(crate) fn outside(self, first: f64, last: f64) -> (f64, f64) {
+        match self {
+            Self::Periodic => (last, first),
+            Self::Hold => (first, last),
+        }
+    }
+
     /// Index of sample `i` of a cycle of `n ≥ 1` samples after extension.
     #[inline]
     pub(crate) fn index(self, i: isize, n: usize) -> usize {

@@ -512,10 +512,7 @@ impl<const N: usize> Learner<N> {
             return;
         };
         // Neighbours of the two end samples under the edge extension.
-        let (before_first, after_last) = match self.config.edge {
-            Edge::Periodic => (last, first),
-            Edge::Hold => (first, last),
-        };
+        let (before_first, after_last) = self.config.edge.outside(first, last);
         // Multiplications by the reciprocals (same result up to round-off, no divisions).
         let (inv_2ts, inv_ts2) = (1.0 / (2.0 * ts), 1.0 / (ts * ts));
         let rates = self.correction_rate.head_mut(n);
@@ -552,10 +549,7 @@ fn increment(law: &LawConfig, ts: f64, edge: Edge, e: &[f64], ed: &[f64], inc: &
     let (Some(&first), Some(&last)) = (e.first(), e.last()) else {
         return;
     };
-    let (before_first, after_last) = match edge {
-        Edge::Periodic => (last, first),
-        Edge::Hold => (first, last),
-    };
+    let (before_first, after_last) = edge.outside(first, last);
     // e[j−1], e[j], e[j+1] for every j.
     let prevs = core::iter::once(before_first).chain(e.iter().copied());
     let nexts = e
