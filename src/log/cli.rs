@@ -43,10 +43,7 @@ fn to_error(e: &LogError, reading: bool) -> Error {
         .path()
         .map_or_else(|| "log".to_string(), |p| p.display().to_string());
     // The application's error already says "cannot read"/"cannot write".
-    let reason = match e {
-        LogError::Io { message, .. } => message.clone(),
-        _ => e.reason(),
-    };
+    let reason = e.reason();
     if reading {
         Error::Io { path, reason }
     } else {

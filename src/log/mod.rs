@@ -8,12 +8,13 @@
 //! schemas that Foxglove can plot), with the run's configuration stored in the file.
 //!
 //! Crash safety: every flush period (0.5 s by default) the writer closes the current chunk and
-//! writes it, followed by a provisional end of file (a data-end record, a footer without
-//! summary, the closing magic), in a single positioned write; the next flush overwrites that
-//! provisional end with the next chunk. At every instant after the first flush the file on disk
-//! is therefore a complete MCAP file, so a run killed with SIGKILL loses at most one flush period
-//! of data and any MCAP reader opens the rest. [`Logger::finish`] writes the real summary and
-//! footer.
+//! puts it on disk followed by a provisional end of file (a data-end record, a footer without
+//! summary, the closing magic), in an order of small writes such that at every instant, also in
+//! the middle of a flush, the file ends in a complete end that seeking and streaming readers
+//! accept (see `tail_file.rs`). A run killed with SIGKILL therefore loses at most one flush
+//! period of data and any MCAP reader opens the rest; a write that fails (a full disk) stops the
+//! run with the OS's error and leaves the last complete end in place. [`Logger::finish`] writes
+//! the real summary and footer.
 //!
 //! # File layout
 //!
@@ -150,6 +151,15 @@ impl LogError {
         }
     }
 
+    /// A failed write through the MCAP library: an I/O error stays an I/O error (so that "No
+    /// space left on device" reaches the user as such), anything else is the library's.
+    pub(crate) fn write(path: &Path, e: &mcap::McapError) -> Self {
+        match e {
+            mcap::McapError::Io(io) => Self::io(path, "write", io),
+            other => Self::mcap(path, other),
+        }
+    }
+
     pub(crate) fn mcap(path: &Path, e: &mcap::McapError) -> Self {
         LogError::Mcap {
             path: path.to_path_buf(),
@@ -173,7 +183,7 @@ impl LogError {
     /// What went wrong, without the file name (for callers that print the file themselves).
     pub fn reason(&self) -> String {
         match self {
-            LogError::Io { op, message, .. } => format!("cannot {op}: {message}"),
+            LogError::Io { message, .. } => message.clone(),
             LogError::NotMcap { len, .. } => {
                 format!("not an MCAP file ({len} bytes, no MCAP magic at the start)")
             }
@@ -203,14 +213,35 @@ impl LogError {
 
 impl fmt::Display for LogError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self.path() {
-            Some(path) => write!(f, "log {}: {}", path.display(), self.reason()),
-            None => f.write_str(&self.reason()),
+        match self {
+            LogError::Io {
+                path, op, message, ..
+            } => {
+                write!(f, "log {}: cannot {op}: {message}", path.display())
+            }
+            _ => match self.path() {
+                Some(path) => write!(f, "log {}: {}", path.display(), self.reason()),
+                None => f.write_str(&self.reason()),
+            },
         }
     }
 }
-
 impl std::error::Error for LogError {}
+
+/// The flag of [`install_sigint_flag`], once installed.
+static STOP_FLAG: Mutex<Option<Arc<AtomicBool>>> = Mutex::new(None);
+
+/// Raises the flag of [`install_sigint_flag`] (if a run installed it), as a signal would: the
+/// log writer calls it when a write fails, so that the run stops at a clean point and reports
+/// the failure instead of running on without its log.
+pub(crate) fn request_stop() {
+    let slot = STOP_FLAG
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(flag) = slot.as_ref() {
+        flag.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}
 
 /// Returns a flag that becomes `true` on SIGINT (Ctrl-C) or SIGTERM, for the run loop to poll
 /// so that it can stop at a clean point and [`Logger::finish`] writes a complete file.
@@ -218,10 +249,9 @@ impl std::error::Error for LogError {}
 /// A second signal while the flag is already set ends the process at once (exit code 130), so a
 /// stuck shutdown can still be interrupted. Calling this again returns the same flag.
 pub fn install_sigint_flag() -> Result<Arc<AtomicBool>, LogError> {
-    static FLAG: Mutex<Option<Arc<AtomicBool>>> = Mutex::new(None);
     // A poisoned lock only means another caller panicked between the check and the store;
     // the Option is still either empty or a registered flag.
-    let mut slot = FLAG
+    let mut slot = STOP_FLAG
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     if let Some(flag) = slot.as_ref() {

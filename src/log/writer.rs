@@ -1,7 +1,6 @@
 //! The logger: producer handle, queue, writer thread, MCAP layout.
 
 use std::collections::BTreeMap;
-use std::fs::OpenOptions;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -194,15 +193,9 @@ impl Logger {
                 value: format!("{:?} (allowed 1 ms to 60 s)", options.flush_period),
             });
         }
-        let file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .open(&path)
-            .map_err(|e| LogError::io(&path, "create", &e))?;
+        let sink = TailFile::create(&path).map_err(|e| LogError::io(&path, "create", &e))?;
         let started = Instant::now();
-        let mut writer = RecordWriter::new(&path, TailFile::new(file), &options)?;
+        let mut writer = RecordWriter::new(&path, sink, &options)?;
         writer.write_header(config_toml, run_info)?;
 
         let (mut producer, mut consumer) = RingBuffer::new(options.queue_capacity);
@@ -313,7 +306,7 @@ struct RecordWriter {
 
 impl RecordWriter {
     fn new(path: &Path, sink: TailFile, options: &LoggerOptions) -> Result<Self, LogError> {
-        let err = |e: mcap::McapError| LogError::mcap(path, &e);
+        let err = |e: mcap::McapError| LogError::write(path, &e);
         let mut mcap = WriteOptions::new()
             .compression(options.compress.then_some(Compression::Zstd))
             // One thread: the machine's cores belong to the control loop and the simulation.
@@ -372,7 +365,7 @@ impl RecordWriter {
     }
 
     fn mcap_err(&self, e: &mcap::McapError) -> LogError {
-        LogError::mcap(&self.path, e)
+        LogError::write(&self.path, e)
     }
 
     /// Stores the run description and configuration, then flushes so the file is complete.
@@ -433,7 +426,7 @@ impl RecordWriter {
         channel.sequence = channel.sequence.wrapping_add(1);
         self.mcap
             .write_to_known_channel(&header, &self.json)
-            .map_err(|e| LogError::mcap(&self.path, &e))?;
+            .map_err(|e| LogError::write(&self.path, &e))?;
         if !matches!(which, Which::Status) {
             self.messages += 1;
         }
@@ -475,7 +468,7 @@ impl RecordWriter {
         let sink = self.mcap.into_inner();
         let bytes = sink
             .close()
-            .map_err(|e| LogError::io(&self.path, "finish", &e))?;
+            .map_err(|e| LogError::io(&self.path, "write", &e))?;
         Ok(LogStats {
             messages: self.messages,
             dropped,
@@ -494,8 +487,26 @@ enum Which {
     Status,
 }
 
-/// Drains the queue, flushes on the timer, finishes when told to stop and the queue is empty.
+/// Runs [`drain_loop`]; when writing fails, asks the run to stop (as Ctrl-C does, see
+/// [`super::request_stop`]) so that it ends soon with the error instead of computing on
+/// without a log. The file keeps the last complete end written before the failure.
 fn writer_loop(
+    w: RecordWriter,
+    queue: Consumer<LogRecord>,
+    shared: &Shared,
+    options: LoggerOptions,
+    started: Instant,
+) -> Result<LogStats, LogError> {
+    let result = drain_loop(w, queue, shared, options, started);
+    if result.is_err() {
+        shared.stop.store(true, Ordering::Release);
+        super::request_stop();
+    }
+    result
+}
+
+/// Drains the queue, flushes on the timer, finishes when told to stop and the queue is empty.
+fn drain_loop(
     mut w: RecordWriter,
     mut queue: Consumer<LogRecord>,
     shared: &Shared,
