@@ -2,10 +2,11 @@
 
 use std::io::Write;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use clap::Args;
 
-use super::{LogError, report, selftest};
+use super::{LogError, LoggerOptions, report, selftest};
 use crate::error::Error;
 
 /// Arguments of `fourbar report`.
@@ -34,6 +35,12 @@ pub struct SelftestArgs {
     /// print the throughput.
     #[arg(long)]
     pub flood: Option<u64>,
+    /// Flush period, ms (default: the logger's 500).
+    #[arg(long)]
+    pub flush_ms: Option<u64>,
+    /// Crash-test hook: write each flush page by page, pausing this long before each piece, µs.
+    #[arg(long)]
+    pub slow_writes_us: Option<u64>,
 }
 
 /// A log that cannot be read is bad input (exit code 2); one that cannot be written, a failure
@@ -98,6 +105,12 @@ pub fn run_selftest(args: &SelftestArgs) -> Result<(), Error> {
         .map_err(|e| stdout_error(&e))?;
         return Ok(());
     }
-    selftest::run(&args.path, args.seconds, &mut out).map_err(|e| to_error(&e, false))?;
+    let mut options = LoggerOptions::default();
+    if let Some(ms) = args.flush_ms {
+        options.flush_period = Duration::from_millis(ms);
+    }
+    options.slow_writes = args.slow_writes_us.map(Duration::from_micros);
+    selftest::run_with(&args.path, args.seconds, options, &mut out)
+        .map_err(|e| to_error(&e, false))?;
     Ok(())
 }

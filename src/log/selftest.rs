@@ -63,12 +63,22 @@ pub fn iteration(n: u32) -> IterationRecord {
 /// Logs the paced load into `path` for `seconds` (or until SIGINT/SIGTERM), printing
 /// `logging to PATH` once the file exists, then the counts.
 pub fn run(path: &Path, seconds: f64, out: &mut impl Write) -> Result<LogStats, LogError> {
+    run_with(path, seconds, LoggerOptions::default(), out)
+}
+
+/// [`run`] with explicit logger options (crash tests flush more often and write slowly).
+pub fn run_with(
+    path: &Path,
+    seconds: f64,
+    options: LoggerOptions,
+    out: &mut impl Write,
+) -> Result<LogStats, LogError> {
     let stop = install_sigint_flag()?;
     let (logger, mut tx) = Logger::create_with(
         path,
         CONFIG_TOML,
         &RunInfo::new("__log-selftest").with("seconds", seconds.to_string()),
-        LoggerOptions::default(),
+        options,
     )?;
     let io_err = |e: std::io::Error| LogError::io(path, "print progress for", &e);
     writeln!(out, "logging to {}", path.display()).map_err(io_err)?;

@@ -215,6 +215,20 @@ impl Planner {
     }
 }
 
+/// `write_all_at` in pieces that end at page boundaries, pausing before each (crash tests).
+fn slow_write(file: &File, bytes: &[u8], at: u64, pause: std::time::Duration) -> io::Result<()> {
+    let mut done = 0;
+    while done < bytes.len() {
+        let here = at + done as u64;
+        let room = usize::try_from((here / PAGE + 1) * PAGE - here).unwrap_or(usize::MAX);
+        let n = room.min(bytes.len() - done);
+        std::thread::sleep(pause);
+        file.write_all_at(&bytes[done..done + n], here)?;
+        done += n;
+    }
+    Ok(())
+}
+
 /// See the module documentation.
 pub(crate) struct TailFile {
     file: File,
@@ -224,12 +238,14 @@ pub(crate) struct TailFile {
     planner: Planner,
     /// A write failed: nothing more is written, so the last complete end stays in place.
     failed: Option<(io::ErrorKind, String)>,
+    /// The crash-test hook of `LoggerOptions::slow_writes`.
+    slow: Option<std::time::Duration>,
 }
 
 impl TailFile {
     /// Creates the file under a temporary name next to `path`; the first commit renames it to
     /// `path` (replacing any file there).
-    pub(crate) fn create(path: &Path) -> io::Result<Self> {
+    pub(crate) fn create(path: &Path, slow: Option<std::time::Duration>) -> io::Result<Self> {
         let name = path
             .file_name()
             .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "the path names no file"))?;
@@ -249,6 +265,7 @@ impl TailFile {
             pending: Vec::with_capacity(1 << 20),
             planner: Planner::default(),
             failed: None,
+            slow,
         })
     }
 
@@ -264,9 +281,15 @@ impl TailFile {
 
     fn run(&mut self, ops: &[Op]) -> io::Result<()> {
         for op in ops {
-            let result = match op {
-                Op::Write(at, bytes) => self.file.write_all_at(bytes, *at),
-                Op::SetLen(len) => self.file.set_len(*len),
+            let result = match (op, self.slow) {
+                (Op::Write(at, bytes), None) => self.file.write_all_at(bytes, *at),
+                (Op::Write(at, bytes), Some(pause)) => slow_write(&self.file, bytes, *at, pause),
+                (Op::SetLen(len), pause) => {
+                    if let Some(pause) = pause {
+                        std::thread::sleep(pause);
+                    }
+                    self.file.set_len(*len)
+                }
             };
             if let Err(e) = result {
                 self.failed = Some((e.kind(), e.to_string()));
@@ -573,7 +596,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("fourbar-tail-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("t.mcap");
-        let mut t = TailFile::create(&path).unwrap();
+        let mut t = TailFile::create(&path, None).unwrap();
         let mut data = MAGIC.to_vec();
         data.extend(record(3, 1));
         t.write_all(&data).unwrap();

@@ -54,6 +54,11 @@ pub struct LoggerOptions {
     pub compress: bool,
     /// Uncompressed size at which a chunk is closed even before the flush period, bytes.
     pub chunk_size_bytes: u64,
+    /// Crash-test hook (`None` in normal use): write every flush page by page and step by step
+    /// with this pause before each piece, so that a test killing the process at random instants
+    /// lands in the middle of flushes, where the kernel may stop a write.
+    #[doc(hidden)]
+    pub slow_writes: Option<Duration>,
 }
 
 impl Default for LoggerOptions {
@@ -63,6 +68,7 @@ impl Default for LoggerOptions {
             flush_period: Duration::from_millis(500),
             compress: true,
             chunk_size_bytes: 4 << 20,
+            slow_writes: None,
         }
     }
 }
@@ -193,7 +199,8 @@ impl Logger {
                 value: format!("{:?} (allowed 1 ms to 60 s)", options.flush_period),
             });
         }
-        let sink = TailFile::create(&path).map_err(|e| LogError::io(&path, "create", &e))?;
+        let sink = TailFile::create(&path, options.slow_writes)
+            .map_err(|e| LogError::io(&path, "create", &e))?;
         let started = Instant::now();
         let mut writer = RecordWriter::new(&path, sink, &options)?;
         writer.write_header(config_toml, run_info)?;
