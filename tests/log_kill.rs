@@ -132,10 +132,7 @@ fn kills_in_the_middle_of_flushes_leave_files_every_reader_opens() {
                 .wrapping_mul(6_364_136_223_846_793_005)
                 .wrapping_add(1_442_695_040_888_963_407);
             let ms = 20 + (seed >> 33) % 380;
-            (
-                dir.join(format!("k{i}.mcap")),
-                Duration::from_millis(ms),
-            )
+            (dir.join(format!("k{i}.mcap")), Duration::from_millis(ms))
         })
         .collect();
     let queue = Mutex::new(jobs.clone());
