@@ -68,7 +68,8 @@ fn stdout_error(e: &std::io::Error) -> Error {
 /// Runs `fourbar report`.
 ///
 /// # Errors
-/// [`Error::Io`] (exit code 2) naming the file when the log cannot be read or is not a run log.
+/// [`Error::Io`] (exit code 2) naming the file when the log cannot be read, is not a run log of a
+/// format this version reads, or is damaged (then after printing what precedes the damage).
 pub fn run_report(args: &ReportArgs) -> Result<(), Error> {
     let report = report::summarize(&args.file).map_err(|e| to_error(&e, true))?;
     let mut out = std::io::stdout().lock();
@@ -78,6 +79,14 @@ pub fn run_report(args: &ReportArgs) -> Result<(), Error> {
     if args.config {
         let text = report.log.config_toml.as_deref().unwrap_or("");
         writeln!(out, "--- stored configuration ---\n{text}").map_err(|e| stdout_error(&e))?;
+    }
+    // A damaged log is bad input even when what precedes the damage could be shown.
+    if let Some(reason) = &report.log.truncated {
+        out.flush().map_err(|e| stdout_error(&e))?;
+        return Err(Error::Io {
+            path: args.file.display().to_string(),
+            reason: format!("damaged log ({reason}); shown above: what precedes the damage"),
+        });
     }
     Ok(())
 }

@@ -111,6 +111,13 @@ pub enum LogError {
         /// The file.
         path: PathBuf,
     },
+    /// The run description names a log format this version does not read (or none).
+    UnsupportedFormat {
+        /// The file.
+        path: PathBuf,
+        /// The `log_format` it claims, cut to a readable length.
+        found: Option<String>,
+    },
     /// A message on one of our topics did not parse as its record type.
     BadMessage {
         /// The file.
@@ -174,6 +181,7 @@ impl LogError {
             | LogError::NotMcap { path, .. }
             | LogError::Mcap { path, .. }
             | LogError::NotFourbarLog { path }
+            | LogError::UnsupportedFormat { path, .. }
             | LogError::BadMessage { path, .. }
             | LogError::WriterPanicked { path } => Some(path),
             LogError::BadOption { .. } | LogError::Signal { .. } => None,
@@ -192,6 +200,19 @@ impl LogError {
                 "an MCAP file but not a fourbar run log (no \"{}\" metadata)",
                 records::METADATA_RUN
             ),
+            LogError::UnsupportedFormat { found, .. } => {
+                let found = match found {
+                    Some(f) if f.chars().count() > 40 => {
+                        format!("\"{}…\"", f.chars().take(40).collect::<String>())
+                    }
+                    Some(f) => format!("\"{f}\""),
+                    None => "none".into(),
+                };
+                format!(
+                    "log format {found} is not one this fourbar reads (it reads format \"{}\")",
+                    records::LOG_FORMAT_VERSION
+                )
+            }
             LogError::BadMessage {
                 topic,
                 sequence,

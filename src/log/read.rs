@@ -112,6 +112,10 @@ impl<'a> Records<'a> {
             .with_skip_end_magic(true)
             .with_validate_chunk_crcs(true)
             .with_prevalidate_chunk_crcs(true)
+            // A finished file carries both crcs (a killed run's provisional end has 0, "not
+            // computed"): a flipped byte outside the chunks is then found too.
+            .with_validate_data_section_crc(true)
+            .with_validate_summary_section_crc(true)
             .with_record_length_limit(RECORD_LIMIT_BYTES);
         Self {
             rest: bytes,
@@ -155,7 +159,9 @@ fn decode<T: DeserializeOwned>(
 /// Reads a run log. See the [module documentation](self) for what is tolerated.
 ///
 /// Errors: the file cannot be read, is not MCAP, is damaged before the run description, is an
-/// MCAP file of someone else, or holds a message on one of our topics that does not parse.
+/// MCAP file of someone else, claims a log format other than
+/// [`LOG_FORMAT_VERSION`](rec::LOG_FORMAT_VERSION), or holds a message on one of our topics that
+/// does not parse.
 pub fn read_log(path: impl AsRef<Path>, options: &ReadOptions) -> Result<RunLog, LogError> {
     let path = path.as_ref();
     let bytes = std::fs::read(path).map_err(|e| LogError::io(path, "read", &e))?;
@@ -233,6 +239,13 @@ pub fn parse_log(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Run
             None => LogError::NotFourbarLog {
                 path: path.to_path_buf(),
             },
+        });
+    }
+    let format = log.run.get("log_format").map(String::as_str);
+    if format != Some(rec::LOG_FORMAT_VERSION.to_string().as_str()) {
+        return Err(LogError::UnsupportedFormat {
+            path: path.to_path_buf(),
+            found: format.map(str::to_string),
         });
     }
     log.config_toml = config_from_attachment.or_else(|| log.run.get("config_toml").cloned());
