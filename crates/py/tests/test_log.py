@@ -108,3 +108,44 @@ def test_read_log_errors(tmp_path: Path) -> None:
     junk.write_bytes(b"not an mcap file at all")
     with pytest.raises(ValueError, match=r"junk.mcap"):
         fourbar.read_log(junk)
+
+
+def _foreign_log(path: Path, compression: str, log_format: str) -> None:
+    """A log in fourbar's layout written by the Python `mcap` library, not by fourbar."""
+    from mcap.writer import CompressionType, Writer
+
+    with open(path, "wb") as f:
+        w = Writer(f, compression=CompressionType[compression])
+        w.start(profile="", library="python mcap")
+        w.add_metadata("fourbar.run", {"log_format": log_format, "command": "simulate"})
+        schema = w.register_schema(name="fourbar.IterationRecord", encoding="jsonschema", data=b"{}")
+        channel = w.register_channel(topic="/fourbar/iteration", message_encoding="json", schema_id=schema)
+        for n in (1, 2, 3):
+            record = {
+                "t_s": float(n),
+                "iteration": n,
+                "rms_rad": 0.5 / n,
+                "max_abs_rad": 1.0 / n,
+                "rms_ratio": 1.0 / n,
+                "max_ratio": 1.0 / n,
+                "watchdog_event": "none",
+            }
+            w.add_message(channel, log_time=n * 10**9, data=json.dumps(record).encode(), publish_time=n * 10**9)
+        w.finish()  # type: ignore[no-untyped-call]  # untyped in the mcap package
+
+
+def test_read_log_of_an_lz4_log_written_by_python_mcap(tmp_path: Path) -> None:
+    pytest.importorskip("lz4.frame", reason="the Python mcap writer needs `lz4` for LZ4 chunks")
+    path = tmp_path / "lz4.mcap"
+    _foreign_log(path, "LZ4", "1")
+    assert b"lz4" in path.read_bytes()
+    log = fourbar.read_log(path)
+    np.testing.assert_array_equal(log.iteration, [1, 2, 3])
+    np.testing.assert_array_equal(log.rms_rad, [0.5, 0.25, 0.5 / 3])
+
+
+def test_read_log_refuses_an_unknown_log_format(tmp_path: Path) -> None:
+    path = tmp_path / "future.mcap"
+    _foreign_log(path, "NONE", "999")
+    with pytest.raises(ValueError, match=r'log format "999" is not one this fourbar reads'):
+        fourbar.read_log(path)
