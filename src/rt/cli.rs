@@ -266,6 +266,9 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
             reason: "the real-time thread panicked".into(),
         })
     });
+    // A failed log write (a full disk) stops the run like Ctrl-C does; it is reported as the
+    // failure it is (exit code 1), not as an interruption.
+    let mut log_failure = None;
     if let Some(l) = logger {
         let path = l.path().display().to_string();
         match l.finish() {
@@ -273,11 +276,19 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
                 "log: {path} ({} messages, {} dropped)",
                 stats.messages, stats.dropped
             ),
-            Err(e) => eprintln!("log: {path}: {e}"),
+            Err(e) => {
+                log_failure = Some(Error::Write {
+                    path,
+                    reason: e.reason(),
+                });
+            }
         }
     }
     let summary = result?;
     println!("{summary}");
+    if let Some(e) = log_failure {
+        return Err(e);
+    }
     if summary.interrupted {
         return Err(Error::Cancelled {
             completed: summary.iterations.len(),
