@@ -2,9 +2,12 @@
 //!
 //! The reader scans the file from start to end (chunks decompressed on the way) rather than
 //! trusting the summary index, so the same code reads a finished log, a log whose run was
-//! killed (it ends at the provisional end of the last flush and has no index), and a log cut
-//! short by a copy or a full disk (reading stops at the first damaged record and
-//! [`RunLog::truncated`] says why; everything before it is kept).
+//! killed or hit a full disk (it ends at the provisional end of the last flush and has no
+//! index), and a damaged log, e.g. one cut short by an interrupted copy (reading stops at the
+//! first damaged record and [`RunLog::truncated`] says why; everything before it is kept). Chunk
+//! crcs are checked before any message of a chunk is returned, and in a finished log the data-
+//! and summary-section crcs too, so a flipped byte anywhere past the leading magic is noticed.
+//! Chunks may be zstd- or LZ4-compressed (the latter as other MCAP writers produce them).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -1,4 +1,7 @@
 //! `fourbar report FILE.mcap`: the per-iteration summary of a run log, printed back.
+//!
+//! A damaged log is still summarized up to the damage, with a warning line; the command then
+//! fails with exit code 2 (see `cli.rs`), as for any bad input.
 
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
