@@ -399,10 +399,7 @@ impl Config {
     /// [`Error::Io`] when the file cannot be read; [`Error::Config`] naming the file, the field
     /// (and its line and column when known) and the reason otherwise.
     pub fn from_file(path: &Path) -> Result<Self, Error> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
+        let text = crate::error::read_text(path)?;
         let mut cfg = Self::from_toml_str(&text, &path.display().to_string())?;
         // `model.file` is written relative to the configuration file, so a configuration and
         // its mechanism file move together.

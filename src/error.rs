@@ -81,15 +81,29 @@ pub enum Error {
     },
 }
 
+/// The signal that cancelled the run (0: none yet); the signal handlers store it.
+#[must_use]
+pub fn cancel_signal() -> &'static std::sync::Arc<std::sync::atomic::AtomicUsize> {
+    static SIGNAL: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicUsize>> =
+        std::sync::OnceLock::new();
+    SIGNAL.get_or_init(|| std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0)))
+}
+
 impl Error {
-    /// The process exit code: 2 for bad input, 1 for a failure while running, 130 for SIGINT.
+    /// The process exit code: 2 for bad input, 1 for a failure while running, 128 + the signal
+    /// for a cancelled run (130 for SIGINT, 143 for SIGTERM).
     #[must_use]
     pub fn exit_code(&self) -> i32 {
         match self {
             Self::Config(_) | Self::Io { .. } => 2,
             Self::Write { .. } | Self::Simulation { .. } | Self::Drive { .. } => 1,
             Self::Model(e) => i32::from(e.exit_code()),
-            Self::Cancelled { .. } => 130,
+            Self::Cancelled { .. } => {
+                match cancel_signal().load(std::sync::atomic::Ordering::Relaxed) {
+                    0 => 130,
+                    s => 128 + i32::try_from(s).unwrap_or(2),
+                }
+            }
         }
     }
 
@@ -141,6 +155,18 @@ impl fmt::Display for Error {
 }
 
 impl std::error::Error for Error {}
+
+/// The text of a configuration or mechanism file a user names: a regular file of at most
+/// [`prototype::input::MAX_TEXT_BYTES`].
+///
+/// # Errors
+/// [`Error::Io`] naming the file and why it was not read.
+pub fn read_text(path: &std::path::Path) -> Result<String, Error> {
+    prototype::input::read_text(path, prototype::input::MAX_TEXT_BYTES).map_err(|e| Error::Io {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })
+}
 
 #[cfg(test)]
 mod tests {

@@ -43,9 +43,8 @@ pub fn run(args: &AnalyzeArgs) -> Result<(), Error> {
     };
     let report = analyze(&cfg, &options)?;
     if args.json {
-        println!("{}", report.json()?);
+        crate::cli::out(format_args!("{}\n", report.json()?))
     } else {
-        print!("{}", report.text());
+        crate::cli::out(report.text())
     }
-    Ok(())
 }

@@ -21,6 +21,5 @@ pub struct ConfigArgs {
 /// The file's configuration error.
 pub fn run(args: &ConfigArgs) -> Result<(), Error> {
     let cfg = super::load_config(args.config.as_deref())?;
-    print!("{}", cfg.to_commented_toml());
-    Ok(())
+    super::out(cfg.to_commented_toml())
 }

@@ -145,10 +145,7 @@ impl AngleColumns {
             .as_deref()
             .unwrap_or_else(|| std::path::Path::new(""));
         let import = |e| Error::Model(prototype::cli::CliError::Import(e));
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
+        let text = crate::error::read_text(path)?;
         let (_, desc) = prototype::parse_str(&text, &path.display().to_string()).map_err(import)?;
         let prismatic = |i: usize| {
             m.joint_name(i).is_some_and(|name| {
@@ -245,8 +242,7 @@ pub fn run(args: &InverseDynamicsArgs) -> Result<(), Error> {
         }
         Output::File(path) => {
             super::write_file(&path, &csv)?;
-            println!("{summary}");
-            println!("wrote {}", path.display());
+            super::out(format_args!("{summary}\nwrote {}\n", path.display()))?;
         }
     }
     Ok(())

@@ -115,6 +115,22 @@ impl std::str::FromStr for Output {
     }
 }
 
+/// Writes `text` to standard output and flushes it: a full disk or closed pipe behind stdout
+/// (`> /dev/full`) is an [`Error::Write`], not a panic as with `print!`.
+///
+/// # Errors
+/// [`Error::Write`] naming standard output.
+pub fn out(text: impl std::fmt::Display) -> Result<(), Error> {
+    use std::io::Write as _;
+    let mut o = std::io::stdout().lock();
+    write!(o, "{text}")
+        .and_then(|()| o.flush())
+        .map_err(|e| Error::Write {
+            path: "stdout".to_owned(),
+            reason: e.to_string(),
+        })
+}
+
 /// Writes `text` to a file, mapping the failure to [`Error::Write`].
 ///
 /// # Errors

@@ -57,10 +57,10 @@ pub fn run(args: &ReproduceArgs) -> Result<(), Error> {
     };
     let results = run_all(&base, &choices)?;
     let text = markdown(&results, &choices);
-    print!("{text}");
+    super::out(&text)?;
     if let Some(path) = &args.output {
         super::write_file(path, &text)?;
-        println!("\nwrote {}", path.display());
+        super::out(format_args!("\nwrote {}\n", path.display()))?;
     }
     Ok(())
 }

@@ -293,6 +293,75 @@ struct Progress {
     cycle_s: f64,
     every: usize,
     iterations: usize,
+    /// The rows of the summary table (iterations of [`TABLE_ITERATIONS`]) and the last one:
+    /// memory does not grow with the iterations.
+    table: Vec<IterationMetrics>,
+    last: Option<IterationMetrics>,
+    csv: Option<MetricsCsv>,
+}
+
+/// The metrics CSV, written row by row as iterations complete (opened before the run, so a
+/// path that cannot be written is refused before any computing).
+struct MetricsCsv {
+    path: PathBuf,
+    out: std::io::BufWriter<std::fs::File>,
+    first: Option<(f64, f64)>,
+    error: Option<std::io::Error>,
+}
+
+impl MetricsCsv {
+    fn create(path: &std::path::Path) -> Result<Self, Error> {
+        let write_err = |p: &std::path::Path, e: &std::io::Error| Error::Write {
+            path: p.display().to_string(),
+            reason: e.to_string(),
+        };
+        if path.is_dir() {
+            return Err(Error::Write {
+                path: path.display().to_string(),
+                reason: "is a directory (name a file)".to_owned(),
+            });
+        }
+        if let Some(dir) = path.parent()
+            && !dir.as_os_str().is_empty()
+        {
+            std::fs::create_dir_all(dir).map_err(|e| write_err(dir, &e))?;
+        }
+        let file = std::fs::File::create(path).map_err(|e| write_err(path, &e))?;
+        let mut csv = Self {
+            path: path.to_path_buf(),
+            out: std::io::BufWriter::new(file),
+            first: None,
+            error: None,
+        };
+        csv.write(METRICS_CSV_HEADER);
+        Ok(csv)
+    }
+
+    fn write(&mut self, line: &str) {
+        use std::io::Write as _;
+        if self.error.is_none()
+            && let Err(e) = self.out.write_all(line.as_bytes())
+        {
+            self.error = Some(e);
+        }
+    }
+
+    fn row(&mut self, m: &IterationMetrics) {
+        let (r1, m1) = *self.first.get_or_insert((m.rms_rad, m.max_abs_rad));
+        self.write(&metrics_csv_row(m, r1, m1));
+    }
+
+    fn finish(mut self) -> Result<PathBuf, Error> {
+        use std::io::Write as _;
+        let flushed = self.out.flush();
+        match self.error.take().map_or(flushed, Err) {
+            Ok(()) => Ok(self.path),
+            Err(e) => Err(Error::Write {
+                path: self.path.display().to_string(),
+                reason: e.to_string(),
+            }),
+        }
+    }
 }
 
 impl RunSink for Progress {
@@ -355,6 +424,13 @@ impl RunSink for Progress {
                 watchdog_event: event,
             });
         }
+        if TABLE_ITERATIONS.contains(&m.iteration) {
+            self.table.push(*m);
+        }
+        self.last = Some(*m);
+        if let Some(csv) = self.csv.as_mut() {
+            csv.row(m);
+        }
         self.bar.inc(1);
         if m.iteration % 10 == 0 || m.iteration == 1 {
             self.bar.set_message(format!(
@@ -370,7 +446,8 @@ impl RunSink for Progress {
 pub const TABLE_ITERATIONS: [usize; 8] = [1, 2, 5, 10, 20, 50, 100, 200];
 
 /// The summary table: iterations 1, 2, 5, 10, 20, 50, 100, 200 (those run, plus the last),
-/// RMS and max |e| in rad and their ratios to iteration 1.
+/// RMS and max |e| in rad and their ratios to iteration 1. `metrics` holds at least those
+/// iterations, in order, starting with iteration 1 (every iteration, or only those shown).
 #[must_use]
 pub fn summary_table(metrics: &[IterationMetrics]) -> String {
     let mut out = String::new();
@@ -382,17 +459,11 @@ pub fn summary_table(metrics: &[IterationMetrics]) -> String {
         "{:>9}  {:>12}  {:>10}  {:>12}  {:>10}  learning",
         "iteration", "RMS [rad]", "RMS/RMS1", "max|e| [rad]", "max/max1"
     );
-    let last = metrics.len();
-    let mut shown: Vec<usize> = TABLE_ITERATIONS
+    let last = metrics.last().map_or(0, |m| m.iteration);
+    for m in metrics
         .iter()
-        .copied()
-        .filter(|&k| k <= last)
-        .collect();
-    if shown.last() != Some(&last) {
-        shown.push(last);
-    }
-    for k in shown {
-        let m = &metrics[k - 1];
+        .filter(|m| TABLE_ITERATIONS.contains(&m.iteration) || m.iteration == last)
+    {
         let _ = writeln!(
             out,
             "{:>9}  {:>12.4e}  {:>10.3e}  {:>12.4e}  {:>10.3e}  {}",
@@ -417,17 +488,28 @@ pub fn state_name(s: ilc::LearningState) -> &'static str {
     }
 }
 
-/// The metrics CSV: `iteration,rms_rad,max_abs_rad,...`.
+/// The metrics CSV's header line.
+pub const METRICS_CSV_HEADER: &str = "iteration,rms_rad,max_abs_rad,rms_ratio,max_ratio,rms_measured_rad,max_abs_measured_rad,\
+     max_abs_tau_link_nm,max_abs_tau_motor_nm,rms_correction,saturated_samples,learning\n";
+
+/// The metrics CSV: [`METRICS_CSV_HEADER`], then one row per iteration.
 #[must_use]
 pub fn metrics_csv(metrics: &[IterationMetrics]) -> String {
-    let mut s = String::from(
-        "iteration,rms_rad,max_abs_rad,rms_ratio,max_ratio,rms_measured_rad,max_abs_measured_rad,\
-         max_abs_tau_link_nm,max_abs_tau_motor_nm,rms_correction,saturated_samples,learning\n",
-    );
+    let mut s = String::from(METRICS_CSV_HEADER);
     let (r1, m1) = metrics
         .first()
         .map_or((1.0, 1.0), |m| (m.rms_rad, m.max_abs_rad));
     for m in metrics {
+        s.push_str(&metrics_csv_row(m, r1, m1));
+    }
+    s
+}
+
+/// One row of the metrics CSV; `r1`, `m1`: iteration 1's RMS and max |e|.
+#[must_use]
+pub fn metrics_csv_row(m: &IterationMetrics, r1: f64, m1: f64) -> String {
+    let mut s = String::new();
+    {
         let _ = writeln!(
             s,
             "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{}",
@@ -507,14 +589,19 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
     let cancel = crate::log::install_sigint_flag().ok();
     let options = RunOptions {
         cancel: cancel.as_deref(),
+        // The table and the CSV take the metrics as they come: memory stays flat in K.
+        drop_metrics: true,
         ..RunOptions::default()
     };
+    // Outputs are checked (and opened) before anything is computed.
+    let csv = args
+        .metrics_csv
+        .as_deref()
+        .map(MetricsCsv::create)
+        .transpose()?;
     let (logger, sender) = if cfg.log.enabled {
         let path = log_path(&cfg.log.directory);
-        std::fs::create_dir_all(&cfg.log.directory).map_err(|e| Error::Write {
-            path: cfg.log.directory.clone(),
-            reason: e.to_string(),
-        })?;
+        create_log_dir(&cfg.log.directory)?;
         let config_toml = toml::to_string(&cfg).unwrap_or_default();
         let info = LogRunInfo::new("simulate").with("summary", describe(&cfg));
         let (logger, tx) =
@@ -536,6 +623,9 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         cycle_s: cfg.trajectory.period_s(),
         every: cfg.log.sample_every_iterations.max(1) as usize,
         iterations: cfg.simulation.iterations as usize,
+        table: Vec::with_capacity(TABLE_ITERATIONS.len() + 1),
+        last: None,
+        csv,
     };
     eprintln!("{}", describe(&cfg));
     let outcome = crate::runner::run_with_models(
@@ -559,18 +649,28 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         }
         None => None,
     };
+    let csv = progress.csv.take().map(MetricsCsv::finish);
     let result = outcome?;
-    report(args, &result)?;
+    let mut table = std::mem::take(&mut progress.table);
+    if let Some(last) = progress.last
+        && table.last().is_none_or(|t| t.iteration != last.iteration)
+    {
+        table.push(last);
+    }
+    report(&table, &result)?;
+    if let Some(csv) = csv {
+        super::out(format_args!("metrics: {}\n", csv?.display()))?;
+    }
     if let Some((path, stats)) = log_stats {
         // Display only: precision loss above 2^52 bytes is irrelevant.
         #[allow(clippy::cast_precision_loss)]
         let mb = stats.bytes as f64 / 1e6;
-        println!(
-            "log: {} ({} messages, {} dropped, {mb:.1} MB)",
+        super::out(format_args!(
+            "log: {} ({} messages, {} dropped, {mb:.1} MB)\n",
             path.display(),
             stats.messages,
             stats.dropped,
-        );
+        ))?;
     }
     if result.cancelled {
         return Err(Error::Cancelled {
@@ -610,10 +710,30 @@ fn civil_from_days(days: u64) -> (u64, u64, u64) {
     (y, m, d)
 }
 
-fn report(args: &SimulateArgs, result: &RunResult) -> Result<(), Error> {
-    print!("{}", summary_table(&result.metrics));
+/// Creates the log directory; a path that exists but is not a directory is named as such
+/// (`create_dir_all` would only say "File exists").
+///
+/// # Errors
+/// [`Error::Write`] naming the directory.
+pub fn create_log_dir(dir: &str) -> Result<(), Error> {
+    let p = std::path::Path::new(dir);
+    if p.exists() && !p.is_dir() {
+        return Err(Error::Write {
+            path: dir.to_owned(),
+            reason: "not a directory (the log directory must be one)".to_owned(),
+        });
+    }
+    std::fs::create_dir_all(p).map_err(|e| Error::Write {
+        path: dir.to_owned(),
+        reason: e.to_string(),
+    })
+}
+
+fn report(table: &[IterationMetrics], result: &RunResult) -> Result<(), Error> {
+    let mut text = summary_table(table);
     for e in &result.watchdog_events {
-        println!(
+        let _ = writeln!(
+            text,
             "watchdog at iteration {}: {:?}; {:?} (restored iteration {})",
             e.iteration + 1,
             e.trigger,
@@ -621,11 +741,7 @@ fn report(args: &SimulateArgs, result: &RunResult) -> Result<(), Error> {
             e.restored_iteration + 1
         );
     }
-    if let Some(path) = &args.metrics_csv {
-        super::write_file(path, &metrics_csv(&result.metrics))?;
-        println!("metrics: {}", path.display());
-    }
-    Ok(())
+    super::out(text)
 }
 
 #[cfg(test)]

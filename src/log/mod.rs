@@ -215,8 +215,8 @@ impl std::error::Error for LogError {}
 /// Returns a flag that becomes `true` on SIGINT (Ctrl-C) or SIGTERM, for the run loop to poll
 /// so that it can stop at a clean point and [`Logger::finish`] writes a complete file.
 ///
-/// A second signal while the flag is already set ends the process at once (exit code 130), so a
-/// stuck shutdown can still be interrupted. Calling this again returns the same flag.
+/// A second signal while the flag is already set ends the process at once (exit code 128 + the
+/// signal: 130, 143), so a stuck shutdown can still be interrupted. Calling this again returns the same flag.
 pub fn install_sigint_flag() -> Result<Arc<AtomicBool>, LogError> {
     static FLAG: Mutex<Option<Arc<AtomicBool>>> = Mutex::new(None);
     // A poisoned lock only means another caller panicked between the check and the store;
@@ -231,7 +231,16 @@ pub fn install_sigint_flag() -> Result<Arc<AtomicBool>, LogError> {
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         // Order matters: the conditional shutdown sees the flag as it was before this signal,
         // so only a second signal terminates.
-        signal_hook::flag::register_conditional_shutdown(signal, 130, Arc::clone(&flag))
+        signal_hook::flag::register_conditional_shutdown(signal, 128 + signal, Arc::clone(&flag))
+            .and_then(|_| {
+                #[allow(clippy::cast_sign_loss)]
+                let number = signal as usize;
+                signal_hook::flag::register_usize(
+                    signal,
+                    Arc::clone(crate::error::cancel_signal()),
+                    number,
+                )
+            })
             .and_then(|_| signal_hook::flag::register(signal, Arc::clone(&flag)))
             .map_err(|e| LogError::Signal {
                 message: e.to_string(),

@@ -99,10 +99,7 @@ fn load_master_config(path: Option<&PathBuf>) -> Result<MasterConfig, Error> {
     let Some(p) = path else {
         return Ok(MasterConfig::default());
     };
-    let text = std::fs::read_to_string(p).map_err(|e| Error::Io {
-        path: p.display().to_string(),
-        reason: e.to_string(),
-    })?;
+    let text = crate::error::read_text(p)?;
     toml::from_str(&text).map_err(|e| config_err(&p.display().to_string(), e.to_string()))
 }
 
@@ -277,7 +274,7 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
         }
     }
     let summary = result?;
-    println!("{summary}");
+    crate::cli::out(format_args!("{summary}\n"))?;
     if summary.interrupted {
         return Err(Error::Cancelled {
             completed: summary.iterations.len(),

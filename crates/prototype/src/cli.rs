@@ -125,6 +125,18 @@ pub fn summary(file: &str, model: &crate::PlanarModel, report: &ValidationReport
     )
 }
 
+/// Writes to standard output; a failed write (`> /dev/full`) is an error, not a panic.
+fn out(text: &str) -> Result<(), CliError> {
+    use std::io::Write as _;
+    let mut o = std::io::stdout().lock();
+    o.write_all(text.as_bytes())
+        .and_then(|()| o.flush())
+        .map_err(|e| CliError::Write {
+            path: "stdout".to_owned(),
+            reason: e.to_string(),
+        })
+}
+
 /// Runs `fourbar validate-model`: imports the file, compares, writes the CSV if asked, prints
 /// the summary to standard output (standard error when the CSV goes to standard output).
 ///
@@ -153,7 +165,7 @@ pub fn run(args: &ValidateModelArgs) -> Result<ValidationReport, CliError> {
     let text = summary(&args.file.display().to_string(), &model, &report);
     match &args.csv {
         Some(path) if path.as_os_str() == "-" => {
-            print!("{}", report.to_csv());
+            out(&report.to_csv())?;
             eprintln!("{text}");
         }
         Some(path) => {
@@ -161,9 +173,9 @@ pub fn run(args: &ValidateModelArgs) -> Result<ValidationReport, CliError> {
                 path: path.display().to_string(),
                 reason: e.to_string(),
             })?;
-            println!("{text}");
+            out(&format!("{text}\n"))?;
         }
-        None => println!("{text}"),
+        None => out(&format!("{text}\n"))?,
     }
     if report.passed() {
         Ok(report)

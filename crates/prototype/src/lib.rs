@@ -3,6 +3,7 @@
 pub mod cli;
 pub mod description;
 pub mod error;
+pub mod input;
 pub mod mjcf;
 pub mod planar;
 pub mod urdf;
@@ -74,7 +75,7 @@ pub fn load_str(text: &str, file: &str) -> Result<PlanarModel, ImportError> {
 pub fn load(path: impl AsRef<Path>) -> Result<PlanarModel, ImportError> {
     let path = path.as_ref();
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ImportError {
+    let text = input::read_text(path, input::MAX_TEXT_BYTES).map_err(|e| ImportError {
         file: file.clone(),
         location: Location::default(),
         kind: ErrorKind::Io {

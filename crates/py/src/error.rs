@@ -171,19 +171,19 @@ impl From<Error> for PyErr {
 }
 
 impl Error {
-    /// Wraps an I/O error on `path`, keeping "not found" distinct so Python raises
-    /// `FileNotFoundError`.
-    pub(crate) fn io(path: &str, e: &std::io::Error) -> Self {
-        if e.kind() == std::io::ErrorKind::NotFound {
-            Self::FileNotFound {
-                path: path.to_owned(),
-            }
-        } else {
-            Self::Io {
-                path: path.to_owned(),
-                message: e.to_string(),
-            }
-        }
+    /// Reads a configuration or model file: a regular file of bounded size (a device such as
+    /// `/dev/zero` would otherwise be read until memory runs out).
+    pub(crate) fn read_text(path: &std::path::Path, shown: &str) -> Result<String, Self> {
+        use prototype::input::{InputError, MAX_TEXT_BYTES, read_text};
+        read_text(path, MAX_TEXT_BYTES).map_err(|e| match e {
+            InputError::Io(_) if !path.exists() => Self::FileNotFound {
+                path: shown.to_owned(),
+            },
+            other => Self::Io {
+                path: shown.to_owned(),
+                message: other.to_string(),
+            },
+        })
     }
 }
 

@@ -88,7 +88,7 @@ impl PyRobot {
     #[classmethod]
     fn from_toml(_cls: &Bound<'_, PyType>, path: PathBuf) -> Result<Self, Error> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&shown, &e))?;
+        let text = Error::read_text(&path, &shown)?;
         let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| Error::Config {
             message: format!("{shown}: {}", e.to_string().trim()),
         })?;

@@ -81,7 +81,7 @@ pub fn build_config(
                 message: "config must be None, a dict, or the path of a TOML file".to_owned(),
             })?;
             let shown = path.display().to_string();
-            let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&shown, &e))?;
+            let text = Error::read_text(&path, &shown)?;
             let t: toml::Table = text.parse().map_err(|e: toml::de::Error| Error::Config {
                 message: format!("{shown}: {}", e.to_string().trim()),
             })?;
