@@ -563,8 +563,11 @@ impl Config {
         if self.log.sample_every_iterations == 0 {
             return bad("log.sample_every_iterations", "must be >= 1".to_owned());
         }
-        if s.substeps == 0 {
-            return bad("simulation.substeps", "must be >= 1".to_owned());
+        if s.substeps == 0 || s.substeps > MAX_SUBSTEPS {
+            return bad(
+                "simulation.substeps",
+                format!("must be 1..={MAX_SUBSTEPS}, got {}", s.substeps),
+            );
         }
         match samples_per_cycle(self.trajectory.period_s(), s.period_s) {
             Err(reason) => return bad("simulation.period_s", reason),
@@ -643,6 +646,9 @@ impl Config {
         commented_toml(self)
     }
 }
+
+/// Most integrator steps per control period.
+pub const MAX_SUBSTEPS: u32 = 10_000;
 
 /// The number of whole control periods in one cycle.
 ///

@@ -39,8 +39,8 @@ pub struct RunOptions<'a> {
     pub keep_series: bool,
     /// Do not keep [`RunResult::metrics`] (only the sink sees them): constant memory in K.
     pub drop_metrics: bool,
-    /// Checked between cycles; when set, the run stops and returns what it has, with
-    /// [`RunResult::cancelled`] set.
+    /// Checked at every sample; when set, the run stops and returns the cycles it completed
+    /// (a cycle in progress is dropped), with [`RunResult::cancelled`] set.
     pub cancel: Option<&'a AtomicBool>,
 }
 
@@ -167,6 +167,20 @@ pub struct Series {
     pub tau_link_nm: Vec<f64>,
     /// Motor-side torque applied, N·m.
     pub tau_motor_nm: Vec<f64>,
+}
+
+impl Series {
+    fn matrices(&mut self) -> [&mut Vec<f64>; SERIES_MATRICES] {
+        [
+            &mut self.theta_rad,
+            &mut self.theta_d_rad_s,
+            &mut self.error_rad,
+            &mut self.reference_rad,
+            &mut self.correction,
+            &mut self.tau_link_nm,
+            &mut self.tau_motor_nm,
+        ]
+    }
 }
 
 /// The outcome of a run.
@@ -399,6 +413,56 @@ struct Recorder {
     series: Series,
 }
 
+/// The per-sample matrices of [`Series`] (7 of them, iterations × samples).
+const SERIES_MATRICES: usize = 7;
+
+/// The machine's physical memory, bytes (`None` when the system does not say).
+fn physical_memory_bytes() -> Option<u64> {
+    // SAFETY: sysconf has no preconditions; it returns -1 for an unknown name.
+    let (pages, page) = unsafe {
+        (
+            libc::sysconf(libc::_SC_PHYS_PAGES),
+            libc::sysconf(libc::_SC_PAGESIZE),
+        )
+    };
+    let pages = u64::try_from(pages).ok()?;
+    let page = u64::try_from(page).ok()?;
+    pages.checked_mul(page)
+}
+
+/// Refuses, before the run, to keep more than the machine's memory: the per-iteration
+/// metrics (unless dropped) and, with [`RunOptions::keep_series`], every sample.
+fn check_kept_memory(options: &RunOptions<'_>, iterations: usize, n: usize) -> Result<(), Error> {
+    let mut bytes: u128 = 0;
+    let mut what = Vec::new();
+    if !options.drop_metrics {
+        bytes += (iterations as u128) * (core::mem::size_of::<IterationMetrics>() as u128);
+        what.push("per-iteration metrics");
+    }
+    if options.keep_series {
+        bytes += (iterations as u128) * (n as u128) * (SERIES_MATRICES as u128) * 8;
+        what.push("every sample");
+    }
+    let Some(memory) = physical_memory_bytes() else {
+        return Ok(());
+    };
+    if bytes > u128::from(memory) {
+        #[allow(clippy::cast_precision_loss)]
+        let gb = |b: u128| b as f64 / 1e9;
+        return Err(Error::field(
+            "simulation.iterations",
+            format!(
+                "keeping {} of {iterations} iterations needs {:.1} GB, more than this machine's \
+                 {:.1} GB of memory (run fewer iterations, or keep less)",
+                what.join(" and "),
+                gb(bytes),
+                gb(u128::from(memory))
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl Recorder {
     fn new(samples: usize, iterations: usize, period_s: f64) -> Self {
         let cap = samples * iterations;
@@ -407,15 +471,7 @@ impl Recorder {
             samples,
             ..Series::default()
         };
-        for v in [
-            &mut series.theta_rad,
-            &mut series.theta_d_rad_s,
-            &mut series.error_rad,
-            &mut series.reference_rad,
-            &mut series.correction,
-            &mut series.tau_link_nm,
-            &mut series.tau_motor_nm,
-        ] {
+        for v in series.matrices() {
             v.reserve_exact(cap);
         }
         #[allow(clippy::cast_precision_loss)]
@@ -479,6 +535,7 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
         .map_or(f64::INFINITY, |l| l * plant.model.transmission_ratio());
     let ratio = plant.model.transmission_ratio();
 
+    check_kept_memory(options, iterations, n)?;
     let wants_samples = sink.wants_samples();
     let mut recorder = options
         .keep_series
@@ -487,9 +544,6 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
         samples_per_cycle: n,
         ..RunResult::default()
     };
-    if !options.drop_metrics {
-        result.metrics.reserve_exact(iterations);
-    }
     sink.on_start(&RunInfo {
         config: cfg,
         samples_per_cycle: n,
@@ -502,11 +556,8 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
         source,
     };
     let mut integral_state = 0.0;
-    for k in 1..=iterations {
-        if options.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-            result.cancelled = true;
-            break;
-        }
+    let cancelled = || options.cancel.is_some_and(|c| c.load(Ordering::Relaxed));
+    'cycles: for k in 1..=iterations {
         if k > 1 && sim.operation == Operation::Reset {
             plant.theta1_rad = theta0;
             plant.theta1d_rad_s = 0.0;
@@ -518,6 +569,21 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
         #[allow(clippy::cast_precision_loss)]
         let t_cycle0 = (k - 1) as f64 * n as f64 * period_s;
         for i in 0..n {
+            // At every sample, not only between cycles: a cycle can take long (many substeps,
+            // a long cycle), and Ctrl-C must answer within a fraction of a second.
+            if cancelled() {
+                result.cancelled = true;
+                if let Some(r) = recorder.as_mut() {
+                    let keep = r.series.iterations * n;
+                    for v in r.series.matrices() {
+                        v.truncate(keep);
+                    }
+                    if keep == 0 {
+                        r.series.desired_rad.clear();
+                    }
+                }
+                break 'cycles;
+            }
             let (theta, theta_d) = (plant.theta1_rad, plant.theta1d_rad_s);
             let (tm, tdm) = match sim.timing {
                 Timing::Sampled => sensor.sample(theta, theta_d),
@@ -703,6 +769,54 @@ mod tests {
         assert!(r.cancelled);
         assert_eq!(r.completed_iterations, 2);
         assert_eq!(r.metrics.len(), 2);
+    }
+
+    #[test]
+    fn a_kept_series_larger_than_memory_is_refused_before_running() {
+        let cfg = short(u32::MAX);
+        let keep = RunOptions {
+            keep_series: true,
+            ..RunOptions::default()
+        };
+        let e = run(&cfg, &keep, &mut ()).unwrap_err();
+        let msg = e.to_string();
+        assert_eq!(e.exit_code(), 2, "{msg}");
+        // 4294967295 iterations x (3000 samples x 7 x 8 B + the metrics).
+        assert!(msg.contains("needs 72"), "{msg}");
+        assert!(msg.contains("GB of memory"), "{msg}");
+    }
+
+    #[test]
+    fn cancellation_within_a_cycle_drops_the_partial_cycle() {
+        struct StopAt<'a>(&'a AtomicBool);
+        impl RunSink for StopAt<'_> {
+            fn wants_samples(&self) -> bool {
+                true
+            }
+            fn on_sample(&mut self, r: &SampleRecord) {
+                if r.iteration == 2 && r.step.sample_index == 100 {
+                    self.0.store(true, Ordering::Relaxed);
+                }
+            }
+        }
+        let flag = AtomicBool::new(false);
+        let r = run(
+            &short(5),
+            &RunOptions {
+                cancel: Some(&flag),
+                keep_series: true,
+                ..RunOptions::default()
+            },
+            &mut StopAt(&flag),
+        )
+        .unwrap();
+        assert!(r.cancelled);
+        assert_eq!((r.completed_iterations, r.metrics.len()), (1, 1));
+        let s = r.series.unwrap();
+        assert_eq!(
+            (s.iterations, s.theta_rad.len(), s.tau_motor_nm.len()),
+            (1, 3000, 3000)
+        );
     }
 
     #[test]
