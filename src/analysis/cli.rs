@@ -3,7 +3,7 @@
 
 use clap::Args;
 
-use super::{AnalysisOptions, analyze};
+use super::{AnalysisOptions, analyze_cancellable};
 use crate::cli::simulate::{SimulateArgs, effective_config};
 use crate::error::Error;
 
@@ -36,12 +36,13 @@ pub struct AnalyzeArgs {
 pub fn run(args: &AnalyzeArgs) -> Result<(), Error> {
     let cfg = effective_config(&args.experiment)?;
     let options = AnalysisOptions {
-        stride_samples: args.stride.max(1),
-        norm_iterations: args.norm_iterations.max(1),
-        radius_iterations: args.radius_iterations.max(4),
+        stride_samples: args.stride,
+        norm_iterations: args.norm_iterations,
+        radius_iterations: args.radius_iterations,
         predict_iterations: None,
     };
-    let report = analyze(&cfg, &options)?;
+    let cancel = crate::log::install_sigint_flag().ok();
+    let report = analyze_cancellable(&cfg, &options, cancel.as_deref())?;
     if args.json {
         crate::cli::out(format_args!("{}\n", report.json()?))
     } else {

@@ -286,28 +286,46 @@ pub fn largest_singular_value(
 
 /// Spectral radius estimate by power iteration: the geometric mean of the growth
 /// `‖A^k v‖ / ‖A^{k−1} v‖` over the last quarter of `iterations` (complex dominant pairs make
-/// single ratios oscillate; the mean over many steps converges to |λ_max|).
+/// single ratios oscillate; the mean over many steps converges to |λ_max|). Returns the
+/// estimate and its convergence: the relative difference of the geometric means over the two
+/// halves of that quarter (infinite when there are too few iterations to tell).
 pub fn spectral_radius_estimate(
     n: usize,
     iterations: usize,
     mut apply: impl FnMut(&[f64], &mut [f64]),
-) -> f64 {
+) -> (f64, f64) {
     let mut v = start_vector(n);
     let mut w = vec![0.0; n];
     let iterations = iterations.max(4);
     let tail = iterations / 4;
-    let mut log_sum = 0.0;
+    let half = tail / 2;
+    let (mut first_half, mut second_half) = (0.0, 0.0);
     for k in 0..iterations {
         apply(&v, &mut w);
         let s = norm(&w);
         if !(s.is_finite() && s > 0.0) {
-            return if s == 0.0 { 0.0 } else { f64::INFINITY };
+            // A nilpotent map (exactly 0) or an overflow (the map grows without bound): both
+            // are exact answers, not estimates to converge.
+            return (if s == 0.0 { 0.0 } else { f64::INFINITY }, 0.0);
         }
         if k >= iterations - tail {
-            log_sum += s.ln();
+            if k < iterations - tail + half {
+                first_half += s.ln();
+            } else {
+                second_half += s.ln();
+            }
         }
         v.iter_mut().zip(&w).for_each(|(vi, wi)| *vi = wi / s);
     }
     #[allow(clippy::cast_precision_loss)]
-    (log_sum / tail as f64).exp()
+    let estimate = ((first_half + second_half) / tail as f64).exp();
+    #[allow(clippy::cast_precision_loss)]
+    let change = if half == 0 {
+        f64::INFINITY
+    } else {
+        (second_half / (tail - half) as f64 - first_half / half as f64)
+            .exp_m1()
+            .abs()
+    };
+    (estimate, change)
 }

@@ -59,6 +59,18 @@ use lifted::{
 };
 use linear::{DIM, LinearCycle};
 
+/// An iterative estimate whose relative change in its last steps exceeds this is reported as
+/// not converged rather than as a result.
+pub const CONVERGENCE_TOLERANCE: f64 = 1e-3;
+
+/// Most iterations of the lifted prediction: each is one linear cycle, so 10⁵ take minutes;
+/// more would look like a hang.
+pub const MAX_PREDICT_ITERATIONS: usize = 100_000;
+
+fn converged(change: f64) -> bool {
+    change <= CONVERGENCE_TOLERANCE
+}
+
 /// How much work the analysis does.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AnalysisOptions {
@@ -156,9 +168,14 @@ pub struct LiftedReport {
     /// Whether it is exact (lower-triangular map: from its diagonal) or a power-iteration
     /// estimate.
     pub spectral_radius_exact: bool,
+    /// Convergence of the estimate (relative change, see
+    /// [`lifted::spectral_radius_estimate`]; 0 when exact).
+    pub spectral_radius_convergence: f64,
     /// Spectral radius of the iteration map with the state carried from cycle to cycle
     /// (continuous operation only; power-iteration estimate).
     pub spectral_radius_carry_over: Option<f64>,
+    /// Convergence of that estimate.
+    pub spectral_radius_carry_over_convergence: Option<f64>,
     /// ‖Q(I − LP)‖₂.
     pub norm2: f64,
     /// Relative change of the norm estimate in its last power iteration.
@@ -341,8 +358,45 @@ fn iterations_to_divergence(
 /// # Errors
 /// [`Error::Config`] for a configuration the runner would refuse; [`Error::Simulation`] when
 /// the nominal cycle cannot be simulated.
-#[allow(clippy::too_many_lines)]
 pub fn analyze(cfg: &Config, options: &AnalysisOptions) -> Result<Analysis, Error> {
+    analyze_cancellable(cfg, options, None)
+}
+
+/// [`analyze`], stopping with [`Error::Cancelled`] when `cancel` is set (checked in the
+/// lifted prediction, the part whose length the user sets).
+///
+/// # Errors
+/// As [`analyze`]; [`Error::Config`] also for options that make an estimate meaningless.
+#[allow(clippy::too_many_lines)]
+pub fn analyze_cancellable(
+    cfg: &Config,
+    options: &AnalysisOptions,
+    cancel: Option<&std::sync::atomic::AtomicBool>,
+) -> Result<Analysis, Error> {
+    for (flag, v, min) in [
+        ("stride", options.stride_samples, 1),
+        ("norm-iterations", options.norm_iterations, 2),
+        ("radius-iterations", options.radius_iterations, 8),
+    ] {
+        if v < min {
+            return Err(Error::flag(
+                flag,
+                format!("must be >= {min}, got {v} (fewer give no estimate)"),
+            ));
+        }
+    }
+    let k_max = options
+        .predict_iterations
+        .unwrap_or(cfg.simulation.iterations as usize);
+    if k_max > MAX_PREDICT_ITERATIONS {
+        return Err(Error::flag(
+            "iterations",
+            format!(
+                "the linear prediction runs one cycle per iteration: at most \
+                 {MAX_PREDICT_ITERATIONS}, got {k_max}"
+            ),
+        ));
+    }
     let lin = LinearCycle::new(cfg)?;
     let n = lin.samples;
     let ts = lin.ts_s;
@@ -468,7 +522,7 @@ pub fn analyze(cfg: &Config, options: &AnalysisOptions) -> Result<Analysis, Erro
     let lifted = lifted_report(cfg, &lin, &law_op, &map, options);
 
     // --- Lifted prediction with the real learner.
-    let mut prediction = predict(cfg, &lin, options)?;
+    let mut prediction = predict(cfg, &lin, options, cancel)?;
     if !learning {
         // Without learning the error repeats; round-off differences are no divergence.
         prediction.divergence_rms_iteration = None;
@@ -513,13 +567,16 @@ fn lifted_report(
         && ahead <= relative_degree
         // Serial-full wraps a_{n−1} into sample 0 under periodic edges: not triangular then.
         && !(lin.injection == Injection::SerialFull && lin.edge == ilc::Edge::Periodic);
-    let (spectral_radius, exact) = if triangular {
-        (diagonal_radius(lin, law_op, ahead, relative_degree), true)
-    } else {
+    let (spectral_radius, exact, radius_change) = if triangular {
         (
-            spectral_radius_estimate(n, options.radius_iterations, |a, o| map.apply(a, o)),
-            false,
+            diagonal_radius(lin, law_op, ahead, relative_degree),
+            true,
+            0.0,
         )
+    } else {
+        let (r, change) =
+            spectral_radius_estimate(n, options.radius_iterations, |a, o| map.apply(a, o));
+        (r, false, change)
     };
     let carry = (cfg.simulation.operation == Operation::Continuous).then(|| {
         let dim = n + DIM;
@@ -558,7 +615,9 @@ fn lifted_report(
     LiftedReport {
         spectral_radius,
         spectral_radius_exact: exact,
-        spectral_radius_carry_over: carry,
+        spectral_radius_convergence: radius_change,
+        spectral_radius_carry_over: carry.map(|c| c.0),
+        spectral_radius_carry_over_convergence: carry.map(|c| c.1),
         norm2,
         norm2_convergence,
         error_norm2,
@@ -612,6 +671,7 @@ fn predict(
     cfg: &Config,
     lin: &LinearCycle,
     options: &AnalysisOptions,
+    cancel: Option<&std::sync::atomic::AtomicBool>,
 ) -> Result<Prediction, Error> {
     let n = lin.samples;
     let mut ilc_cfg = cfg.ilc.to_ilc(lin.ts_s);
@@ -632,6 +692,9 @@ fn predict(
     let mut out = Vec::with_capacity(k_max);
     let mut a = vec![0.0; n];
     for k in 1..=k_max {
+        if cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed)) {
+            return Err(Error::Cancelled { completed: k - 1 });
+        }
         let end = lin.simulate(&a, x0, &mut yp, &mut yv);
         if cfg.simulation.operation == Operation::Continuous {
             // The next cycle starts where this one ended: the correction's deviation plus the
@@ -700,7 +763,13 @@ fn verdict(learning: bool, f: &FrequencyReport, l: &LiftedReport, p: &Prediction
     if !learning {
         return "no learning: the first iteration's error repeats every cycle".to_owned();
     }
-    let mono = if l.norm2 < 1.0 {
+    let mono = if !converged(l.norm2_convergence) {
+        format!(
+            "monotonicity unknown (the ‖Q(I−LP)‖₂ estimate {:.4} has not converged: last \
+             change {:.1e}; raise --norm-iterations)",
+            l.norm2, l.norm2_convergence
+        )
+    } else if l.norm2 < 1.0 {
         format!(
             "monotonic in the correction (‖Q(I−LP)‖₂ = {:.4} < 1)",
             l.norm2
@@ -817,26 +886,46 @@ impl Analysis {
             )
         );
         let _ = writeln!(s, "\nlifted system (N = {}):", self.samples);
+        let estimate = |change: f64| {
+            if converged(change) {
+                format!("power-iteration estimate, last change {change:.1e}")
+            } else {
+                format!(
+                    "power-iteration estimate NOT CONVERGED (last change {change:.1e}); raise \
+                     --radius-iterations"
+                )
+            }
+        };
         let _ = writeln!(
             s,
             "  spectral radius of Q(I-LP): {:.6} ({})",
             l.spectral_radius,
             if l.spectral_radius_exact {
-                "exact: lower-triangular map"
+                "exact: lower-triangular map".to_owned()
             } else {
-                "power-iteration estimate"
+                estimate(l.spectral_radius_convergence)
             }
         );
-        if let Some(r) = l.spectral_radius_carry_over {
+        if let (Some(r), Some(c)) = (
+            l.spectral_radius_carry_over,
+            l.spectral_radius_carry_over_convergence,
+        ) {
             let _ = writeln!(
                 s,
-                "  with the state carried between cycles: {r:.6} (estimate)"
+                "  with the state carried between cycles: {r:.6} ({})",
+                estimate(c)
             );
         }
         let _ = writeln!(
             s,
-            "  ||Q(I-LP)||_2 = {:.6} (power iteration, last change {:.1e})",
-            l.norm2, l.norm2_convergence
+            "  ||Q(I-LP)||_2 = {:.6} (power iteration, last change {:.1e}{})",
+            l.norm2,
+            l.norm2_convergence,
+            if converged(l.norm2_convergence) {
+                ""
+            } else {
+                ": NOT CONVERGED, raise --norm-iterations"
+            }
         );
         if let Some(v) = l.error_norm2 {
             let _ = writeln!(s, "  ||I-PL||_2 (error domain, Q = 1) = {v:.6}");
