@@ -202,9 +202,90 @@ pub(crate) mod xml {
 
     use crate::error::{ErrorKind, ImportError, Location};
 
+    #[cfg(test)]
+    #[test]
+    #[allow(clippy::unwrap_used)]
+    fn positions_match_roxmltree() {
+        forget_positions();
+        let mut text = String::from("<a>\n");
+        for i in 0..3000 {
+            text.push_str(&format!(
+                "<b n=\"é{i}\"/>{}",
+                if i % 7 == 0 { "\n" } else { " " }
+            ));
+        }
+        text.push_str("</a>");
+        let doc = roxmltree::Document::parse(&text).unwrap();
+        for node in doc.descendants().filter(roxmltree::Node::is_element) {
+            let p = doc.text_pos_at(node.range().start);
+            assert_eq!(text_pos(&text, node.range().start), (p.row, p.col));
+        }
+    }
+
+    /// Bytes between two checkpoints of [`text_pos`].
+    const CHECKPOINT_BYTES: usize = 4096;
+
+    /// (byte offset, line, column) every [`CHECKPOINT_BYTES`] of one text.
+    struct Checkpoints {
+        text: (usize, usize),
+        points: Vec<(usize, u32, u32)>,
+    }
+
+    std::thread_local! {
+        static CHECKPOINTS: std::cell::RefCell<Option<Checkpoints>> =
+            const { std::cell::RefCell::new(None) };
+    }
+
+    /// Drops the checkpoints of the previous document. Called when a parse starts: the
+    /// checkpoints are keyed by the text's address, which a later text may reuse.
+    pub(crate) fn forget_positions() {
+        CHECKPOINTS.with(|cell| *cell.borrow_mut() = None);
+    }
+
+    /// Line and column (1-based, columns in characters, as roxmltree's `text_pos_at`) of a byte
+    /// offset of `text`. roxmltree counts from the start of the text at every call, which makes
+    /// locating every element of a large file quadratic; this counts from the nearest of
+    /// checkpoints computed once per text.
+    fn text_pos(text: &str, pos: usize) -> (u32, u32) {
+        let pos = pos.min(text.len());
+        let key = (text.as_ptr() as usize, text.len());
+        CHECKPOINTS.with(|cell| {
+            let mut slot = cell.borrow_mut();
+            if slot.as_ref().is_none_or(|c| c.text != key) {
+                let mut points = vec![(0, 1, 1)];
+                let (mut line, mut col, mut next) = (1u32, 1u32, CHECKPOINT_BYTES);
+                for (i, c) in text.char_indices() {
+                    if i >= next {
+                        points.push((i, line, col));
+                        next = i + CHECKPOINT_BYTES;
+                    }
+                    if c == '\n' {
+                        line += 1;
+                        col = 1;
+                    } else {
+                        col += 1;
+                    }
+                }
+                *slot = Some(Checkpoints { text: key, points });
+            }
+            let points = slot.as_ref().map_or(&[][..], |c| c.points.as_slice());
+            let k = points.partition_point(|p| p.0 <= pos).saturating_sub(1);
+            let (start, mut line, mut col) = points.get(k).copied().unwrap_or((0, 1, 1));
+            for c in text.get(start..pos).unwrap_or_default().chars() {
+                if c == '\n' {
+                    line += 1;
+                    col = 1;
+                } else {
+                    col += 1;
+                }
+            }
+            (line, col)
+        })
+    }
+
     /// Location of an element: its start tag written with its name attribute, line, column.
     pub(crate) fn location(node: Node<'_, '_>) -> Location {
-        let pos = node.document().text_pos_at(node.range().start);
+        let (row, col) = text_pos(node.document().input_text(), node.range().start);
         let tag = node.tag_name().name();
         let element = match node.attribute("name") {
             Some(name) => format!("<{tag} name=\"{name}\">"),
@@ -227,8 +308,8 @@ pub(crate) mod xml {
         };
         Location {
             element,
-            line: pos.row,
-            column: pos.col,
+            line: row,
+            column: col,
         }
     }
 

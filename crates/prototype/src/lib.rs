@@ -46,6 +46,7 @@ pub(crate) fn xml_error(file: &str, e: &roxmltree::Error) -> ImportError {
 /// Malformed XML or any invalid or unsupported element (see [`ErrorKind`]).
 pub fn parse_str(text: &str, file: &str) -> Result<(Format, Description), ImportError> {
     let doc = roxmltree::Document::parse(text).map_err(|e| xml_error(file, &e))?;
+    description::xml::forget_positions();
     match doc.root_element().tag_name().name() {
         "robot" => Ok((Format::Urdf, urdf::parse(&doc, file)?)),
         "mujoco" => Ok((Format::Mjcf, mjcf::parse(&doc, file)?)),

@@ -44,6 +44,9 @@ struct Reader<'f> {
     sites: HashMap<String, (usize, Vector3<f64>)>,
 }
 
+/// Deepest nesting of `<body>` elements read (a planar one-DOF mechanism needs a handful).
+pub const MAX_BODY_DEPTH: usize = 200;
+
 fn unsupported(ctx: Ctx<'_>, node: Node<'_, '_>, what: &str) -> ImportError {
     ctx.err(
         node,
@@ -173,8 +176,17 @@ impl Reader<'_> {
         node: Node<'_, '_>,
         parent: usize,
         parent_world: Isometry3<f64>,
+        depth: usize,
     ) -> Result<(), ImportError> {
         let ctx = self.ctx;
+        // Bodies are read recursively: a bound on the nesting keeps the stack bounded.
+        if depth > MAX_BODY_DEPTH {
+            return Err(unsupported(
+                ctx,
+                node,
+                &format!("<body> nested more than {MAX_BODY_DEPTH} levels deep"),
+            ));
+        }
         for tag in ["frame", "include", "composite", "flexcomp", "replicate"] {
             if let Some(n) = first_child(node, tag) {
                 return Err(unsupported(ctx, n, &format!("<{tag}> inside a body")));
@@ -255,7 +267,7 @@ impl Reader<'_> {
         }
         self.joints.push(joint);
         for child in children(node, "body") {
-            self.body(child, index, world)?;
+            self.body(child, index, world, depth + 1)?;
         }
         Ok(())
     }
@@ -412,6 +424,7 @@ impl Reader<'_> {
 /// # Errors
 /// Malformed or unsupported elements, non-physical inertia, unknown bodies, sites or joints.
 pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, ImportError> {
+    crate::description::xml::forget_positions();
     let ctx = Ctx { file };
     let root = doc.root_element();
     if root.tag_name().name() != "mujoco" {
@@ -498,7 +511,7 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
         }
     }
     for b in children(worldbody, "body") {
-        reader.body(b, 0, Isometry3::identity())?;
+        reader.body(b, 0, Isometry3::identity(), 1)?;
     }
     let mut closures = Vec::new();
     if let Some(eq) = first_child(root, "equality") {

@@ -229,12 +229,17 @@ fn read_transmission<'a, 'i>(
     Ok(found)
 }
 
+/// Most `<link>` (and most `<joint>`) elements read: a planar one-DOF mechanism has a few
+/// movable joints; welded parts of a CAD export add some, not thousands.
+pub const MAX_ELEMENTS: usize = 10_000;
+
 /// Reads a parsed URDF document into a [`Description`].
 ///
 /// # Errors
 /// Malformed XML, missing or invalid elements, non-physical inertia, links and joints that do
 /// not form one tree, unknown links in closures or transmissions.
 pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, ImportError> {
+    crate::description::xml::forget_positions();
     let ctx = Ctx { file };
     let robot = doc.root_element();
     if robot.tag_name().name() != "robot" {
@@ -246,6 +251,19 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
         ));
     }
     let link_nodes: Vec<Node<'_, '_>> = children(robot, "link").collect();
+    let joint_nodes: Vec<Node<'_, '_>> = children(robot, "joint").collect();
+    for (what, found) in [("links", link_nodes.len()), ("joints", joint_nodes.len())] {
+        if found > MAX_ELEMENTS {
+            return Err(ctx.err(
+                robot,
+                ErrorKind::TooLarge {
+                    what,
+                    found,
+                    max: MAX_ELEMENTS,
+                },
+            ));
+        }
+    }
     let mut raw_links = Vec::with_capacity(link_nodes.len());
     let mut link_index = HashMap::new();
     for (i, l) in link_nodes.iter().enumerate() {
@@ -262,7 +280,6 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
     if raw_links.is_empty() {
         return Err(ctx.err(robot, ErrorKind::MissingElement { name: "link" }));
     }
-    let joint_nodes: Vec<Node<'_, '_>> = children(robot, "joint").collect();
     let mut raw_joints = Vec::with_capacity(joint_nodes.len());
     let mut joint_names = HashMap::new();
     let mut parent_joint: Vec<Option<usize>> = vec![None; raw_links.len()];
@@ -317,12 +334,17 @@ pub fn parse(doc: &roxmltree::Document<'_>, file: &str) -> Result<Description, I
     // World poses at zero joint positions, root first (breadth first keeps parents first).
     let mut world: Vec<Option<Isometry3<f64>>> = vec![None; raw_links.len()];
     world[root] = Some(Isometry3::identity());
+    // Each link's child joints, listed once: the walk is then linear in the links and joints.
+    let mut child_joints: Vec<Vec<usize>> = vec![Vec::new(); raw_links.len()];
+    for (k, rj) in raw_joints.iter().enumerate() {
+        child_joints[rj.parent].push(k);
+    }
     let mut order = vec![root];
     let mut head = 0;
     while head < order.len() {
         let p = order[head];
         head += 1;
-        for rj in raw_joints.iter().filter(|rj| rj.parent == p) {
+        for rj in child_joints[p].iter().map(|&k| &raw_joints[k]) {
             if world[rj.child].is_none() {
                 world[rj.child] = world[p].map(|w| w * rj.origin);
                 order.push(rj.child);
