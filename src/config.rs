@@ -417,25 +417,16 @@ impl Config {
     /// # Errors
     /// [`Error::Config`] naming the origin, the field and the reason.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, Error> {
-        let cfg: Self = toml::from_str(text).map_err(|e| {
-            let (field, line_col) = match e.span() {
-                Some(span) => (field_at(text, span.start), Some(line_col(text, span.start))),
-                None => (String::new(), None),
-            };
-            Error::Config(ConfigError {
-                origin: origin.to_owned(),
-                field,
-                line_col,
-                reason: e.message().trim().replace('\n', " "),
-            })
-        })?;
-        cfg.validate().map_err(|mut e| {
-            if let Error::Config(c) = &mut e {
-                c.origin = origin.to_owned();
-                c.line_col = locate_key(text, &c.field);
-            }
-            e
-        })?;
+        let cfg: Self = toml::from_str(text).map_err(|e| toml_error(text, origin, &e))?;
+        cfg.validate()
+            .and_then(|()| no_gain_without_law(&cfg, text))
+            .map_err(|mut e| {
+                if let Error::Config(c) = &mut e {
+                    c.origin = origin.to_owned();
+                    c.line_col = locate_key(text, &c.field);
+                }
+                e
+            })?;
         Ok(cfg)
     }
 
@@ -585,6 +576,51 @@ impl Config {
             }
             Ok(_) => {}
         }
+        let nyquist_hz = 0.5 / s.period_s;
+        if let QFilter::Butterworth { cutoff_hz, .. } | QFilter::Gaussian { cutoff_hz } = l.q_filter
+            && cutoff_hz.is_finite()
+            && cutoff_hz >= nyquist_hz
+        {
+            return bad(
+                "ilc.q_filter",
+                format!(
+                    "cutoff_hz = {cutoff_hz} must be below the Nyquist frequency {nyquist_hz:.4} Hz \
+                     of the period {} s",
+                    s.period_s
+                ),
+            );
+        }
+        if c.response_time_s < s.period_s {
+            return bad(
+                "controller.response_time_s",
+                format!(
+                    "{} s is shorter than the control period {} s: no sampled loop responds \
+                     faster than one sample",
+                    c.response_time_s, s.period_s
+                ),
+            );
+        }
+        let g = crate::controller::gains_of(self);
+        if ![g.kp, g.ki, g.kd].iter().all(|v| v.is_finite()) {
+            return bad(
+                "controller.response_time_s",
+                format!(
+                    "gives feedback gains that are not finite (kp {}, ki {}, kd {})",
+                    g.kp, g.ki, g.kd
+                ),
+            );
+        }
+        if let Ok(n) = samples_per_cycle(self.trajectory.period_s(), s.period_s)
+            && l.lead_samples as usize >= n
+        {
+            return bad(
+                "ilc.lead_samples",
+                format!(
+                    "must be below the cycle's {n} samples, got {}",
+                    l.lead_samples
+                ),
+            );
+        }
         let ilc_cfg = l.to_ilc(s.period_s);
         let checked = ilc_cfg
             .validate()
@@ -645,6 +681,48 @@ impl Config {
     pub fn to_commented_toml(&self) -> String {
         commented_toml(self)
     }
+}
+
+/// A TOML parse or type error as one line: the file, line and column, the dotted key and
+/// toml's reason (without its multi-line caret diagram).
+#[must_use]
+pub fn toml_error(text: &str, origin: &str, e: &toml::de::Error) -> Error {
+    let (field, line_col) = match e.span() {
+        Some(span) => (field_at(text, span.start), Some(line_col(text, span.start))),
+        None => (String::new(), None),
+    };
+    Error::Config(ConfigError {
+        origin: origin.to_owned(),
+        field,
+        line_col,
+        reason: e.message().trim().replace('\n', " "),
+    })
+}
+
+/// A file that chooses `law = "none"` and sets a learning gain: the gain would be silently
+/// unused (as `kd` with law "p", which [`Config::validate`] refuses). Only a gain written in
+/// the file counts: the defaults' `kp` is not the user's choice.
+fn no_gain_without_law(cfg: &Config, text: &str) -> Result<(), Error> {
+    if cfg.ilc.law != LawKind::None {
+        return Ok(());
+    }
+    let Ok(table) = text.parse::<toml::Table>() else {
+        return Ok(());
+    };
+    let ilc = table.get("ilc").and_then(toml::Value::as_table);
+    for name in ["kp", "kd", "ki"] {
+        if let Some(v) = ilc.and_then(|t| t.get(name))
+            && v.as_float().or_else(|| v.as_integer().map(|i| i as f64)) != Some(0.0)
+        {
+            return Err(Error::field(
+                &format!("ilc.{name}"),
+                format!(
+                    "law \"none\" has no {name} term (got {v}); choose law = \"p\", \"pd\" or \"pid\""
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Most integrator steps per control period.

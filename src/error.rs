@@ -29,10 +29,11 @@ impl fmt::Display for ConfigError {
             Some((line, col)) => write!(f, "{origin}:{line}:{col}: ")?,
             None => write!(f, "{origin}: ")?,
         }
+        let reason = prototype::error::readable(&self.reason);
         if self.field.is_empty() {
-            write!(f, "{}", self.reason)
+            write!(f, "{reason}")
         } else {
-            write!(f, "field `{}`: {}", self.field, self.reason)
+            write!(f, "field `{}`: {reason}", self.field)
         }
     }
 }

@@ -77,6 +77,16 @@ pub fn inverse_dynamics(cfg: &Config, period_s: f64) -> Result<Vec<InverseDynami
     if !(period_s.is_finite() && period_s > 0.0) {
         return Err(bad(format!("the period must be > 0 s, got {period_s}")));
     }
+    // The bound of a simulated cycle applies: a tiny period would allocate without bound.
+    let max = crate::controller::MAX_CYCLE_SAMPLES;
+    #[allow(clippy::cast_precision_loss)]
+    if cfg.trajectory.period_s() / period_s > max as f64 {
+        return Err(bad(format!(
+            "{period_s} s gives {:.3e} samples along the {} s cycle; at most {max}",
+            cfg.trajectory.period_s() / period_s,
+            cfg.trajectory.period_s()
+        )));
+    }
     let n = samples_per_cycle(cfg.trajectory.period_s(), period_s).map_err(bad)?;
     let model = crate::models::nominal_model(cfg)?;
     let columns = match &model {
@@ -219,6 +229,9 @@ pub fn run(args: &InverseDynamicsArgs) -> Result<(), Error> {
     let mut cfg = super::load_config(args.config.as_deref())?;
     crate::models::apply_flag(&mut cfg, args.model.as_deref());
     let period_s = args.period_s.unwrap_or(cfg.simulation.period_s);
+    if let Some(Output::File(path)) = &args.output {
+        super::check_output(path)?;
+    }
     let rows = inverse_dynamics(&cfg, period_s)?;
     let csv = to_csv(&rows);
     let peak =

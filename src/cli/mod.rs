@@ -131,6 +131,37 @@ pub fn out(text: impl std::fmt::Display) -> Result<(), Error> {
         })
 }
 
+/// Checks, before any computing, that `path` can be written: not a directory, its directory
+/// creatable, the file openable for writing (it is created, not truncated).
+///
+/// # Errors
+/// [`Error::Write`] naming the path and why.
+pub fn check_output(path: &Path) -> Result<(), Error> {
+    if path.is_dir() {
+        return Err(Error::Write {
+            path: path.display().to_string(),
+            reason: "is a directory (name a file)".to_owned(),
+        });
+    }
+    if let Some(dir) = path.parent()
+        && !dir.as_os_str().is_empty()
+    {
+        std::fs::create_dir_all(dir).map_err(|e| Error::Write {
+            path: dir.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    }
+    std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(path)
+        .map(drop)
+        .map_err(|e| Error::Write {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })
+}
+
 /// Writes `text` to a file, mapping the failure to [`Error::Write`].
 ///
 /// # Errors

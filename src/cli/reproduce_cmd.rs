@@ -46,6 +46,9 @@ pub struct ReproduceArgs {
 /// Configuration or write errors (a diverging case is a result, not an error).
 pub fn run(args: &ReproduceArgs) -> Result<(), Error> {
     let base = super::load_config(args.config.as_deref())?;
+    if let Some(path) = &args.output {
+        super::check_output(path)?;
+    }
     let d = Choices::default();
     let choices = Choices {
         injection: args.injection.unwrap_or(d.injection),

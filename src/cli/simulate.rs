@@ -273,6 +273,19 @@ fn set<T: Copy>(dst: &mut T, v: Option<T>) {
 pub fn effective_config(args: &SimulateArgs) -> Result<Config, Error> {
     let mut cfg = super::load_config(args.config.as_deref())?;
     args.apply(&mut cfg);
+    // As `--law p --kd 0.5` is refused: a learning gain the chosen law does not use.
+    if cfg.ilc.law == LawKind::None {
+        for (flag, v) in [("kp", args.kp), ("kd", args.kd), ("ki", args.ki)] {
+            if let Some(v) = v
+                && v != 0.0
+            {
+                return Err(Error::flag(
+                    flag,
+                    format!("law \"none\" has no {flag} term (got {v}); choose --law p, pd or pid"),
+                ));
+            }
+        }
+    }
     cfg.validate().map_err(|mut e| {
         if let Error::Config(c) = &mut e {
             c.origin = "command line".to_owned();

@@ -95,12 +95,73 @@ fn config_err(origin: &str, reason: String) -> Error {
     })
 }
 
+/// The flags whose values need no configuration to be refused: a FIFO priority out of range, a
+/// CPU that does not exist, an interface for a drive that has none.
+fn check_flags(args: &RunArgs) -> Result<(), Error> {
+    if let Some(p) = args.priority {
+        // SAFETY: no preconditions; -1 on an unknown policy.
+        let (lo, hi) = unsafe {
+            (
+                libc::sched_get_priority_min(libc::SCHED_FIFO),
+                libc::sched_get_priority_max(libc::SCHED_FIFO),
+            )
+        };
+        if !(lo..=hi).contains(&p) {
+            return Err(Error::flag(
+                "priority",
+                format!("a SCHED_FIFO priority is {lo}..={hi}, got {p}"),
+            ));
+        }
+    }
+    if let Some(c) = args.cpu {
+        let cpus = allowed_cpus();
+        if !cpus.is_empty() && !cpus.contains(&c) {
+            let list: Vec<String> = cpus.iter().map(ToString::to_string).collect();
+            return Err(Error::flag(
+                "cpu",
+                format!(
+                    "CPU {c} does not exist or is not available to this process; CPUs: {}",
+                    list.join(", ")
+                ),
+            ));
+        }
+    }
+    if args.iface.is_some() && args.drive != DriveKind::Ethercat {
+        return Err(Error::flag(
+            "iface",
+            format!(
+                "only --drive ethercat uses a network interface (this is --drive {})",
+                format!("{:?}", args.drive).to_lowercase()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The CPUs this process may run on (empty when the system does not say).
+fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity writes at most its size.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let ok =
+        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    if ok != 0 {
+        return Vec::new();
+    }
+    #[allow(clippy::cast_sign_loss)]
+    let max = libc::CPU_SETSIZE as usize;
+    // SAFETY: `set` is initialised and i < CPU_SETSIZE.
+    (0..max)
+        .filter(|&i| unsafe { libc::CPU_ISSET(i, &set) })
+        .collect()
+}
+
 fn load_master_config(path: Option<&PathBuf>) -> Result<MasterConfig, Error> {
     let Some(p) = path else {
         return Ok(MasterConfig::default());
     };
     let text = crate::error::read_text(p)?;
-    toml::from_str(&text).map_err(|e| config_err(&p.display().to_string(), e.to_string()))
+    toml::from_str(&text)
+        .map_err(|e| crate::config::toml_error(&text, &p.display().to_string(), &e))
 }
 
 /// Starts the in-process virtual drive with the four-bar plant of `cfg` and a master on it.
@@ -152,6 +213,7 @@ pub fn start_virtual(
 /// [`Error::Config`]/[`Error::Io`] for bad input, [`Error::Drive`] when the drive stopped the
 /// run (after the orderly stop), [`Error::Cancelled`] after Ctrl-C (after the orderly stop).
 pub fn run(args: &RunArgs) -> Result<(), Error> {
+    check_flags(args)?;
     let mut cfg = crate::cli::load_config(args.config.as_deref())?;
     crate::models::apply_flag(&mut cfg, args.model.as_deref());
     if let Some(k) = args.iterations {

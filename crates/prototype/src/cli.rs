@@ -155,12 +155,25 @@ pub fn run(args: &ValidateModelArgs) -> Result<ValidationReport, CliError> {
             reason: format!("must be > 0, got {}", args.period_s),
         });
     }
-    let model = crate::load(&args.file).map_err(CliError::Import)?;
     let options = ValidateOptions {
         tolerance_nm: args.tolerance_nm,
         period_s: args.period_s,
         ..ValidateOptions::default()
     };
+    let samples = options.cycle.period_s() / args.period_s;
+    #[allow(clippy::cast_precision_loss)]
+    if samples > crate::validate::MAX_SAMPLES as f64 {
+        return Err(CliError::BadOption {
+            flag: "period-s",
+            reason: format!(
+                "{} s gives {samples:.3e} samples along the {} s cycle; at most {}",
+                args.period_s,
+                options.cycle.period_s(),
+                crate::validate::MAX_SAMPLES
+            ),
+        });
+    }
+    let model = crate::load(&args.file).map_err(CliError::Import)?;
     let report = against_thesis_robot(&model, &options).map_err(CliError::Sample)?;
     let text = summary(&args.file.display().to_string(), &model, &report);
     match &args.csv {

@@ -7,6 +7,52 @@
 
 use std::fmt;
 
+/// A message with every over-long word cut to something readable: a number written with
+/// hundreds of digits (`1e308` as `{}` prints it) in exponent form, any other word longer than
+/// [`MAX_WORD`] characters cut with its length, so that a 50 MB value in a file gives a line,
+/// not 50 MB of output.
+#[must_use]
+pub fn readable(message: &str) -> String {
+    let mut out = String::with_capacity(message.len().min(4 * MAX_WORD));
+    for (i, word) in message.split(' ').enumerate() {
+        if i > 0 {
+            out.push(' ');
+        }
+        let chars = word.chars().count();
+        let core = word.trim_end_matches(|c: char| !c.is_ascii_alphanumeric());
+        if chars > 24
+            && let Ok(v) = core.parse::<f64>()
+        {
+            out.push_str(&format!("{v:e}"));
+            out.push_str(&word[core.len()..]);
+        } else if chars > MAX_WORD {
+            out.extend(word.chars().take(MAX_WORD / 2));
+            out.push_str(&format!("…({chars} characters)"));
+        } else {
+            out.push_str(word);
+        }
+    }
+    out
+}
+
+/// Longest word [`readable`] leaves whole.
+pub const MAX_WORD: usize = 80;
+
+#[cfg(test)]
+mod readable_tests {
+    use super::readable;
+
+    #[test]
+    fn long_words_are_cut_and_long_numbers_get_an_exponent() {
+        let huge = format!("{}", 1e308_f64);
+        assert_eq!(readable(&format!("got {huge},")), "got 1e308,");
+        let s = readable(&format!("variant `{}` x", "a".repeat(50_000_000)));
+        assert!(s.len() < 100, "{s}");
+        assert!(s.ends_with("…(50000002 characters) x"), "{s}");
+        assert_eq!(readable("must be > 0 s, got -1"), "must be > 0 s, got -1");
+    }
+}
+
 /// Where in the file an error was found.
 #[derive(Clone, Debug, PartialEq, Eq, Default)]
 pub struct Location {
@@ -198,10 +244,15 @@ impl fmt::Display for ErrorKind {
                 expected,
             } => write!(
                 f,
-                "attribute \"{attribute}\" = \"{value}\": expected {expected}"
+                "attribute \"{attribute}\" = \"{}\": expected {expected}",
+                readable(value)
             ),
-            Self::DuplicateName { name } => write!(f, "the name \"{name}\" is used twice"),
-            Self::UnknownName { name } => write!(f, "refers to \"{name}\", which does not exist"),
+            Self::DuplicateName { name } => {
+                write!(f, "the name \"{}\" is used twice", readable(name))
+            }
+            Self::UnknownName { name } => {
+                write!(f, "refers to \"{}\", which does not exist", readable(name))
+            }
             Self::BadTree { reason } => write!(f, "the joints do not form a tree: {reason}"),
             Self::MissingInertial { link } => write!(
                 f,

@@ -135,6 +135,10 @@ impl std::fmt::Display for SampleError {
 
 impl std::error::Error for SampleError {}
 
+/// Most samples along the cycle `validate-model` evaluates (as many as a simulated cycle may
+/// have): a tiny `--period-s` would otherwise allocate without bound.
+pub const MAX_SAMPLES: usize = 16_384;
+
 /// Compares `imported` with `hand` along `options.cycle`, sampled every `options.period_s`
 /// (a non-positive period falls back to 1 ms).
 ///
