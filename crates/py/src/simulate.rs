@@ -128,15 +128,22 @@ pub fn build_config(
     Ok((cfg, full))
 }
 
-/// Checks for Ctrl-C between cycles (re-attaching to the interpreter for a moment), so a long
-/// run started from Python can be interrupted.
+/// Checks for Ctrl-C every [`SIGNAL_CHECK`] or so, within cycles too (re-attaching to the
+/// interpreter for a moment), so a long run started from Python stops promptly even when one
+/// cycle takes long (many substeps).
 struct SignalSink<'a> {
     cancel: &'a AtomicBool,
     interrupted: Option<PyErr>,
+    samples: u32,
+    last_check: std::time::Instant,
 }
 
-impl RunSink for SignalSink<'_> {
-    fn on_iteration(&mut self, _metrics: &IterationMetrics) {
+/// How often the run asks Python whether a signal arrived.
+const SIGNAL_CHECK: std::time::Duration = std::time::Duration::from_millis(20);
+
+impl SignalSink<'_> {
+    fn check(&mut self) {
+        self.last_check = std::time::Instant::now();
         if self.interrupted.is_none()
             && let Err(e) = Python::attach(|py| py.check_signals())
         {
@@ -146,11 +153,29 @@ impl RunSink for SignalSink<'_> {
     }
 }
 
+impl RunSink for SignalSink<'_> {
+    fn wants_samples(&self) -> bool {
+        true
+    }
+    fn on_sample(&mut self, _record: &runner::SampleRecord) {
+        // The clock is read every 16 samples only: a few ns per sample.
+        self.samples = self.samples.wrapping_add(1);
+        if self.samples % 16 == 0 && self.last_check.elapsed() >= SIGNAL_CHECK {
+            self.check();
+        }
+    }
+    fn on_iteration(&mut self, _metrics: &IterationMetrics) {
+        self.check();
+    }
+}
+
 fn run_detached(py: Python<'_>, cfg: &Config, keep_series: bool) -> PyResult<RunResult> {
     let cancel = AtomicBool::new(false);
     let mut sink = SignalSink {
         cancel: &cancel,
         interrupted: None,
+        samples: 0,
+        last_check: std::time::Instant::now(),
     };
     let options = RunOptions {
         keep_series,

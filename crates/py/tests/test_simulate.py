@@ -1,12 +1,14 @@
 """fourbar.simulate / fourbar.config: configuration mapping, result layout, zero-copy series,
 GIL release, pickling, interruption, and errors."""
 
-import _thread
+import os
 import pickle
+import signal
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any, List
 
 import numpy as np
 import pytest
@@ -162,14 +164,32 @@ def test_gil_is_released_while_simulating() -> None:
     assert counts > 100
 
 
+def _interrupted_after(delay_s: float, **kwargs: Any) -> float:
+    """Sends a real SIGINT to this process after `delay_s` during `simulate(**kwargs)`; returns
+    the seconds from the signal to the KeyboardInterrupt."""
+    # A process started in the background by a non-interactive shell inherits SIGINT ignored
+    # (POSIX), and Python then installs no KeyboardInterrupt handler: neither Ctrl-C nor
+    # _thread.interrupt_main would interrupt anything. Install Python's default for the test.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    sent: List[float] = []
+
+    def fire() -> None:
+        sent.append(time.perf_counter())
+        os.kill(os.getpid(), signal.SIGINT)
+
+    timer = threading.Timer(delay_s, fire)
+    try:
+        timer.start()
+        with pytest.raises(KeyboardInterrupt):
+            fourbar.simulate(**kwargs)
+        return time.perf_counter() - sent[0]
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)
+
+
 def test_ctrl_c_interrupts_between_cycles() -> None:
-    timer = threading.Timer(0.3, _thread.interrupt_main)
-    timer.start()
-    t0 = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
-        fourbar.simulate(iterations=100_000)
-    timer.cancel()
-    assert time.perf_counter() - t0 < 60
+    assert _interrupted_after(0.3, iterations=100_000) < 60
 
 
 def test_model_file_replaces_the_hand_derived_model() -> None:
