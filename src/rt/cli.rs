@@ -54,7 +54,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "S")]
     pub period_s: Option<f64>,
     /// Request SCHED_FIFO at this priority (1–99).
-    #[arg(long, value_name = "PRIO")]
+    #[arg(long, value_name = "PRIO", allow_negative_numbers = true)]
     pub priority: Option<i32>,
     /// Pin the loop thread to this CPU.
     #[arg(long, value_name = "N")]
