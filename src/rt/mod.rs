@@ -422,7 +422,9 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
     let mut stats = LatencyStats::new();
     let mut sync0 = LatencyStats::new();
     let mut hist = JitterHistogram::new(opts.jitter_bucket_ns);
-    let mut results = Vec::with_capacity(iterations);
+    // Grows as cycles complete (a few dozen bytes each, seconds apart in real time): reserving
+    // `iterations` up front aborts for a large count before the first cycle.
+    let mut results = Vec::new();
     let mut tau = 0.0;
     let mut cycle: u64 = 0;
     let mut stale: u64 = 0;
