@@ -418,15 +418,13 @@ impl Config {
     /// [`Error::Config`] naming the origin, the field and the reason.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, Error> {
         let cfg: Self = toml::from_str(text).map_err(|e| toml_error(text, origin, &e))?;
-        cfg.validate()
-            .and_then(|()| no_gain_without_law(&cfg, text))
-            .map_err(|mut e| {
-                if let Error::Config(c) = &mut e {
-                    c.origin = origin.to_owned();
-                    c.line_col = locate_key(text, &c.field);
-                }
-                e
-            })?;
+        cfg.validate().map_err(|mut e| {
+            if let Error::Config(c) = &mut e {
+                c.origin = origin.to_owned();
+                c.line_col = locate_key(text, &c.field);
+            }
+            e
+        })?;
         Ok(cfg)
     }
 
@@ -697,32 +695,6 @@ pub fn toml_error(text: &str, origin: &str, e: &toml::de::Error) -> Error {
         line_col,
         reason: e.message().trim().replace('\n', " "),
     })
-}
-
-/// A file that chooses `law = "none"` and sets a learning gain: the gain would be silently
-/// unused (as `kd` with law "p", which [`Config::validate`] refuses). Only a gain written in
-/// the file counts: the defaults' `kp` is not the user's choice.
-fn no_gain_without_law(cfg: &Config, text: &str) -> Result<(), Error> {
-    if cfg.ilc.law != LawKind::None {
-        return Ok(());
-    }
-    let Ok(table) = text.parse::<toml::Table>() else {
-        return Ok(());
-    };
-    let ilc = table.get("ilc").and_then(toml::Value::as_table);
-    for name in ["kp", "kd", "ki"] {
-        if let Some(v) = ilc.and_then(|t| t.get(name))
-            && v.as_float().or_else(|| v.as_integer().map(|i| i as f64)) != Some(0.0)
-        {
-            return Err(Error::field(
-                &format!("ilc.{name}"),
-                format!(
-                    "law \"none\" has no {name} term (got {v}); choose law = \"p\", \"pd\" or \"pid\""
-                ),
-            ));
-        }
-    }
-    Ok(())
 }
 
 /// Most integrator steps per control period.

@@ -385,9 +385,6 @@ fn meaningless_values_are_refused_before_running() {
         let line = fails(&args, 2);
         assert!(line.contains(why), "{args:?}: {line}");
     }
-    let p = temp_file("none_kp.toml", "[ilc]\nlaw = \"none\"\nkp = 0.5\n");
-    let line = fails(&["simulate", "-q", "--no-log", "--config", &p], 2);
-    assert!(line.contains(&format!("{p}:3:1")), "{line}");
 }
 
 #[test]
