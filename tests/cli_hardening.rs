@@ -269,6 +269,19 @@ fn sigterm_exits_143_and_ctrl_c_is_seen_within_a_cycle() {
 }
 
 #[test]
+fn ctrl_c_stops_a_long_analysis() {
+    // 100 000 power iterations take minutes; the signal ends the analysis instead.
+    let out = signalled(
+        &["analyze", "--radius-iterations", "100000"],
+        libc::SIGINT,
+        Duration::from_millis(1500),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    assert!(out.stdout.is_empty());
+}
+
+#[test]
 fn analysis_options_that_make_an_estimate_meaningless_are_refused() {
     for flag in ["--norm-iterations", "--radius-iterations", "--stride"] {
         let line = fails(&["analyze", flag, "0"], 2);

@@ -63,8 +63,8 @@ use linear::{DIM, LinearCycle};
 /// not converged rather than as a result.
 pub const CONVERGENCE_TOLERANCE: f64 = 1e-3;
 
-/// Most iterations of the lifted prediction: each is one linear cycle, so 10⁵ take minutes;
-/// more would look like a hang.
+/// Most iterations of the lifted prediction and of each power iteration: each is one or two
+/// linear cycles, so 10⁵ take minutes; more would look like a hang.
 pub const MAX_PREDICT_ITERATIONS: usize = 100_000;
 
 fn converged(change: f64) -> bool {
@@ -385,6 +385,20 @@ pub fn analyze_cancellable(
             ));
         }
     }
+    for (flag, v) in [
+        ("norm-iterations", options.norm_iterations),
+        ("radius-iterations", options.radius_iterations),
+    ] {
+        if v > MAX_PREDICT_ITERATIONS {
+            return Err(Error::flag(
+                flag,
+                format!(
+                    "each power iteration runs the linear cycle: at most \
+                     {MAX_PREDICT_ITERATIONS}, got {v}"
+                ),
+            ));
+        }
+    }
     let k_max = options
         .predict_iterations
         .unwrap_or(cfg.simulation.iterations as usize);
@@ -397,6 +411,7 @@ pub fn analyze_cancellable(
             ),
         ));
     }
+    let stop = || cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed));
     let lin = LinearCycle::new(cfg)?;
     let n = lin.samples;
     let ts = lin.ts_s;
@@ -418,6 +433,9 @@ pub fn analyze_cancellable(
     let (mut worst, mut worst_hz, mut worst_t) = (0.0_f64, 0.0, 0.0);
     let gain_of = |f: f64, t: Complex| ilc::analysis::analyse(&law, filter, ts, f, t).learning_gain;
     for (k, e1k) in spectrum.iter().enumerate() {
+        if stop() {
+            return Err(Error::Cancelled { completed: 0 });
+        }
         #[allow(clippy::cast_precision_loss)]
         let f = k as f64 * bin_hz;
         let (mut sum, mut g_worst, mut at, mut growing) = (Complex::ZERO, 0.0_f64, 0usize, 0usize);
@@ -519,7 +537,10 @@ pub fn analyze_cancellable(
         },
         law: &law_op,
     };
-    let lifted = lifted_report(cfg, &lin, &law_op, &map, options);
+    let lifted = lifted_report(cfg, &lin, &law_op, &map, options, &stop);
+    if stop() {
+        return Err(Error::Cancelled { completed: 0 });
+    }
 
     // --- Lifted prediction with the real learner.
     let mut prediction = predict(cfg, &lin, options, cancel)?;
@@ -551,8 +572,18 @@ fn lifted_report(
     law_op: &LawOperator,
     map: &LearningMap<'_>,
     options: &AnalysisOptions,
+    stop: &dyn Fn() -> bool,
 ) -> LiftedReport {
     let n = lin.samples;
+    // On Ctrl-C a map returns zero: every power iteration then ends at once (the caller
+    // discards the estimates and reports the cancellation).
+    let guarded = |f: &dyn Fn(&[f64], &mut [f64]), a: &[f64], o: &mut [f64]| {
+        if stop() {
+            o.fill(0.0);
+        } else {
+            f(a, o);
+        }
+    };
     let law = law_op.law();
     // Lower triangular iff the law looks no further ahead than the plant's relative degree:
     // the farthest error row i uses is i + m (+1 for the central difference); a correction at
@@ -574,13 +605,18 @@ fn lifted_report(
             0.0,
         )
     } else {
-        let (r, change) =
-            spectral_radius_estimate(n, options.radius_iterations, |a, o| map.apply(a, o));
+        let (r, change) = spectral_radius_estimate(n, options.radius_iterations, |a, o| {
+            guarded(&|a, o| map.apply(a, o), a, o);
+        });
         (r, false, change)
     };
     let carry = (cfg.simulation.operation == Operation::Continuous).then(|| {
         let dim = n + DIM;
         spectral_radius_estimate(dim, options.radius_iterations, |v, o| {
+            if stop() {
+                o.fill(0.0);
+                return;
+            }
             let (a, x0) = v.split_at(n);
             let mut x = [0.0; DIM];
             x.copy_from_slice(x0);
@@ -598,8 +634,8 @@ fn lifted_report(
     let (norm2, norm2_convergence) = largest_singular_value(
         n,
         options.norm_iterations,
-        |a, o| map.apply(a, o),
-        |g, o| map.transpose(g, o),
+        |a, o| guarded(&|a, o| map.apply(a, o), a, o),
+        |g, o| guarded(&|g, o| map.transpose(g, o), g, o),
     );
     let error_norm2 = (law_op.unfiltered() && law.derivative != Derivative::MeasuredVelocityError
         || law.kd == 0.0 && law_op.unfiltered())
@@ -607,8 +643,8 @@ fn lifted_report(
         largest_singular_value(
             n,
             options.norm_iterations,
-            |e, o| map.error_map(e, o, false),
-            |e, o| map.error_map(e, o, true),
+            |e, o| guarded(&|e, o| map.error_map(e, o, false), e, o),
+            |e, o| guarded(&|e, o| map.error_map(e, o, true), e, o),
         )
         .0
     });
