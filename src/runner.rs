@@ -116,6 +116,9 @@ pub trait RunSink {
     fn on_start(&mut self, _info: &RunInfo<'_>) {}
     /// After every sample (only if [`RunSink::wants_samples`]). Must not block.
     fn on_sample(&mut self, _record: &SampleRecord) {}
+    /// Before every sample, whatever [`RunSink::wants_samples`] says: the place to look for a
+    /// cancellation that must be polled (a Python signal). Must be cheap.
+    fn poll(&mut self) {}
     /// After every cycle: the place for a progress bar and for streaming metrics.
     fn on_iteration(&mut self, _metrics: &IterationMetrics) {}
     /// After the last cycle (also after a cancellation).
@@ -133,6 +136,9 @@ impl<S: RunSink + ?Sized> RunSink for &mut S {
     }
     fn on_sample(&mut self, record: &SampleRecord) {
         (**self).on_sample(record);
+    }
+    fn poll(&mut self) {
+        (**self).poll();
     }
     fn on_iteration(&mut self, metrics: &IterationMetrics) {
         (**self).on_iteration(metrics);
@@ -571,6 +577,7 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
         for i in 0..n {
             // At every sample, not only between cycles: a cycle can take long (many substeps,
             // a long cycle), and Ctrl-C must answer within a fraction of a second.
+            sink.poll();
             if cancelled() {
                 result.cancelled = true;
                 if let Some(r) = recorder.as_mut() {

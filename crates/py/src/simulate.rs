@@ -154,10 +154,7 @@ impl SignalSink<'_> {
 }
 
 impl RunSink for SignalSink<'_> {
-    fn wants_samples(&self) -> bool {
-        true
-    }
-    fn on_sample(&mut self, _record: &runner::SampleRecord) {
+    fn poll(&mut self) {
         // The clock is read every 16 samples only: a few ns per sample.
         self.samples = self.samples.wrapping_add(1);
         if self.samples % 16 == 0 && self.last_check.elapsed() >= SIGNAL_CHECK {
