@@ -399,10 +399,7 @@ impl Config {
     /// [`Error::Io`] when the file cannot be read; [`Error::Config`] naming the file, the field
     /// (and its line and column when known) and the reason otherwise.
     pub fn from_file(path: &Path) -> Result<Self, Error> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
+        let text = crate::error::read_text(path)?;
         let mut cfg = Self::from_toml_str(&text, &path.display().to_string())?;
         // `model.file` is written relative to the configuration file, so a configuration and
         // its mechanism file move together.
@@ -420,18 +417,7 @@ impl Config {
     /// # Errors
     /// [`Error::Config`] naming the origin, the field and the reason.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, Error> {
-        let cfg: Self = toml::from_str(text).map_err(|e| {
-            let (field, line_col) = match e.span() {
-                Some(span) => (field_at(text, span.start), Some(line_col(text, span.start))),
-                None => (String::new(), None),
-            };
-            Error::Config(ConfigError {
-                origin: origin.to_owned(),
-                field,
-                line_col,
-                reason: e.message().trim().replace('\n', " "),
-            })
-        })?;
+        let cfg: Self = toml::from_str(text).map_err(|e| toml_error(text, origin, &e))?;
         cfg.validate().map_err(|mut e| {
             if let Error::Config(c) = &mut e {
                 c.origin = origin.to_owned();
@@ -566,8 +552,11 @@ impl Config {
         if self.log.sample_every_iterations == 0 {
             return bad("log.sample_every_iterations", "must be >= 1".to_owned());
         }
-        if s.substeps == 0 {
-            return bad("simulation.substeps", "must be >= 1".to_owned());
+        if s.substeps == 0 || s.substeps > MAX_SUBSTEPS {
+            return bad(
+                "simulation.substeps",
+                format!("must be 1..={MAX_SUBSTEPS}, got {}", s.substeps),
+            );
         }
         match samples_per_cycle(self.trajectory.period_s(), s.period_s) {
             Err(reason) => return bad("simulation.period_s", reason),
@@ -584,6 +573,51 @@ impl Config {
                 );
             }
             Ok(_) => {}
+        }
+        let nyquist_hz = 0.5 / s.period_s;
+        if let QFilter::Butterworth { cutoff_hz, .. } | QFilter::Gaussian { cutoff_hz } = l.q_filter
+            && cutoff_hz.is_finite()
+            && cutoff_hz >= nyquist_hz
+        {
+            return bad(
+                "ilc.q_filter",
+                format!(
+                    "cutoff_hz = {cutoff_hz} must be below the Nyquist frequency {nyquist_hz:.4} Hz \
+                     of the period {} s",
+                    s.period_s
+                ),
+            );
+        }
+        if c.response_time_s < s.period_s {
+            return bad(
+                "controller.response_time_s",
+                format!(
+                    "{} s is shorter than the control period {} s: no sampled loop responds \
+                     faster than one sample",
+                    c.response_time_s, s.period_s
+                ),
+            );
+        }
+        let g = crate::controller::gains_of(self);
+        if ![g.kp, g.ki, g.kd].iter().all(|v| v.is_finite()) {
+            return bad(
+                "controller.response_time_s",
+                format!(
+                    "gives feedback gains that are not finite (kp {}, ki {}, kd {})",
+                    g.kp, g.ki, g.kd
+                ),
+            );
+        }
+        if let Ok(n) = samples_per_cycle(self.trajectory.period_s(), s.period_s)
+            && l.lead_samples as usize >= n
+        {
+            return bad(
+                "ilc.lead_samples",
+                format!(
+                    "must be below the cycle's {n} samples, got {}",
+                    l.lead_samples
+                ),
+            );
         }
         let ilc_cfg = l.to_ilc(s.period_s);
         let checked = ilc_cfg
@@ -646,6 +680,25 @@ impl Config {
         commented_toml(self)
     }
 }
+
+/// A TOML parse or type error as one line: the file, line and column, the dotted key and
+/// toml's reason (without its multi-line caret diagram).
+#[must_use]
+pub fn toml_error(text: &str, origin: &str, e: &toml::de::Error) -> Error {
+    let (field, line_col) = match e.span() {
+        Some(span) => (field_at(text, span.start), Some(line_col(text, span.start))),
+        None => (String::new(), None),
+    };
+    Error::Config(ConfigError {
+        origin: origin.to_owned(),
+        field,
+        line_col,
+        reason: e.message().trim().replace('\n', " "),
+    })
+}
+
+/// Most integrator steps per control period.
+pub const MAX_SUBSTEPS: u32 = 10_000;
 
 /// The number of whole control periods in one cycle.
 ///

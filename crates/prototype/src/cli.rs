@@ -125,6 +125,18 @@ pub fn summary(file: &str, model: &crate::PlanarModel, report: &ValidationReport
     )
 }
 
+/// Writes to standard output; a failed write (`> /dev/full`) is an error, not a panic.
+fn out(text: &str) -> Result<(), CliError> {
+    use std::io::Write as _;
+    let mut o = std::io::stdout().lock();
+    o.write_all(text.as_bytes())
+        .and_then(|()| o.flush())
+        .map_err(|e| CliError::Write {
+            path: "stdout".to_owned(),
+            reason: e.to_string(),
+        })
+}
+
 /// Runs `fourbar validate-model`: imports the file, compares, writes the CSV if asked, prints
 /// the summary to standard output (standard error when the CSV goes to standard output).
 ///
@@ -143,17 +155,30 @@ pub fn run(args: &ValidateModelArgs) -> Result<ValidationReport, CliError> {
             reason: format!("must be > 0, got {}", args.period_s),
         });
     }
-    let model = crate::load(&args.file).map_err(CliError::Import)?;
     let options = ValidateOptions {
         tolerance_nm: args.tolerance_nm,
         period_s: args.period_s,
         ..ValidateOptions::default()
     };
+    let samples = options.cycle.period_s() / args.period_s;
+    #[allow(clippy::cast_precision_loss)]
+    if samples > crate::validate::MAX_SAMPLES as f64 {
+        return Err(CliError::BadOption {
+            flag: "period-s",
+            reason: format!(
+                "{} s gives {samples:.3e} samples along the {} s cycle; at most {}",
+                args.period_s,
+                options.cycle.period_s(),
+                crate::validate::MAX_SAMPLES
+            ),
+        });
+    }
+    let model = crate::load(&args.file).map_err(CliError::Import)?;
     let report = against_thesis_robot(&model, &options).map_err(CliError::Sample)?;
     let text = summary(&args.file.display().to_string(), &model, &report);
     match &args.csv {
         Some(path) if path.as_os_str() == "-" => {
-            print!("{}", report.to_csv());
+            out(&report.to_csv())?;
             eprintln!("{text}");
         }
         Some(path) => {
@@ -161,9 +186,9 @@ pub fn run(args: &ValidateModelArgs) -> Result<ValidationReport, CliError> {
                 path: path.display().to_string(),
                 reason: e.to_string(),
             })?;
-            println!("{text}");
+            out(&format!("{text}\n"))?;
         }
-        None => println!("{text}"),
+        None => out(&format!("{text}\n"))?,
     }
     if report.passed() {
         Ok(report)

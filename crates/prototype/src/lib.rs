@@ -3,6 +3,7 @@
 pub mod cli;
 pub mod description;
 pub mod error;
+pub mod input;
 pub mod mjcf;
 pub mod planar;
 pub mod urdf;
@@ -45,6 +46,7 @@ pub(crate) fn xml_error(file: &str, e: &roxmltree::Error) -> ImportError {
 /// Malformed XML or any invalid or unsupported element (see [`ErrorKind`]).
 pub fn parse_str(text: &str, file: &str) -> Result<(Format, Description), ImportError> {
     let doc = roxmltree::Document::parse(text).map_err(|e| xml_error(file, &e))?;
+    description::xml::forget_positions();
     match doc.root_element().tag_name().name() {
         "robot" => Ok((Format::Urdf, urdf::parse(&doc, file)?)),
         "mujoco" => Ok((Format::Mjcf, mjcf::parse(&doc, file)?)),
@@ -74,7 +76,7 @@ pub fn load_str(text: &str, file: &str) -> Result<PlanarModel, ImportError> {
 pub fn load(path: impl AsRef<Path>) -> Result<PlanarModel, ImportError> {
     let path = path.as_ref();
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ImportError {
+    let text = input::read_text(path, input::MAX_TEXT_BYTES).map_err(|e| ImportError {
         file: file.clone(),
         location: Location::default(),
         kind: ErrorKind::Io {
