@@ -206,3 +206,18 @@ fn report_on_a_damaged_log_prints_what_it_can_and_exits_2() {
     std::fs::write(&path, &bytes[..bytes.len() - 20]).unwrap();
     assert_eq!(report(&path).status.code(), Some(2));
 }
+
+#[test]
+fn report_refuses_devices_and_directories_with_one_line() {
+    // /dev/zero and /dev/urandom would be read until memory runs out; a directory is no log.
+    for path in ["/dev/zero", "/dev/urandom", "/tmp"] {
+        let out = report(std::path::Path::new(path));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{path}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{path}: {stderr}");
+        assert!(stderr.contains("not a regular file"), "{path}: {stderr}");
+    }
+    // The same refusal reaches library callers (and so Python's read_log).
+    let e = read_log("/dev/zero", &ReadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("not a regular file"), "{e}");
+}

@@ -159,7 +159,11 @@ fn decode<T: DeserializeOwned>(
     })
 }
 
-/// Reads a run log. See the [module documentation](self) for what is tolerated.
+/// The largest log [`read_log`] reads (it holds the whole file in memory): far above a
+/// 10 000-iteration run's log, far below what would exhaust a workstation's memory.
+pub const MAX_LOG_BYTES: u64 = 8 * 1024 * 1024 * 1024;
+
+/// Reads a run log (a regular file of at most [`MAX_LOG_BYTES`]). See the [module documentation](self) for what is tolerated.
 ///
 /// Errors: the file cannot be read, is not MCAP, is damaged before the run description, is an
 /// MCAP file of someone else, claims a log format other than
@@ -167,7 +171,15 @@ fn decode<T: DeserializeOwned>(
 /// does not parse.
 pub fn read_log(path: impl AsRef<Path>, options: &ReadOptions) -> Result<RunLog, LogError> {
     let path = path.as_ref();
-    let bytes = std::fs::read(path).map_err(|e| LogError::io(path, "read", &e))?;
+    let bytes = prototype::input::read_bytes(path, MAX_LOG_BYTES).map_err(|e| LogError::Io {
+        path: path.to_path_buf(),
+        op: "read",
+        kind: match &e {
+            prototype::input::InputError::Io(_) => std::io::ErrorKind::Other,
+            _ => std::io::ErrorKind::InvalidInput,
+        },
+        message: e.to_string(),
+    })?;
     parse_log(path, &bytes, options)
 }
 
