@@ -39,6 +39,7 @@ fn thesis(iterations: u32) -> Config {
 fn lockstep_master() -> MasterConfig {
     MasterConfig {
         cycle_timeout_s: 0.5,
+        wait_for_reply: true,
         ..MasterConfig::default()
     }
 }
@@ -329,7 +330,7 @@ fn master_config_file_parses_and_refuses_unknown_keys() {
     assert_eq!(c.cycle_timeout_s, 0.002);
     assert_eq!(c.units.counts_per_motor_turn, 8192.0);
     assert_eq!(c.units.transmission_ratio, 4.0);
-    assert_eq!(c.max_consecutive_bad_cycles, 5);
+    assert_eq!(c.max_consecutive_bad_cycles, 10);
     assert!(toml::from_str::<MasterConfig>("cycle_timeout = 1.0").is_err());
 }
 

@@ -134,8 +134,8 @@ pub fn start_virtual(
         .map_err(|e| config_err("virtual drive", e.to_string()))?;
     let handle = DriveHandle::new(drive);
     let h = handle.clone();
-    let mut transport = Transport::custom(move |tx, rx| {
-        inprocess::run(tx, rx, &[h])
+    let mut transport = Transport::custom(move |tx, replies| {
+        inprocess::run_replies(tx, replies, &[h], inprocess::Faults::default())
             .map(|_| ())
             .map_err(|e| e.to_string())
     });
@@ -174,6 +174,7 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
     if args.no_realtime {
         // Lock-step run: wait for a frame a loaded machine delays instead of losing it.
         master_cfg.cycle_timeout_s = master_cfg.pdu_timeout_s;
+        master_cfg.wait_for_reply = true;
     }
     if args.no_realtime && args.drive == DriveKind::Ethercat {
         return Err(Error::flag(

@@ -6,27 +6,44 @@
 use ethercat_drive::cia402::{ModeOfOperation, PowerState};
 use ethercat_drive::error::{AlState, Error};
 use ethercat_drive::master::{Master, MasterConfig, Transport};
+use ethercat_drive::slave::inprocess::{Faults, Injected};
 use ethercat_drive::slave::testing::InertiaPlant;
 use ethercat_drive::slave::{DriveConfig, DriveHandle, Fault, VirtualDrive, inprocess};
+use std::sync::mpsc;
+use std::time::Duration;
 
 const J_KGM2: f64 = 1e-3;
 
 fn bus(drive_cfg: DriveConfig, master_cfg: MasterConfig) -> Result<(Master, DriveHandle), Error> {
+    bus_with_faults(drive_cfg, master_cfg, Faults::default()).map(|(m, d, _)| (m, d))
+}
+
+/// The in-process bus with `faults` on the replies; the receiver gets what the plan did once
+/// the bus ends.
+fn bus_with_faults(
+    drive_cfg: DriveConfig,
+    master_cfg: MasterConfig,
+    faults: Faults,
+) -> Result<(Master, DriveHandle, mpsc::Receiver<Injected>), Error> {
     let plant = Box::new(InertiaPlant::new(J_KGM2, 4.0));
     let drive = DriveHandle::new(VirtualDrive::new(drive_cfg, plant).unwrap());
     let d = drive.clone();
-    let transport = Transport::custom(move |tx, rx| {
-        inprocess::run(tx, rx, &[d])
-            .map(|_| ())
-            .map_err(|e| e.to_string())
+    let (done_tx, done_rx) = mpsc::channel();
+    let transport = Transport::custom(move |tx, replies| {
+        let (_, _, injected) =
+            inprocess::run_replies(tx, replies, &[d], faults).map_err(|e| e.to_string())?;
+        let _ = done_tx.send(injected);
+        Ok(())
     });
-    Master::start(master_cfg, transport).map(|m| (m, drive))
+    Master::start(master_cfg, transport).map(|m| (m, drive, done_rx))
 }
 
 fn fast_config() -> MasterConfig {
     MasterConfig {
-        // In process the plant runs in lock-step with the frames: no need to wait a period.
+        // In process the plant runs in lock-step with the frames: no need to wait a period,
+        // but each cycle waits for its own reply.
         cycle_period_s: 1e-4,
+        wait_for_reply: true,
         state_timeout_s: 2.0,
         ..MasterConfig::default()
     }
@@ -125,15 +142,26 @@ fn dropped_frames_within_tolerance_are_counted_and_ridden_out() {
         let fb = master.cycle(0.0).unwrap();
         stale += usize::from(!fb.fresh);
     }
-    assert_eq!(stale, 3);
+    // The drive drops the next 3 frames, whatever they are: one may be the master's
+    // periodic AL state read, which is not a process-data cycle.
+    assert!((2..=3).contains(&stale), "{stale}");
     let c = master.counters();
     assert_eq!(
-        (c.lost_frames, c.wkc_errors, c.max_consecutive_bad),
-        (3, 0, 3)
+        (
+            c.lost_frames,
+            c.wkc_errors,
+            u64::from(c.max_consecutive_bad)
+        ),
+        (stale as u64, 0, stale as u64)
     );
     let report = master.stop(None);
     assert!(report.reason.is_none() && report.disabled, "{report}");
-    assert!(report.to_string().contains("lost frames: 3"), "{report}");
+    assert!(
+        report
+            .to_string()
+            .contains(&format!("lost frames: {stale}")),
+        "{report}"
+    );
 }
 
 #[test]
@@ -144,10 +172,14 @@ fn dropped_frames_beyond_tolerance_stop_with_a_readable_reason() {
         ..fast_config()
     };
     let (mut master, drive) = bus(DriveConfig::default(), cfg).unwrap();
-    drive.inject(Fault::DropReplies { frames: 3 }).unwrap();
+    // 5 frames: at least 3 of them process data (the master's AL state reads are 10 ms
+    // apart, a lost cycle takes 5 ms here).
+    drive.inject(Fault::DropReplies { frames: 5 }).unwrap();
     assert!(master.cycle(0.0).is_ok());
     assert!(master.cycle(0.0).is_ok());
-    let err = master.cycle(0.0).unwrap_err();
+    let err = (0..3)
+        .find_map(|_| master.cycle(0.0).err())
+        .expect("the third lost frame in a row stops");
     let text = err.to_string();
     assert!(
         text.starts_with("3 consecutive bad process-data cycles (tolerated: 2); last: no answer"),
@@ -170,8 +202,10 @@ fn wrong_working_counter_is_detected_tolerated_then_fatal() {
         ..fast_config()
     };
     let (mut master, drive) = bus(DriveConfig::default(), cfg).unwrap();
+    // Each wrong working counter makes the master read the AL state, a frame the fault
+    // corrupts too: 4 frames are 2 cycles.
     drive
-        .inject(Fault::CorruptWorkingCounter { frames: 2 })
+        .inject(Fault::CorruptWorkingCounter { frames: 4 })
         .unwrap();
     for _ in 0..5 {
         master.cycle(0.0).unwrap();
@@ -286,8 +320,8 @@ fn distributed_clocks_bring_up_and_cycle() {
     let plant = Box::new(InertiaPlant::new(J_KGM2, 4.0));
     let drive = DriveHandle::new(VirtualDrive::new(DriveConfig::default(), plant).unwrap());
     let d = drive.clone();
-    let transport = Transport::custom(move |tx, rx| {
-        inprocess::run(tx, rx, &[d])
+    let transport = Transport::custom(move |tx, replies| {
+        inprocess::run_replies(tx, replies, &[d], Faults::default())
             .map(|_| ())
             .map_err(|e| e.to_string())
     });
@@ -327,5 +361,198 @@ fn refused_sync0_cycle_is_reported_with_the_al_status_code() {
     assert_eq!(
         err.to_string(),
         "drive in AL state PRE-OP, expected SAFE-OP; AL status code 0x0036: DC SYNC0 cycle time"
+    );
+}
+
+/// Real-time settings: the defaults at 1 kHz, each cycle at its period.
+fn realtime_config() -> MasterConfig {
+    MasterConfig {
+        state_timeout_s: 2.0,
+        ..MasterConfig::default()
+    }
+}
+
+/// Runs `cycles` cycles at the period (sleeping to each deadline); the first error ends it.
+fn run_cycles(master: &mut Master, cycles: usize) -> Result<usize, (usize, Error)> {
+    let period = Duration::from_secs_f64(master.config().cycle_period_s);
+    let mut next = std::time::Instant::now();
+    let mut stale = 0;
+    for k in 0..cycles {
+        next += period;
+        let fb = master.cycle(0.0).map_err(|e| (k, e))?;
+        stale += usize::from(!fb.fresh);
+        if let Some(d) = next.checked_duration_since(std::time::Instant::now()) {
+            std::thread::sleep(d);
+        }
+    }
+    Ok(stale)
+}
+
+/// Replies 3 ms ± 2 ms late at 1 kHz (several frames in flight, often overtaking each
+/// other): within the default deadline, so nothing is lost; the cycles never wait for them,
+/// and a reply older than one already used is discarded, not used.
+#[test]
+fn delayed_replies_within_the_deadline_cost_nothing_but_age() {
+    let faults = Faults {
+        delay_s: 0.003,
+        jitter_s: 0.002,
+        ..Faults::default()
+    };
+    let (mut master, _drive, injected) =
+        bus_with_faults(DriveConfig::default(), realtime_config(), faults).unwrap();
+    let t0 = std::time::Instant::now();
+    let stale = run_cycles(&mut master, 1000).unwrap();
+    let elapsed = t0.elapsed();
+    let c = master.counters();
+    let report = master.stop(None);
+    let injected = injected.recv().unwrap();
+    assert!(report.disabled, "{report}");
+    assert_eq!((c.lost_frames, c.wkc_errors), (0, 0), "{report}");
+    assert_eq!(c.frames.late, 0, "{report}");
+    // Replies overtook each other: the older ones were counted and discarded.
+    assert!(c.reordered > 0, "{report}");
+    assert!(injected.frames >= 1000, "{injected:?}");
+    // The cycles kept their period: no cycle waited for a 1–5 ms reply. (A loaded machine can
+    // oversleep; the bound only rules out waiting ~3 ms per cycle.)
+    assert!(elapsed < Duration::from_millis(2500), "{elapsed:?}");
+    // Some cycles got no newer reply than the last one: stale, not bad.
+    assert!(stale > 0 && stale < 1000, "{stale}");
+}
+
+/// Every reply past the deadline: each is a bad cycle, the run stops after the tolerated
+/// number, and the late replies are counted, never dropped silently.
+#[test]
+fn replies_past_the_deadline_are_bad_cycles_and_counted_late() {
+    let cfg = MasterConfig {
+        cycle_timeout_s: 0.01,
+        ..realtime_config()
+    };
+    // From the 300th process-data reply on (bring-up has fewer), every reply takes 20 ms.
+    let faults = Faults {
+        delay_s: 0.02,
+        from_frame: 300,
+        ..Faults::default()
+    };
+    let (mut master, _drive, _) = bus_with_faults(DriveConfig::default(), cfg, faults).unwrap();
+    let before = master.counters().cycles;
+    let (k, err) = run_cycles(&mut master, 1000).unwrap_err();
+    assert!(
+        err.to_string()
+            .starts_with("11 consecutive bad process-data cycles (tolerated: 10); last: no answer"),
+        "{err}"
+    );
+    // The first late frame is given up 10 ms after it was sent, the 11th 10 ms later.
+    let first_late = usize::try_from(300 - before).unwrap();
+    assert!(
+        (first_late + 10..=first_late + 40).contains(&k),
+        "{k}, {first_late}"
+    );
+    let report = master.stop(Some(err));
+    assert!(report.counters.frames.late >= 10, "{report}");
+    // Nothing the drive sent came back in time, so nothing confirmed the stop.
+    assert!(!report.drive_answered, "{report}");
+    assert!(
+        report.to_string().contains("SM watchdog (100 ms"),
+        "{report}"
+    );
+}
+
+/// Loss 1 %, duplicates 1 %, reordering 1 %, corruption 0.5 % at 1 kHz with the defaults:
+/// the run goes on, and every bad frame is accounted for by kind.
+#[test]
+fn lossy_bus_is_ridden_out_and_every_bad_frame_counted() {
+    let faults = Faults {
+        loss: 0.01,
+        duplicate: 0.01,
+        reorder: 0.01,
+        corrupt: 0.005,
+        seed: 7,
+        ..Faults::default()
+    };
+    let (mut master, _drive, injected) =
+        bus_with_faults(DriveConfig::default(), realtime_config(), faults).unwrap();
+    run_cycles(&mut master, 3000).unwrap();
+    // Let the last frames reach their deadline.
+    std::thread::sleep(Duration::from_millis(30));
+    run_cycles(&mut master, 1).unwrap();
+    let report = master.stop(None);
+    let injected = injected.recv().unwrap();
+    let c = report.counters;
+    assert!(report.disabled, "{report}");
+    assert!(
+        injected.lost > 10 && injected.duplicated > 10,
+        "{injected:?}"
+    );
+    assert!(
+        injected.corrupted > 3 && injected.reordered > 10,
+        "{injected:?}"
+    );
+    // A lost reply is a frame given up. A corrupted one is given up too (header unreadable,
+    // or its index now names another frame), or read with a wrong working counter (length
+    // changed), or — a flipped bit nobody checks — taken as a good reply.
+    assert!(c.lost_frames >= injected.lost, "{report}\n{injected:?}");
+    assert!(
+        c.lost_frames + c.wkc_errors <= injected.lost + injected.corrupted,
+        "{report}\n{injected:?}"
+    );
+    // The second copy of a doubled reply finds its frame answered; a corrupted index can
+    // also name an answered frame.
+    assert!(
+        c.frames.duplicates >= injected.duplicated,
+        "{report}\n{injected:?}"
+    );
+    assert!(
+        (c.frames.duplicates - injected.duplicated) + c.frames.malformed + c.frames.foreign
+            <= injected.corrupted,
+        "{report}\n{injected:?}"
+    );
+    assert_eq!(c.frames.late, 0, "{report}");
+    assert!(c.max_consecutive_bad <= 10, "{report}");
+}
+
+/// 50 ms without any reply: survived with a tolerance above 50 cycles, and with the default
+/// tolerance it ends in the stop sequence, which the drive then confirms.
+#[test]
+fn blackout_of_50_ms_is_survived_under_the_tolerance_and_stops_beyond_it() {
+    // Process-data replies 300..350 lost (bring-up needs fewer than 100).
+    let faults = Faults {
+        from_frame: 100,
+        blackout: Some((200, 250)),
+        ..Faults::default()
+    };
+    let tolerant = MasterConfig {
+        max_consecutive_bad_cycles: 60,
+        ..realtime_config()
+    };
+    let (mut master, _drive, _) =
+        bus_with_faults(DriveConfig::default(), tolerant, faults).unwrap();
+    let stale = run_cycles(&mut master, 700).unwrap();
+    let report = master.stop(None);
+    assert!(report.disabled && report.drive_answered, "{report}");
+    assert_eq!(report.counters.lost_frames, 50, "{report}");
+    assert!(stale >= 50, "{stale}");
+
+    let (mut master, drive, _) =
+        bus_with_faults(DriveConfig::default(), realtime_config(), faults).unwrap();
+    let before = usize::try_from(master.counters().cycles).unwrap();
+    let (k, err) = run_cycles(&mut master, 700).unwrap_err();
+    assert!(
+        err.to_string()
+            .starts_with("11 consecutive bad process-data cycles (tolerated: 10)"),
+        "{err}"
+    );
+    // The 11th lost frame is given up a deadline (50 ms) after it was sent: within the
+    // blackout or just after it.
+    assert!(
+        (300 + 10 - before..=300 + 80 - before).contains(&k),
+        "{k}, {before}"
+    );
+    let report = master.stop(Some(err));
+    // The blackout is over by the time the stop sequence runs: quick stop, disable, INIT.
+    assert!(report.quick_stopped && report.disabled, "{report}");
+    assert_eq!(report.final_al_state, Some(AlState::Init), "{report}");
+    assert_eq!(
+        drive.status().unwrap().power_state,
+        PowerState::SwitchOnDisabled
     );
 }

@@ -13,24 +13,40 @@
 //! 4. CiA 402: shutdown → switch on → enable operation (fault reset first if needed), until the
 //!    statusword says "operation enabled" and 0x6061 displays CST.
 //!
-//! [`Master::cycle`] then exchanges one frame per period: it converts and clips the link torque,
-//! checks the AL state, the working counter and the statusword, and applies the
-//! [`FaultPolicy`]. With distributed clocks every frame also reads the drive's DC system time
-//! (ethercrab's `tx_rx_dc`), and [`Feedback::dc`] says where the frame fell in the SYNC0 period
-//! and when the next cycle should start to stay there: a caller that schedules its cycles by it
-//! runs on the drive's clock (the real-time loop does). [`Master::stop`] is the orderly stop
-//! used on every exit path (end of run, Ctrl-C, fault): quick stop with zero torque, disable
-//! voltage (fault reset first if the drive is faulted), OP → SAFE-OP → PRE-OP → INIT, release
-//! of the PDU loop.
+//! [`Master::cycle`] then sends one frame per period: it converts and clips the link torque,
+//! checks the working counter and the statusword, and applies the [`FaultPolicy`].
+//!
+//! The cyclic frame is an LRW of this master's own over the drive's logical process image
+//! (read from its FMMUs at bring-up), sent through ethercrab's PDU loop with `Command::lrw`,
+//! not the group's `tx_rx`: `tx_rx` holds the process image's lock until its reply comes, so
+//! only one frame could be in flight, and a cycle would have to wait for its reply however late
+//! it is. Here a cycle never waits longer than half a period: frames stay in flight until their
+//! deadline ([`MasterConfig::cycle_timeout_s`]), the newest reply that came back is the
+//! feedback (`fresh` when it is new this cycle), and a frame whose reply has not come by its
+//! deadline is given up — one bad cycle; its reply, should it still come, is counted late by
+//! the transport and discarded. A lost, late, duplicated or corrupted frame is thus one bad
+//! cycle; more than [`MasterConfig::max_consecutive_bad_cycles`] in a row stop the run.
+//!
+//! With distributed clocks every frame also reads the drive's DC system time (ethercrab's
+//! `tx_rx_dc`, one frame in flight, bounded by the same deadline), and [`Feedback::dc`] says
+//! where the frame fell in the SYNC0 period and when the next cycle should start to stay there:
+//! a caller that schedules its cycles by it runs on the drive's clock (the real-time loop does).
+//!
+//! [`Master::stop`] is the orderly stop used on every exit path (end of run, Ctrl-C, fault):
+//! quick stop with zero torque, disable voltage (fault reset first if the drive is faulted),
+//! each confirmed by the statusword, then OP → SAFE-OP → PRE-OP → INIT and the end of the
+//! TX/RX thread. When the drive no longer answers (link lost) the report says so: the drive's
+//! SM watchdog, which the master sets to [`MasterConfig::sm_watchdog_s`] (100 ms by default)
+//! in PRE-OP, is then what takes its outputs to the safe state.
 //!
 //! The async ethercrab API is driven with `futures_lite::future::block_on` from the calling
-//! thread; frames are sent by a [`Transport`] thread.
+//! thread; frames are sent by a [`Transport`] thread that no frame can block or end.
 
 mod policy;
 mod transport;
 
 pub use policy::{BadCycle, BadCycleKind, Counters, FaultPolicy};
-pub use transport::{Transport, TxRxFn};
+pub use transport::{FrameCounts, RTT_BUCKETS_US, Replies, ReplyKind, Transport, TxRxFn};
 
 use crate::cia402::{
     Cia402Master, Controlword, ErrorCode, ModeOfOperation, PowerState, Target, object,
@@ -46,6 +62,10 @@ use ethercrab::{
     SubDeviceRef, SubDeviceState, Timeouts,
 };
 use futures_lite::future::block_on;
+use std::collections::VecDeque;
+use std::future::Future;
+use std::pin::Pin;
+use std::task::{Context, Poll, Wake, Waker};
 use std::time::{Duration, Instant};
 use transport::TxRxThread;
 
@@ -53,8 +73,18 @@ use transport::TxRxThread;
 const MAX_SUBDEVICES: usize = 2;
 /// Process image bytes: 6 out + 14 in, with room to spare.
 const MAX_PDI: usize = 64;
-/// Frames in flight.
-const MAX_FRAMES: usize = 16;
+/// Frame slots: the cyclic frames in flight until their deadline, plus the others.
+const MAX_FRAMES: usize = 32;
+/// Bytes of the cyclic LRW: the drive's inputs, then its outputs (ethercrab maps all read
+/// FMMUs first).
+const PD_LEN: usize = CstInputs::LEN + CstOutputs::LEN;
+/// How often the cyclic exchange reads the drive's AL status on the side: the LRW's working
+/// counter does not change when the drive drops to SAFE-OP (its ESC still maps the
+/// process data), so this is how a watchdog expiry or a refused state shows.
+const AL_CHECK_EVERY: Duration = Duration::from_millis(10);
+/// Cyclic frames kept in flight at most; one more is given up at once (the others wait for
+/// their deadline).
+const MAX_IN_FLIGHT: usize = MAX_FRAMES - 4;
 /// Payload bytes per frame.
 const MAX_PDU_DATA: usize = PduStorage::element_size(1100);
 
@@ -79,8 +109,13 @@ pub struct MasterConfig {
     /// Write the contents of the mapping objects, not only their assignment (for drives whose
     /// 0x1602/0x160B/0x1A02/0x1A11 are configurable rather than fixed).
     pub write_pdo_mapping: bool,
-    /// Bad cycles (lost frame, wrong working counter) tolerated in a row; one more stops.
+    /// Bad cycles (lost, late or corrupted frame, wrong working counter) tolerated in a row,
+    /// each holding the last command; one more stops.
     pub max_consecutive_bad_cycles: u32,
+    /// SM watchdog time written to the drive (0x0400/0x0420), s: with no process data for
+    /// this long the drive leaves OP and switches its outputs off by itself, whatever the
+    /// master does (link lost). 0.1 ms resolution, 6.5 s at most.
+    pub sm_watchdog_s: f64,
     /// Configure distributed clocks: SYNC0 at the cycle period.
     pub distributed_clocks: bool,
     /// SYNC0 shift relative to the cycle start, s.
@@ -89,9 +124,14 @@ pub struct MasterConfig {
     /// come back, s: generous, for a loaded machine.
     pub pdu_timeout_s: f64,
     /// Deadline of a process-data frame in the cyclic exchange, s: a frame not back by then
-    /// is a lost frame (a bad cycle) and is given up, so one loss delays a cycle by at most
-    /// this much.
+    /// is given up (a bad cycle) and its reply, if it still comes, is discarded as late. A
+    /// cycle itself never waits for its frame longer than half a period (see the module docs),
+    /// so this bounds how old the feedback may be, not how long a cycle takes.
     pub cycle_timeout_s: f64,
+    /// A cycle waits for its own frame's reply up to the frame deadline instead of half a
+    /// period: for lock-step use (a drive whose plant steps once per frame, no real-time
+    /// loop), where a reply one cycle late would shift the whole run by a sample.
+    pub wait_for_reply: bool,
     /// AL state transition timeout, s.
     pub state_timeout_s: f64,
     /// Mailbox (SDO) response timeout, s.
@@ -115,11 +155,13 @@ impl Default for MasterConfig {
             torque_limit_per_mille: 1000,
             write_max_torque: true,
             write_pdo_mapping: false,
-            max_consecutive_bad_cycles: 5,
+            max_consecutive_bad_cycles: 10,
+            sm_watchdog_s: 0.1,
             distributed_clocks: false,
             sync0_shift_s: 0.0,
             pdu_timeout_s: 0.1,
-            cycle_timeout_s: 0.005,
+            cycle_timeout_s: 0.05,
+            wait_for_reply: false,
             state_timeout_s: 5.0,
             mailbox_timeout_s: 1.0,
             enable_timeout_s: 2.0,
@@ -148,10 +190,17 @@ impl MasterConfig {
             ("mailbox_timeout_s", self.mailbox_timeout_s),
             ("enable_timeout_s", self.enable_timeout_s),
             ("stop_timeout_s", self.stop_timeout_s),
+            ("sm_watchdog_s", self.sm_watchdog_s),
         ] {
             if !(value.is_finite() && value > 0.0 && value < 3600.0) {
                 return Err(Error::InvalidConfig { field, value });
             }
+        }
+        if !(1e-4..=6.5).contains(&self.sm_watchdog_s) || self.sm_watchdog_s <= p {
+            return Err(Error::InvalidConfig {
+                field: "sm_watchdog_s",
+                value: self.sm_watchdog_s,
+            });
         }
         if !(self.sync0_shift_s.is_finite() && self.sync0_shift_s.abs() < p) {
             return Err(Error::InvalidConfig {
@@ -245,6 +294,11 @@ pub struct StopReport {
     pub counters: Counters,
     /// Errors met during the stop sequence itself (a dead link makes every step fail).
     pub stop_errors: Vec<Error>,
+    /// Whether the drive still answered during the stop sequence (false: link lost; its SM
+    /// watchdog, `sm_watchdog_s` after the last frame it got, takes its outputs off).
+    pub drive_answered: bool,
+    /// The SM watchdog time configured in the drive, s.
+    pub sm_watchdog_s: f64,
     /// Whether the TX/RX thread ended.
     pub transport_ended: bool,
     /// The TX/RX thread's own message, if it failed.
@@ -287,11 +341,39 @@ impl core::fmt::Display for StopReport {
             self.final_al_state
                 .map_or_else(|| "no answer".to_owned(), |s| s.to_string())
         )?;
+        if !self.drive_answered {
+            writeln!(
+                f,
+                "  the drive no longer answers: its SM watchdog ({:.0} ms after the last frame \
+                 it received) leaves OP and switches its outputs off",
+                self.sm_watchdog_s * 1e3
+            )?;
+        }
         let c = &self.counters;
+        let fr = &c.frames;
+        writeln!(
+            f,
+            "  cycles: {}, lost frames: {}, wrong working counter: {}, longest bad run: {}, \
+             torque clipped: {}, reordered: {}",
+            c.cycles,
+            c.lost_frames,
+            c.wkc_errors,
+            c.max_consecutive_bad,
+            c.torque_limited,
+            c.reordered
+        )?;
         write!(
             f,
-            "  cycles: {}, lost frames: {}, wrong working counter: {}, longest bad run: {}, torque clipped: {}",
-            c.cycles, c.lost_frames, c.wkc_errors, c.max_consecutive_bad, c.torque_limited
+            "  frames sent: {}, replies: {}, late: {}, duplicated: {}, foreign: {}, \
+             malformed: {}, send errors: {}, longest round trip: {:.2} ms",
+            fr.sent,
+            fr.replies,
+            fr.late,
+            fr.duplicates,
+            fr.foreign,
+            fr.malformed,
+            fr.send_errors,
+            fr.rtt_max_us as f64 / 1e3
         )?;
         for e in &self.stop_errors {
             write!(f, "\n  during stop: {e}")?;
@@ -303,21 +385,55 @@ impl core::fmt::Display for StopReport {
     }
 }
 
-/// What one frame brought back ([`Master::exchange`]).
+/// What one cycle's exchange brought ([`Master::exchange`]).
 struct Exchanged {
+    /// The drive's AL state: OP when a reply had the full working counter, read from the
+    /// drive after a wrong one, `Unknown(0)` when nothing came back.
     al: AlState,
-    inputs: Result<CstInputs, BadCycle>,
+    /// The newest inputs, if a reply newer than the last one came this cycle.
+    inputs: Option<CstInputs>,
+    /// The last bad frame resolved this cycle, if any.
+    bad: Option<BadCycle>,
+    /// The fault policy's verdict when a bad frame was one too many.
+    tripped: Option<Error>,
+    /// An AL state other than OP read on the side this cycle.
+    al_seen: Option<AlState>,
     dc: Option<DcCycle>,
 }
 
-impl Exchanged {
-    /// A frame that did not come back (or not in time).
-    fn no_answer(e: Error) -> Self {
-        Self {
-            al: AlState::Unknown(0),
-            inputs: Err(BadCycle::NoAnswer(e)),
-            dc: None,
-        }
+/// A cyclic frame's reply: the process image bytes (inputs, then outputs).
+type ReplyFuture =
+    Pin<Box<dyn Future<Output = Result<[u8; PD_LEN], ethercrab::error::Error>> + Send>>;
+
+/// A cyclic frame's outcome: its sequence number, and its process image or why it is bad.
+type Resolved = (u64, Result<[u8; PD_LEN], BadCycle>);
+
+/// A read of the AL status register on its way.
+type AlFuture = Pin<Box<dyn Future<Output = Result<u8, ethercrab::error::Error>> + Send>>;
+
+/// A cyclic frame on its way.
+struct InFlight {
+    seq: u64,
+    sent_at: Instant,
+    reply: ReplyFuture,
+}
+
+/// Where the drive's process data sits in the logical address space (from its FMMUs).
+#[derive(Debug, Clone, Copy)]
+struct PdLayout {
+    /// Logical address of the first byte (the inputs).
+    start: u32,
+}
+
+/// Wakes the master's thread when ethercrab has a reply for it.
+struct Unpark(std::thread::Thread);
+
+impl Wake for Unpark {
+    fn wake(self: std::sync::Arc<Self>) {
+        self.0.unpark();
+    }
+    fn wake_by_ref(self: &std::sync::Arc<Self>) {
+        self.0.unpark();
     }
 }
 
@@ -360,8 +476,16 @@ pub struct Master {
     config: MasterConfig,
     units: DriveUnits,
     info: DriveInfo,
-    maindevice: Option<MainDevice<'static>>,
+    maindevice: Option<&'static MainDevice<'static>>,
     group: Option<OpGroup>,
+    layout: Option<PdLayout>,
+    in_flight: VecDeque<InFlight>,
+    seq: u64,
+    newest_answered: Option<u64>,
+    last_answer: Instant,
+    waker: Option<(std::thread::ThreadId, Waker)>,
+    al_check: Option<(Instant, AlFuture)>,
+    al_checked_at: Instant,
     txrx: Option<TxRxThread>,
     cia: Cia402Master,
     policy: FaultPolicy,
@@ -438,6 +562,22 @@ fn read_al(md: &MainDevice<'_>, station: u16) -> (AlState, AlStatusCode) {
     (state, code)
 }
 
+/// The logical address of the drive's process image: the lowest logical start of its active
+/// FMMUs (registers 0x0600 + 16·n: logical start u32, …, type at 11, activate at 12).
+fn read_layout(md: &MainDevice<'_>, station: u16) -> Result<PdLayout, Error> {
+    let raw = block_on(ethercrab::Command::fprd(station, 0x0600).receive::<[u8; 48]>(md))?;
+    let start = raw
+        .chunks_exact(16)
+        .filter(|f| f[12] & 1 == 1 && matches!(f[11], 1 | 2))
+        .map(|f| u32::from_le_bytes([f[0], f[1], f[2], f[3]]))
+        .min()
+        .ok_or(Error::ProcessImageSize {
+            outputs: 0,
+            inputs: 0,
+        })?;
+    Ok(PdLayout { start })
+}
+
 fn al_state_of(s: SubDeviceState) -> AlState {
     AlState::from_raw(u8::from(s))
 }
@@ -471,7 +611,10 @@ impl Master {
             // counts a lost frame and applies its own policy instead.
             retry_behaviour: RetryBehaviour::None,
         };
-        let maindevice = MainDevice::new(pdu_loop, timeouts, md_config);
+        // Leaked like the storage: the cyclic frames in flight borrow it for 'static, and the
+        // TX/RX thread is ended by the master's own request, not by `release_all`.
+        let maindevice: &'static MainDevice<'static> =
+            Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, md_config)));
         let mut master = Self {
             config,
             units: config.units,
@@ -487,6 +630,14 @@ impl Master {
             },
             maindevice: Some(maindevice),
             group: None,
+            layout: None,
+            in_flight: VecDeque::with_capacity(MAX_FRAMES),
+            seq: 0,
+            newest_answered: None,
+            last_answer: Instant::now(),
+            waker: None,
+            al_check: None,
+            al_checked_at: Instant::now(),
             txrx: Some(txrx),
             cia: Cia402Master::new(),
             policy: FaultPolicy::new(config.max_consecutive_bad_cycles),
@@ -516,8 +667,8 @@ impl Master {
         }
     }
 
-    fn md(&self) -> Result<&MainDevice<'static>, Error> {
-        self.maindevice.as_ref().ok_or(Error::TransportEnded)
+    fn md(&self) -> Result<&'static MainDevice<'static>, Error> {
+        self.maindevice.ok_or(Error::TransportEnded)
     }
 
     fn bring_up(&mut self) -> Result<(), Error> {
@@ -598,6 +749,15 @@ impl Master {
                         .await
                         .map_err(sdo(object::MAX_TORQUE, 0))?;
                 }
+                // SM watchdog: divider 2498 → (2498 + 2) × 40 ns = 100 µs per count.
+                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                let counts = (cfg.sm_watchdog_s * 1e4).round().clamp(1.0, 65535.0) as u16;
+                ethercrab::Command::fpwr(station, 0x0400)
+                    .send(md, 2498u16)
+                    .await?;
+                ethercrab::Command::fpwr(station, 0x0420)
+                    .send(md, counts)
+                    .await?;
                 Ok::<(), Error>(())
             })?;
         }
@@ -649,6 +809,7 @@ impl Master {
         self.units = units;
         self.station = station;
         self.group = Some(op);
+        self.layout = Some(read_layout(md, station)?);
         if inputs != CstInputs::LEN || outputs != CstOutputs::LEN {
             return Err(Error::ProcessImageSize { outputs, inputs });
         }
@@ -666,55 +827,239 @@ impl Master {
         }
     }
 
-    /// Exchanges one frame. Returns the AL state of the drive, the inputs if the working
-    /// counter was right, and in DC mode where the frame fell on the distributed clock.
+    /// One cycle's exchange: sends `out` and waits at most half a period for its reply (see
+    /// the module docs), resolving every frame in flight that was answered or passed its
+    /// deadline, and applying the fault policy to each in order.
     fn exchange(&mut self, out: &CstOutputs) -> Result<Exchanged, Error> {
-        let md = self.maindevice.as_ref().ok_or(Error::TransportEnded)?;
-        let group = self.group.as_ref().ok_or(Error::TransportEnded)?;
+        if matches!(self.group, Some(OpGroup::Dc(_))) {
+            return self.exchange_dc(out);
+        }
+        let md = self.md()?;
+        let layout = self.layout.ok_or(Error::TransportEnded)?;
+        let mut data = [0u8; PD_LEN];
+        out.pack(&mut data[CstInputs::LEN..])?;
+        let seq = self.seq;
+        self.seq += 1;
+        let expected = self.expected_wkc;
+        let mut x = Exchanged {
+            al: AlState::Unknown(0),
+            inputs: None,
+            bad: None,
+            tripped: None,
+            al_seen: None,
+            dc: None,
+        };
+        if self.in_flight.len() >= MAX_IN_FLIGHT {
+            // Every slot is waiting for a late reply: give up the oldest now.
+            self.in_flight.pop_front();
+            self.resolve_bad(&mut x, BadCycle::NoAnswer(self.frame_timeout()));
+        }
+        let reply: ReplyFuture = Box::pin(async move {
+            let pdu = ethercrab::Command::lrw(layout.start)
+                .with_wkc(expected)
+                .send_receive_slice(md, data)
+                .await?;
+            let mut r = [0u8; PD_LEN];
+            let n = pdu.len().min(PD_LEN);
+            r[..n].copy_from_slice(&pdu[..n]);
+            Ok(r)
+        });
+        let now = Instant::now();
+        self.in_flight.push_back(InFlight {
+            seq,
+            sent_at: now,
+            reply,
+        });
+        if self.al_check.is_none() && self.al_checked_at.elapsed() >= AL_CHECK_EVERY {
+            let station = self.station;
+            let read: AlFuture =
+                Box::pin(ethercrab::Command::fprd(station, 0x0130).receive::<u8>(md));
+            self.al_check = Some((now, read));
+        }
+        let waker = self.waker();
+        let deadline = Duration::from_secs_f64(self.config.cycle_timeout_s);
+        let wait_until = if self.config.wait_for_reply {
+            now + deadline
+        } else {
+            now + (self.config.period() / 2).min(deadline)
+        };
+        loop {
+            self.poll_in_flight(&waker, deadline, &mut x);
+            let own_done = self.in_flight.back().is_none_or(|f| f.seq != seq);
+            let now = Instant::now();
+            if own_done || now >= wait_until {
+                break;
+            }
+            std::thread::park_timeout((wait_until - now).min(Duration::from_micros(100)));
+        }
+        if let Some(al) = x.al_seen {
+            x.al = al;
+        } else if matches!(x.bad, Some(BadCycle::WorkingCounter { .. })) && x.inputs.is_none() {
+            // A wrong working counter is the drive's doing (left OP: watchdog, refusal) or a
+            // corrupted frame: the AL state tells which.
+            x.al = self.read_al_bounded();
+        }
+        Ok(x)
+    }
+
+    /// Polls every cyclic frame in flight once: answered ones are resolved (the newest
+    /// becomes the feedback), ones past their deadline are given up.
+    fn poll_in_flight(&mut self, waker: &Waker, deadline: Duration, x: &mut Exchanged) {
+        let mut cx = Context::from_waker(waker);
+        if let Some((sent_at, read)) = self.al_check.as_mut() {
+            let done = match read.as_mut().poll(&mut cx) {
+                Poll::Ready(Ok(raw)) => {
+                    let al = AlState::from_raw(raw);
+                    if al != AlState::Op {
+                        x.al_seen = Some(al);
+                    }
+                    true
+                }
+                // A lost side read is not a bad cycle: the next one is due soon.
+                Poll::Ready(Err(_)) => true,
+                Poll::Pending => sent_at.elapsed() > deadline,
+            };
+            if done {
+                self.al_check = None;
+                self.al_checked_at = Instant::now();
+            }
+        }
+        let mut resolved: [Option<Resolved>; MAX_FRAMES] = [None; MAX_FRAMES];
+        let mut n = 0;
+        let timeout = self.frame_timeout();
+        self.in_flight.retain_mut(|f| {
+            let r = match f.reply.as_mut().poll(&mut cx) {
+                Poll::Ready(Ok(data)) => Ok(data),
+                Poll::Ready(Err(ethercrab::error::Error::WorkingCounter {
+                    expected,
+                    received,
+                })) => Err(BadCycle::WorkingCounter { expected, received }),
+                Poll::Ready(Err(e)) => Err(BadCycle::NoAnswer(Error::EtherCat(e))),
+                Poll::Pending if f.sent_at.elapsed() > deadline => Err(BadCycle::NoAnswer(timeout)),
+                Poll::Pending => return true,
+            };
+            if n < resolved.len() {
+                resolved[n] = Some((f.seq, r));
+                n += 1;
+            }
+            false
+        });
+        for (seq, r) in resolved.into_iter().flatten() {
+            match r {
+                Ok(data) => {
+                    self.policy.good();
+                    if self.newest_answered.is_some_and(|s| s > seq) {
+                        self.policy.reordered();
+                        continue;
+                    }
+                    self.newest_answered = Some(seq);
+                    self.last_answer = Instant::now();
+                    x.al = AlState::Op;
+                    match CstInputs::unpack(&data[..CstInputs::LEN]) {
+                        Ok(i) => x.inputs = Some(i),
+                        Err(e) => self.resolve_bad(x, BadCycle::NoAnswer(e)),
+                    }
+                }
+                Err(bad) => self.resolve_bad(x, bad),
+            }
+        }
+    }
+
+    fn resolve_bad(&mut self, x: &mut Exchanged, bad: BadCycle) {
+        x.bad = Some(bad);
+        if let Err(e) = self.policy.bad(bad) {
+            x.tripped.get_or_insert(e);
+        }
+    }
+
+    fn frame_timeout(&self) -> Error {
+        Error::FrameTimeout {
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            timeout_us: (self.config.cycle_timeout_s * 1e6) as u32,
+        }
+    }
+
+    /// A waker for the calling thread (made once per thread).
+    fn waker(&mut self) -> Waker {
+        let me = std::thread::current();
+        match &self.waker {
+            Some((id, w)) if *id == me.id() => w.clone(),
+            _ => {
+                let w = Waker::from(std::sync::Arc::new(Unpark(me.clone())));
+                self.waker = Some((me.id(), w.clone()));
+                w
+            }
+        }
+    }
+
+    /// The drive's AL state, read directly, waiting no longer than a frame deadline.
+    fn read_al_bounded(&self) -> AlState {
+        let Some(md) = self.maindevice else {
+            return AlState::Unknown(0);
+        };
+        let deadline = Duration::from_secs_f64(self.config.cycle_timeout_s);
+        within(
+            deadline,
+            ethercrab::Command::fprd(self.station, 0x0130).receive::<u8>(md),
+        )
+        .and_then(Result::ok)
+        .map_or(AlState::Unknown(0), AlState::from_raw)
+    }
+
+    /// The DC variant: ethercrab's `tx_rx_dc` (one frame, which also reads the DC system
+    /// time), bounded by the frame deadline.
+    fn exchange_dc(&mut self, out: &CstOutputs) -> Result<Exchanged, Error> {
+        let md = self.md()?;
+        let Some(OpGroup::Dc(g)) = self.group.as_ref() else {
+            return Err(Error::TransportEnded);
+        };
         let expected = self.expected_wkc;
         let deadline = Duration::from_secs_f64(self.config.cycle_timeout_s);
-        with_group!(group, g => {
-            let sd = g.subdevice(md, 0)?;
-            out.pack(&mut sd.outputs_raw_mut())?;
-        });
-        // In DC mode the frame also reads the drive's DC system time (ethercrab's `tx_rx_dc`).
-        let resp = match group {
-            OpGroup::Plain(g) => within(deadline, g.tx_rx(md))
-                .map(|r| r.map(|r| (r.working_counter, r.subdevice_states.first().copied(), None))),
-            OpGroup::Dc(g) => within(deadline, g.tx_rx_dc(md)).map(|r| {
-                r.map(|r| {
-                    let dc = dc_cycle(&r.extra);
-                    (
-                        r.working_counter,
-                        r.subdevice_states.first().copied(),
-                        Some(dc),
-                    )
-                })
-            }),
+        let sd = g.subdevice(md, 0)?;
+        out.pack(&mut sd.outputs_raw_mut())?;
+        let seq = self.seq;
+        self.seq += 1;
+        let resp = within(deadline, g.tx_rx_dc(md));
+        let mut x = Exchanged {
+            al: AlState::Unknown(0),
+            inputs: None,
+            bad: None,
+            tripped: None,
+            al_seen: None,
+            dc: None,
         };
-        let (wkc, state, dc) = match resp {
-            None => {
-                return Ok(Exchanged::no_answer(Error::FrameTimeout {
-                    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-                    timeout_us: (self.config.cycle_timeout_s * 1e6) as u32,
-                }));
+        let bad = match resp {
+            None => BadCycle::NoAnswer(self.frame_timeout()),
+            Some(Err(e)) => BadCycle::NoAnswer(Error::EtherCat(e)),
+            Some(Ok(r)) => {
+                x.dc = Some(dc_cycle(&r.extra));
+                x.al = r
+                    .subdevice_states
+                    .first()
+                    .copied()
+                    .map_or(AlState::Unknown(0), al_state_of);
+                if r.working_counter == expected {
+                    let sd = g.subdevice(md, 0)?;
+                    match CstInputs::unpack(&sd.inputs_raw()) {
+                        Ok(i) => {
+                            self.policy.good();
+                            self.newest_answered = Some(seq);
+                            self.last_answer = Instant::now();
+                            x.inputs = Some(i);
+                            return Ok(x);
+                        }
+                        Err(e) => BadCycle::NoAnswer(e),
+                    }
+                } else {
+                    BadCycle::WorkingCounter {
+                        expected,
+                        received: r.working_counter,
+                    }
+                }
             }
-            Some(Err(e)) => return Ok(Exchanged::no_answer(Error::EtherCat(e))),
-            Some(Ok(r)) => r,
         };
-        let al = state.map_or(AlState::Unknown(0), al_state_of);
-        let inputs = if wkc == expected {
-            with_group!(group, g => {
-                let sd = g.subdevice(md, 0)?;
-                CstInputs::unpack(&sd.inputs_raw()).map_err(BadCycle::NoAnswer)
-            })
-        } else {
-            Err(BadCycle::WorkingCounter {
-                expected,
-                received: wkc,
-            })
-        };
-        Ok(Exchanged { al, inputs, dc })
+        self.resolve_bad(&mut x, bad);
+        Ok(x)
     }
 
     fn al_status_code(&self) -> AlStatusCode {
@@ -768,9 +1113,9 @@ impl Master {
         let deadline = Instant::now() + Duration::from_secs_f64(self.config.state_timeout_s);
         let out = CstOutputs::default();
         loop {
-            let Exchanged { al, inputs, dc } = self.exchange(&out)?;
+            let Exchanged { al, inputs, dc, .. } = self.exchange(&out)?;
             if al == AlState::Op {
-                if let Ok(i) = inputs {
+                if let Some(i) = inputs {
                     self.last = self.feedback_of(i, self.last.command, dc);
                     return Ok(());
                 }
@@ -822,15 +1167,16 @@ impl Master {
                 controlword: cw,
                 mode: ModeOfOperation::CyclicSyncTorque,
             };
-            let Exchanged { al, inputs, dc } = self.exchange(&out)?;
-            if al != AlState::Op {
+            let Exchanged { al, inputs, dc, .. } = self.exchange(&out)?;
+            // Unknown: nothing came back this cycle (tolerated here, the timeout bounds it).
+            if !matches!(al, AlState::Op | AlState::Unknown(0)) {
                 return Err(Error::AlState {
                     expected: AlState::Op,
                     actual: al,
                     code: self.al_status_code(),
                 });
             }
-            if let Ok(i) = inputs {
+            if let Some(i) = inputs {
                 self.last = self.feedback_of(i, self.last.command, dc);
             }
             cycles += 1;
@@ -859,9 +1205,13 @@ impl Master {
         &self.config
     }
 
-    /// Counters so far.
+    /// Counters so far, with the transport's frame counts.
     pub fn counters(&self) -> Counters {
-        self.policy.counters()
+        let mut c = self.policy.counters();
+        if let Some(t) = &self.txrx {
+            c.frames = t.counts();
+        }
+        c
     }
 
     /// The last good feedback (from the bring-up's last frame before the first cycle).
@@ -889,48 +1239,46 @@ impl Master {
             controlword: Controlword::ENABLE_OPERATION_CMD,
             mode: ModeOfOperation::CyclicSyncTorque,
         };
-        let Exchanged { al, inputs, dc } = self.exchange(&out)?;
-        match inputs {
-            Err(BadCycle::NoAnswer(e)) => {
-                self.policy.bad(BadCycle::NoAnswer(e))?;
-                Ok(self.stale(command, dc))
+        let x = self.exchange(&out)?;
+        // A wrong working counter with the drive out of OP is the drive's doing (watchdog,
+        // refusal): stop at once with its AL status code.
+        if !matches!(x.al, AlState::Op | AlState::Unknown(0)) {
+            return Err(Error::AlState {
+                expected: AlState::Op,
+                actual: x.al,
+                code: self.al_status_code(),
+            });
+        }
+        if let Some(e) = x.tripped {
+            return Err(e);
+        }
+        let Some(i) = x.inputs else {
+            return Ok(self.stale(command, x.dc));
+        };
+        let fb = self.feedback_of(i, command, x.dc);
+        self.last = fb;
+        if fb.state != PowerState::OperationEnabled {
+            // The drive may have left OP (watchdog, refusal), which says more than its
+            // CiA 402 state.
+            let al = self.read_al_bounded();
+            if !matches!(al, AlState::Op | AlState::Unknown(0)) {
+                return Err(Error::AlState {
+                    expected: AlState::Op,
+                    actual: al,
+                    code: self.al_status_code(),
+                });
             }
-            Err(bad @ BadCycle::WorkingCounter { .. }) => {
-                // A wrong working counter with the drive out of OP is the drive's doing
-                // (watchdog, refusal): stop at once with its AL status code.
-                if !matches!(al, AlState::Op | AlState::Unknown(0)) {
-                    return Err(Error::AlState {
-                        expected: AlState::Op,
-                        actual: al,
-                        code: self.al_status_code(),
-                    });
-                }
-                self.policy.bad(bad)?;
-                Ok(self.stale(command, dc))
-            }
-            Ok(i) => {
-                if al != AlState::Op {
-                    return Err(Error::AlState {
-                        expected: AlState::Op,
-                        actual: al,
-                        code: self.al_status_code(),
-                    });
-                }
-                self.policy.good();
-                let fb = self.feedback_of(i, command, dc);
-                self.last = fb;
-                match fb.state {
-                    PowerState::OperationEnabled => Ok(fb),
-                    s if s.is_fault() => Err(Error::DriveFault {
-                        code: self.read_error_code(),
-                        statusword: i.statusword.bits(),
-                    }),
-                    state => Err(Error::PowerStateLost {
-                        state,
-                        statusword: i.statusword.bits(),
-                    }),
-                }
-            }
+        }
+        match fb.state {
+            PowerState::OperationEnabled => Ok(fb),
+            s if s.is_fault() => Err(Error::DriveFault {
+                code: self.read_error_code(),
+                statusword: i.statusword.bits(),
+            }),
+            state => Err(Error::PowerStateLost {
+                state,
+                statusword: i.statusword.bits(),
+            }),
         }
     }
 
@@ -947,8 +1295,10 @@ impl Master {
             disabled: false,
             final_power_state: self.last.state,
             final_al_state: None,
-            counters: self.policy.counters(),
+            counters: self.counters(),
             stop_errors: Vec::new(),
+            drive_answered: true,
+            sm_watchdog_s: self.config.sm_watchdog_s,
             transport_ended: false,
             transport_message: None,
         };
@@ -958,22 +1308,32 @@ impl Master {
         self.stopped = true;
         let period = self.config.period();
         let deadline = Instant::now() + Duration::from_secs_f64(self.config.stop_timeout_s);
-        let link_dead_after = self.config.max_consecutive_bad_cycles.max(3);
-        let mut no_answer = 0u32;
+        // No reply at all for this long: the link is gone (a frame's deadline, plus as many
+        // periods as bad cycles are tolerated).
+        let silence = Duration::from_secs_f64(self.config.cycle_timeout_s)
+            + period * (self.config.max_consecutive_bad_cycles.max(3) + 1);
+        let stop_started = Instant::now();
+        let mut link_dead = false;
         let mut last_al = None;
         if self.group.is_some() {
             // CiA 402: quick stop from operation enabled, then disable voltage; a faulted
             // drive gets its fault reset edge first so it ends in "switch on disabled".
             let mut phase_disable = !self.last.state.torque_possible();
             report.quick_stopped = phase_disable;
+            // The statusword confirms a step only from a reply to a frame sent in this
+            // sequence, not from an older one still on its way.
+            let mut confirmed = false;
+            let first_seq = self.seq;
             while Instant::now() < deadline {
                 let state = self.last.state;
-                if phase_disable && state == PowerState::SwitchOnDisabled && self.last.fresh {
+                if phase_disable && state == PowerState::SwitchOnDisabled && confirmed {
                     report.disabled = true;
                     break;
                 }
                 let cw = if !phase_disable {
-                    if state == PowerState::QuickStopActive || !state.torque_possible() {
+                    if confirmed
+                        && (state == PowerState::QuickStopActive || !state.torque_possible())
+                    {
                         phase_disable = true;
                         report.quick_stopped = true;
                         Cia402Master::command_for(state, Target::Disabled, self.cia.last())
@@ -990,35 +1350,35 @@ impl Master {
                     controlword: cw,
                     mode: ModeOfOperation::CyclicSyncTorque,
                 };
-                match self.exchange(&out).map(|x| (x.al, x.inputs)) {
-                    Ok((al, Ok(i))) => {
-                        no_answer = 0;
-                        last_al = Some(al);
-                        self.policy.good();
-                        self.last = self.feedback_of(
-                            i,
-                            TorqueCommand {
-                                per_mille: 0,
-                                saturated: false,
-                            },
-                            None,
-                        );
-                    }
-                    Ok((al, Err(bad))) => {
-                        if !matches!(al, AlState::Unknown(0)) {
-                            last_al = Some(al);
+                let sent_at = Instant::now();
+                match self.exchange(&out) {
+                    Ok(x) => {
+                        if let Some(i) = x.inputs {
+                            last_al = Some(x.al);
+                            confirmed |= self.newest_answered.is_some_and(|s| s >= first_seq);
+                            self.last = self.feedback_of(
+                                i,
+                                TorqueCommand {
+                                    per_mille: 0,
+                                    saturated: false,
+                                },
+                                None,
+                            );
+                        } else if !matches!(x.al, AlState::Unknown(0)) {
+                            last_al = Some(x.al);
                             // Out of OP the drive's outputs are off already (SAFE-OP keeps
                             // outputs in their safe state), so the working counter cannot
                             // confirm anything more: go on with the AL stop.
-                            if al != AlState::Op {
+                            if x.al != AlState::Op {
                                 break;
                             }
                         }
-                        let _ = self.policy.bad(bad);
-                        self.last.fresh = false;
-                        no_answer += 1;
-                        if no_answer > link_dead_after {
-                            report.stop_errors.push(bad.error());
+                        self.last.fresh = x.inputs.is_some();
+                        if self.last_answer.max(stop_started).elapsed() > silence {
+                            link_dead = true;
+                            report
+                                .stop_errors
+                                .push(x.bad.map_or(self.frame_timeout(), BadCycle::error));
                             break;
                         }
                     }
@@ -1027,10 +1387,10 @@ impl Master {
                         break;
                     }
                 }
-                std::thread::sleep(period);
+                std::thread::sleep(period.saturating_sub(sent_at.elapsed()));
             }
             report.final_power_state = self.last.state;
-            if !report.disabled && Instant::now() >= deadline {
+            if !report.disabled && !link_dead && Instant::now() >= deadline {
                 report.stop_errors.push(Error::PowerStateTimeout {
                     wanted: PowerState::SwitchOnDisabled,
                     last: self.last.state,
@@ -1038,9 +1398,12 @@ impl Master {
                 });
             }
         }
-        // AL: OP → SAFE-OP → PRE-OP → INIT. Each step fails fast when the link is dead.
-        let link_dead = no_answer > link_dead_after;
-        if let (Some(md), Some(group)) = (self.maindevice.as_ref(), self.group.take()) {
+        // Frames still on their way are given up (their replies are counted late).
+        self.in_flight.clear();
+        self.al_check = None;
+        // AL: OP → SAFE-OP → PRE-OP → INIT. Skipped when the link is dead: each step would
+        // only wait for its timeout.
+        if let (Some(md), Some(group)) = (self.maindevice, self.group.take()) {
             if !link_dead {
                 let r = with_group!(group, g => {
                     block_on(async {
@@ -1068,14 +1431,11 @@ impl Master {
                 }
             }
         }
+        report.drive_answered = !link_dead;
         report.final_al_state = if link_dead { None } else { last_al };
-        // Release the PDU loop so the TX/RX thread ends.
-        if let Some(md) = self.maindevice.take() {
-            // SAFETY: every group created from this MainDevice has been dropped above (the
-            // only one is `self.group`, taken and consumed), so nothing uses the PDU loop any
-            // more; the returned loop is dropped, its storage is leaked and 'static.
-            let _pdu_loop = unsafe { md.release_all() };
-        }
+        self.maindevice = None;
+        report.counters = self.counters();
+        // End the TX/RX thread.
         if let Some(t) = self.txrx.take() {
             match t.join(Duration::from_millis(200)) {
                 Ok(()) => report.transport_ended = true,
@@ -1084,12 +1444,10 @@ impl Master {
                     report.transport_message = Some(m);
                 }
                 Err(None) => {
-                    report.transport_message =
-                        Some("the TX/RX thread did not end (blocked on a lost frame)".into());
+                    report.transport_message = Some("the TX/RX thread did not end".into());
                 }
             }
         }
-        report.counters = self.policy.counters();
         report
     }
 }

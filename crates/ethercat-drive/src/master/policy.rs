@@ -1,12 +1,14 @@
 //! The fault policy of the cyclic exchange: how many consecutive bad cycles are tolerated, and
 //! the counters that report what happened. Pure bookkeeping, no I/O, unit-tested on its own.
 
+use super::transport::FrameCounts;
 use crate::error::Error;
 
 /// Why one cycle was bad.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum BadCycle {
-    /// The frame did not come back in time (dropped frame, link loss) or could not be sent.
+    /// The frame did not come back by its deadline (lost, late, corrupted, link loss) or
+    /// could not be sent.
     NoAnswer(Error),
     /// The frame came back with the wrong working counter.
     WorkingCounter {
@@ -32,9 +34,10 @@ impl BadCycle {
 /// Counters of the cyclic exchange, reported at the end of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Counters {
-    /// Process-data cycles attempted.
+    /// Process-data frames resolved (answered, given up or refused).
     pub cycles: u64,
-    /// Cycles whose frame did not come back (the "lost frames" count).
+    /// Frames given up at their deadline (lost, late or corrupted on the way: the transport's
+    /// [`FrameCounts`] say which came back later).
     pub lost_frames: u64,
     /// Cycles that came back with a wrong working counter.
     pub wkc_errors: u64,
@@ -42,6 +45,10 @@ pub struct Counters {
     pub max_consecutive_bad: u32,
     /// Torque commands clipped by the master's limit.
     pub torque_limited: u64,
+    /// Replies that came after the reply to a newer frame (their older data discarded).
+    pub reordered: u64,
+    /// What the transport saw, frame by frame (filled in by the master).
+    pub frames: FrameCounts,
 }
 
 impl Counters {
@@ -71,6 +78,19 @@ impl FaultPolicy {
                 wkc_errors: 0,
                 max_consecutive_bad: 0,
                 torque_limited: 0,
+                reordered: 0,
+                frames: FrameCounts {
+                    sent: 0,
+                    replies: 0,
+                    late: 0,
+                    duplicates: 0,
+                    foreign: 0,
+                    malformed: 0,
+                    send_errors: 0,
+                    receive_errors: 0,
+                    rtt_max_us: 0,
+                    rtt_hist: [0; 8],
+                },
             },
         }
     }
@@ -100,6 +120,11 @@ impl FaultPolicy {
         } else {
             Ok(())
         }
+    }
+
+    /// Records a reply that came after the reply to a newer frame.
+    pub fn reordered(&mut self) {
+        self.counters.reordered += 1;
     }
 
     /// Records a torque command clipped by the limit.

@@ -1,19 +1,249 @@
-//! Where the master's frames go: a raw AF_PACKET socket on a network interface (ethercrab's
-//! io_uring or blocking std loop), or a caller-supplied loop over ethercrab's public
-//! `PduTx`/`PduRx` (the virtual drive in-process, with no socket and no privileges).
+//! Where the master's frames go: a raw AF_PACKET socket on a network interface, or a
+//! caller-supplied loop over ethercrab's public `PduTx` and this module's [`Replies`] (the
+//! virtual drive in process, with no socket and no privileges).
+//!
+//! Hand-written TX/RX loop, not ethercrab's `tx_rx_task_io_uring` or `tx_rx_task`: both end on
+//! the first reply ethercrab refuses (`receive_frame` answers `PduError::InvalidIndex` for a
+//! reply whose slot the master already released at its deadline, `PduError::Decode` for an
+//! index no slot holds), and the io_uring loop also blocks in `submit_and_wait` until every
+//! frame it sent has an answer — so one lost or late frame ends the bus and leaves the master
+//! unable to send the stop sequence. This loop never waits for a reply: it polls the socket
+//! and an eventfd (ethercrab's TX waker) with a short timeout, hands each reply to
+//! [`Replies::deliver`], which sorts what ethercrab refuses into late, duplicated, foreign
+//! and malformed frames and counts each kind, and keeps running until the master tells it
+//! to end. A failed send (link down) is counted and retried after a pause, never fatal.
 
 use crate::error::Error;
 use ethercrab::{PduRx, PduTx};
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
+use std::task::{Wake, Waker};
 use std::thread;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// A TX/RX loop supplied by the caller (e.g. the virtual drive's in-process bus,
-/// `slave::inprocess::run`). It must return once `PduTx::should_exit` is true.
-pub type TxRxFn = Box<dyn FnOnce(PduTx<'static>, PduRx<'static>) -> Result<(), String> + Send>;
+/// `slave::inprocess::run_replies`). It must return once `PduTx::should_exit` or
+/// [`Replies::exit_requested`] is true, and hand every frame that comes back to
+/// [`Replies::deliver`].
+pub type TxRxFn = Box<dyn FnOnce(PduTx<'static>, Replies<'static>) -> Result<(), String> + Send>;
+
+/// Upper bounds of the reply round-trip histogram in [`FrameCounts::rtt_hist`], µs (the last
+/// bucket holds everything slower).
+pub const RTT_BUCKETS_US: [u64; 8] = [250, 500, 1000, 2000, 5000, 10_000, 20_000, u64::MAX];
+
+/// What the TX/RX loop saw, frame by frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FrameCounts {
+    /// Frames sent.
+    pub sent: u64,
+    /// Replies matched to a frame in flight.
+    pub replies: u64,
+    /// Replies to a frame the master had already given up (past its deadline), discarded.
+    pub late: u64,
+    /// Second and further replies to a frame already answered, discarded.
+    pub duplicates: u64,
+    /// EtherCAT frames matching no frame this master sent, discarded.
+    pub foreign: u64,
+    /// Frames that could not be parsed as an EtherCAT reply (corrupted, truncated), discarded.
+    pub malformed: u64,
+    /// Sends the interface refused (link down, interface gone).
+    pub send_errors: u64,
+    /// Receive errors of the socket.
+    pub receive_errors: u64,
+    /// Longest round trip of a matched reply, µs (sent by this loop → received by it).
+    pub rtt_max_us: u64,
+    /// Matched replies by round trip, bucket `i` up to [`RTT_BUCKETS_US`]`[i]`.
+    pub rtt_hist: [u64; 8],
+}
+
+impl FrameCounts {
+    /// Replies discarded for any reason.
+    pub const fn discarded(&self) -> u64 {
+        self.late + self.duplicates + self.foreign + self.malformed
+    }
+}
+
+/// The counters shared between the TX/RX thread and the master.
+#[derive(Debug, Default)]
+pub(crate) struct Shared {
+    exit: AtomicBool,
+    sent: AtomicU64,
+    replies: AtomicU64,
+    late: AtomicU64,
+    duplicates: AtomicU64,
+    foreign: AtomicU64,
+    malformed: AtomicU64,
+    send_errors: AtomicU64,
+    receive_errors: AtomicU64,
+    rtt_max_us: AtomicU64,
+    rtt_hist: [AtomicU64; 8],
+}
+
+impl Shared {
+    pub(crate) fn snapshot(&self) -> FrameCounts {
+        let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        FrameCounts {
+            sent: l(&self.sent),
+            replies: l(&self.replies),
+            late: l(&self.late),
+            duplicates: l(&self.duplicates),
+            foreign: l(&self.foreign),
+            malformed: l(&self.malformed),
+            send_errors: l(&self.send_errors),
+            receive_errors: l(&self.receive_errors),
+            rtt_max_us: l(&self.rtt_max_us),
+            rtt_hist: core::array::from_fn(|i| l(&self.rtt_hist[i])),
+        }
+    }
+
+    pub(crate) fn request_exit(&self) {
+        self.exit.store(true, Ordering::Release);
+    }
+}
+
+fn bump(a: &AtomicU64) {
+    a.fetch_add(1, Ordering::Relaxed);
+}
+
+/// What [`Replies::deliver`] made of a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReplyKind {
+    /// Matched to a frame in flight and handed to ethercrab.
+    Matched,
+    /// A reply to a frame the master gave up at its deadline.
+    Late,
+    /// A further reply to a frame already answered.
+    Duplicate,
+    /// Not a reply to anything this master sent (or a frame it sent itself, seen again).
+    Foreign,
+    /// Not parseable as an EtherCAT frame.
+    Malformed,
+}
+
+/// Per PDU index (the EtherCAT datagram index ethercrab gives each frame's first PDU): never
+/// sent, sent and awaited, answered.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Slot {
+    Never,
+    Awaiting(Instant),
+    Answered,
+}
+
+/// ethercrab's `PduRx` with the bookkeeping that tells a late reply from a duplicate or a
+/// foreign frame, and the counters of every kind.
+pub struct Replies<'sto> {
+    rx: PduRx<'sto>,
+    slots: [Slot; 256],
+    shared: Arc<Shared>,
+}
+
+/// Offset of the first PDU's index in an Ethernet II frame carrying EtherCAT (14 bytes of
+/// Ethernet header, 2 of EtherCAT header, 1 of command).
+const FIRST_PDU_INDEX: usize = 17;
+
+impl<'sto> Replies<'sto> {
+    /// Wraps `rx` with fresh counters.
+    pub fn new(rx: PduRx<'sto>) -> Self {
+        Self::with_shared(rx, Arc::default())
+    }
+
+    pub(crate) fn with_shared(rx: PduRx<'sto>, shared: Arc<Shared>) -> Self {
+        Self {
+            rx,
+            slots: [Slot::Never; 256],
+            shared,
+        }
+    }
+
+    /// Records that `frame` (a complete Ethernet frame from `SendableFrame::send_blocking`)
+    /// is on its way.
+    pub fn sent(&mut self, frame: &[u8]) {
+        bump(&self.shared.sent);
+        if let Some(&i) = frame.get(FIRST_PDU_INDEX) {
+            self.slots[usize::from(i)] = Slot::Awaiting(Instant::now());
+        }
+    }
+
+    /// Records a send the interface refused.
+    pub fn send_failed(&mut self) {
+        bump(&self.shared.send_errors);
+    }
+
+    /// Records a receive error of the socket.
+    pub fn receive_failed(&mut self) {
+        bump(&self.shared.receive_errors);
+    }
+
+    /// Hands a received Ethernet frame to ethercrab; one that no frame in flight awaits is
+    /// discarded and counted by kind. Never fails: nothing a peer sends can end the loop.
+    pub fn deliver(&mut self, frame: &[u8]) -> ReplyKind {
+        use ethercrab::error::{Error as E, PduError};
+        let index = frame.get(FIRST_PDU_INDEX).copied();
+        let kind = match self.rx.receive_frame(frame) {
+            Ok(ethercrab::ReceiveAction::Processed) => {
+                if let Some(i) = index {
+                    if let Slot::Awaiting(t) = self.slots[usize::from(i)] {
+                        self.record_rtt(t.elapsed());
+                    }
+                    self.slots[usize::from(i)] = Slot::Answered;
+                }
+                ReplyKind::Matched
+            }
+            Ok(ethercrab::ReceiveAction::Ignored) => ReplyKind::Foreign,
+            // No slot awaits this index (Decode: no slot holds it; InvalidIndex: its slot was
+            // released at the deadline or already answered).
+            Err(E::Pdu(PduError::Decode | PduError::InvalidIndex(_))) => {
+                match index.map(|i| self.slots[usize::from(i)]) {
+                    Some(Slot::Answered) => ReplyKind::Duplicate,
+                    Some(Slot::Awaiting(_)) => {
+                        // Answered now, if late: a second copy is a duplicate.
+                        if let Some(i) = index {
+                            self.slots[usize::from(i)] = Slot::Answered;
+                        }
+                        ReplyKind::Late
+                    }
+                    _ => ReplyKind::Foreign,
+                }
+            }
+            Err(_) => ReplyKind::Malformed,
+        };
+        bump(match kind {
+            ReplyKind::Matched => &self.shared.replies,
+            ReplyKind::Late => &self.shared.late,
+            ReplyKind::Duplicate => &self.shared.duplicates,
+            ReplyKind::Foreign => &self.shared.foreign,
+            ReplyKind::Malformed => &self.shared.malformed,
+        });
+        kind
+    }
+
+    fn record_rtt(&self, rtt: Duration) {
+        let us = u64::try_from(rtt.as_micros()).unwrap_or(u64::MAX);
+        self.shared.rtt_max_us.fetch_max(us, Ordering::Relaxed);
+        let b = RTT_BUCKETS_US.iter().position(|&ub| us <= ub).unwrap_or(7);
+        bump(&self.shared.rtt_hist[b]);
+    }
+
+    /// Whether the master asked the loop to end (it has stopped and needs no more frames).
+    pub fn exit_requested(&self) -> bool {
+        self.shared.exit.load(Ordering::Acquire) || self.rx.should_exit()
+    }
+
+    /// The counters so far.
+    pub fn counts(&self) -> FrameCounts {
+        self.shared.snapshot()
+    }
+
+    /// Gives back the `PduRx` (released for reuse).
+    pub fn release(self) -> PduRx<'sto> {
+        self.rx.release()
+    }
+}
 
 enum Kind {
-    RawSocket { interface: String, io_uring: bool },
+    RawSocket { interface: String },
     Custom(TxRxFn),
 }
 
@@ -26,44 +256,29 @@ pub struct Transport {
 impl core::fmt::Debug for Transport {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match &self.kind {
-            Kind::RawSocket {
-                interface,
-                io_uring,
-            } => write!(f, "raw socket on {interface} (io_uring: {io_uring})"),
+            Kind::RawSocket { interface } => write!(f, "raw socket on {interface}"),
             Kind::Custom(_) => f.write_str("caller-supplied TX/RX loop"),
         }
     }
 }
 
 impl Transport {
-    /// Raw EtherType 0x88A4 socket on `interface`, sent and received by ethercrab's blocking
-    /// io_uring loop in its own thread. Needs CAP_NET_RAW.
+    /// Raw EtherType 0x88A4 socket on `interface`, sent and received by this module's loop in
+    /// its own thread (see the module docs). Needs CAP_NET_RAW.
     pub fn raw_socket(interface: &str) -> Self {
         Self {
             kind: Kind::RawSocket {
                 interface: interface.to_owned(),
-                io_uring: true,
-            },
-            fifo_priority: None,
-        }
-    }
-
-    /// Like [`Transport::raw_socket`] with ethercrab's portable std loop instead of io_uring
-    /// (for kernels or sandboxes without io_uring).
-    pub fn raw_socket_without_io_uring(interface: &str) -> Self {
-        Self {
-            kind: Kind::RawSocket {
-                interface: interface.to_owned(),
-                io_uring: false,
             },
             fifo_priority: None,
         }
     }
 
     /// A caller-supplied TX/RX loop, run in the TX/RX thread (see [`TxRxFn`]): the in-process
-    /// virtual drive is `Transport::custom(move |tx, rx| inprocess::run(tx, rx, &drives)…)`.
+    /// virtual drive is
+    /// `Transport::custom(move |tx, replies| inprocess::run_replies(tx, replies, &drives, faults)…)`.
     pub fn custom(
-        f: impl FnOnce(PduTx<'static>, PduRx<'static>) -> Result<(), String> + Send + 'static,
+        f: impl FnOnce(PduTx<'static>, Replies<'static>) -> Result<(), String> + Send + 'static,
     ) -> Self {
         Self {
             kind: Kind::Custom(Box::new(f)),
@@ -83,14 +298,16 @@ impl Transport {
     /// Checks what can be checked before starting (interface exists, raw socket permitted).
     fn preflight(&self) -> Result<(), Error> {
         match &self.kind {
-            Kind::RawSocket { interface, .. } => check_raw_socket(interface),
+            Kind::RawSocket { interface } => RawSocket::open(interface).map(drop),
             Kind::Custom(_) => Ok(()),
         }
     }
 
-    /// Starts the TX/RX thread. It ends when the master releases the PDU loop.
+    /// Starts the TX/RX thread. It ends when the master asks it to ([`TxRxThread::join`]).
     pub(crate) fn spawn(self, tx: PduTx<'static>, rx: PduRx<'static>) -> Result<TxRxThread, Error> {
         self.preflight()?;
+        let shared = Arc::new(Shared::default());
+        let replies = Replies::with_shared(rx, Arc::clone(&shared));
         let (done_tx, done_rx) = mpsc::channel::<Result<(), String>>();
         let (prio_tx, prio_rx) = mpsc::channel::<bool>();
         let priority = self.fifo_priority;
@@ -104,32 +321,15 @@ impl Transport {
         };
         let builder = thread::Builder::new().name("ethercat-txrx".into());
         let spawned = match self.kind {
-            Kind::RawSocket {
-                interface,
-                io_uring: true,
-            } => builder.spawn(move || {
+            Kind::RawSocket { interface } => builder.spawn(move || {
                 set_priority();
-                let r = ethercrab::std::tx_rx_task_io_uring(&interface, tx, rx)
-                    .map(|_| ())
-                    .map_err(|e| format!("io_uring TX/RX on {interface}: {e}"));
-                let _ = done_tx.send(r);
-            }),
-            Kind::RawSocket {
-                interface,
-                io_uring: false,
-            } => builder.spawn(move || {
-                set_priority();
-                let r = match ethercrab::std::tx_rx_task(&interface, tx, rx) {
-                    Ok(fut) => futures_lite::future::block_on(fut)
-                        .map(|_| ())
-                        .map_err(|e| format!("TX/RX on {interface}: {e}")),
-                    Err(e) => Err(format!("TX/RX on {interface}: {e}")),
-                };
+                let r = raw_loop(&interface, tx, replies)
+                    .map_err(|e| format!("TX/RX on {interface}: {e}"));
                 let _ = done_tx.send(r);
             }),
             Kind::Custom(f) => builder.spawn(move || {
                 set_priority();
-                let r = f(tx, rx);
+                let r = f(tx, replies);
                 let _ = done_tx.send(r);
             }),
         };
@@ -141,6 +341,7 @@ impl Transport {
             handle: Some(handle),
             done: done_rx,
             fifo_granted: prio_rx.recv().unwrap_or(false),
+            shared,
         })
     }
 }
@@ -152,10 +353,11 @@ pub(crate) struct TxRxThread {
     done: mpsc::Receiver<Result<(), String>>,
     /// Whether the requested SCHED_FIFO priority was granted.
     pub(crate) fifo_granted: bool,
+    shared: Arc<Shared>,
 }
 
 impl TxRxThread {
-    /// The thread's result if it has already ended: `Some(Ok)` after a clean release,
+    /// The thread's result if it has already ended: `Some(Ok)` after a clean end,
     /// `Some(Err(message))` when it failed (socket could not be opened, …).
     pub(crate) fn poll(&self) -> Option<Result<(), String>> {
         self.done.try_recv().ok()
@@ -170,11 +372,16 @@ impl TxRxThread {
         }
     }
 
-    /// Waits up to `timeout` for the thread to end after the PDU loop was released: `Ok` when
-    /// it ended cleanly, `Err(Some(message))` when it failed, `Err(None)` when it did not end
-    /// in time — a thread blocked on a frame that never comes back (link loss) is left
-    /// detached — it holds only leaked, static storage.
+    /// The frame counters so far.
+    pub(crate) fn counts(&self) -> FrameCounts {
+        self.shared.snapshot()
+    }
+
+    /// Asks the thread to end and waits up to `timeout`: `Ok` when it ended cleanly,
+    /// `Err(Some(message))` when it failed, `Err(None)` when it did not end in time (it is
+    /// left detached; it holds only leaked, static storage).
     pub(crate) fn join(mut self, timeout: Duration) -> Result<(), Option<String>> {
+        self.shared.request_exit();
         let r = match self.done.recv_timeout(timeout) {
             Ok(r) => r.map_err(Some),
             Err(_) => return Err(None),
@@ -186,30 +393,230 @@ impl TxRxThread {
     }
 }
 
-/// Opens and closes a raw 0x88A4 socket bound to `interface`, so a missing interface or a
-/// missing CAP_NET_RAW is reported clearly before the bus is touched.
-fn check_raw_socket(interface: &str) -> Result<(), Error> {
-    let name = std::ffi::CString::new(interface).map_err(|_| Error::InvalidInterface {
-        reason: "interface name contains a NUL byte",
-    })?;
-    // SAFETY: `name` is a valid NUL-terminated string for the duration of the call.
-    let index = unsafe { libc::if_nametoindex(name.as_ptr()) };
-    if index == 0 {
-        return Err(Error::InvalidInterface {
-            reason: "no network interface with this name",
-        });
+/// EtherCAT EtherType.
+const ETHERTYPE_ETHERCAT: u16 = 0x88A4;
+/// Longest wait of the loop in `poll`, so an exit request is seen promptly.
+const POLL_MS: i32 = 2;
+/// Pause after a refused send before frames are offered to the interface again.
+const SEND_BACKOFF: Duration = Duration::from_millis(1);
+
+fn os_error(what: &'static str) -> Error {
+    Error::Os {
+        what,
+        kind: std::io::Error::last_os_error().kind(),
     }
-    let proto = (0x88A4u16).to_be() as libc::c_int;
-    // SAFETY: plain socket(2) call; the returned descriptor is closed below.
-    let fd = unsafe { libc::socket(libc::AF_PACKET, libc::SOCK_RAW, proto) };
-    if fd < 0 {
-        let err = std::io::Error::last_os_error();
-        return Err(Error::Os {
-            what: "opening a raw EtherCAT socket (needs root or CAP_NET_RAW)",
-            kind: err.kind(),
-        });
+}
+
+/// A non-blocking AF_PACKET socket bound to one interface for EtherCAT frames.
+struct RawSocket {
+    fd: OwnedFd,
+    ifindex: i32,
+}
+
+impl RawSocket {
+    fn open(interface: &str) -> Result<Self, Error> {
+        let name = std::ffi::CString::new(interface).map_err(|_| Error::InvalidInterface {
+            reason: "interface name contains a NUL byte",
+        })?;
+        // SAFETY: `name` is a valid NUL-terminated string for the duration of the call.
+        let ifindex = unsafe { libc::if_nametoindex(name.as_ptr()) };
+        if ifindex == 0 {
+            return Err(Error::InvalidInterface {
+                reason: "no network interface with this name",
+            });
+        }
+        let proto = ETHERTYPE_ETHERCAT.to_be();
+        // SAFETY: plain socket(2) call; the result is checked before use.
+        let raw = unsafe {
+            libc::socket(
+                libc::AF_PACKET,
+                libc::SOCK_RAW | libc::SOCK_NONBLOCK | libc::SOCK_CLOEXEC,
+                i32::from(proto),
+            )
+        };
+        if raw < 0 {
+            return Err(os_error(
+                "opening a raw EtherCAT socket (needs root or CAP_NET_RAW)",
+            ));
+        }
+        // SAFETY: `raw` is a fresh, valid descriptor that nothing else owns.
+        let fd = unsafe { OwnedFd::from_raw_fd(raw) };
+        // SAFETY: sockaddr_ll is plain data; all-zero is a valid starting value.
+        let mut addr: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
+        addr.sll_family = libc::AF_PACKET as u16;
+        addr.sll_protocol = proto;
+        #[allow(clippy::cast_possible_wrap)]
+        let ifindex = ifindex as i32;
+        addr.sll_ifindex = ifindex;
+        // SAFETY: `addr` is a valid sockaddr_ll and the length matches it.
+        let rc = unsafe {
+            libc::bind(
+                fd.as_raw_fd(),
+                (&raw const addr).cast::<libc::sockaddr>(),
+                std::mem::size_of::<libc::sockaddr_ll>() as libc::socklen_t,
+            )
+        };
+        if rc < 0 {
+            return Err(os_error("binding the raw EtherCAT socket"));
+        }
+        Ok(Self { fd, ifindex })
     }
-    // SAFETY: `fd` is a descriptor this function owns.
-    unsafe { libc::close(fd) };
-    Ok(())
+
+    /// One incoming frame if there is one (`Ok(None)`: none now, or one this host sent).
+    fn try_recv(&self, buf: &mut [u8]) -> std::io::Result<Option<usize>> {
+        // SAFETY: zeroed sockaddr_ll is valid; recvfrom writes at most `len` bytes.
+        let mut from: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
+        let mut len = std::mem::size_of::<libc::sockaddr_ll>() as libc::socklen_t;
+        // SAFETY: `buf` is valid for `buf.len()` bytes, `from`/`len` describe a valid address.
+        let got = unsafe {
+            libc::recvfrom(
+                self.fd.as_raw_fd(),
+                buf.as_mut_ptr().cast(),
+                buf.len(),
+                libc::MSG_DONTWAIT,
+                (&raw mut from).cast::<libc::sockaddr>(),
+                &raw mut len,
+            )
+        };
+        if got < 0 {
+            let e = std::io::Error::last_os_error();
+            return match e.kind() {
+                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted => Ok(None),
+                _ => Err(e),
+            };
+        }
+        if from.sll_pkttype == libc::PACKET_OUTGOING {
+            return Ok(Some(0));
+        }
+        #[allow(clippy::cast_sign_loss)]
+        Ok(Some(got as usize))
+    }
+
+    fn send(&self, frame: &[u8]) -> std::io::Result<()> {
+        // SAFETY: zeroed sockaddr_ll is valid; fields set below.
+        let mut to: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
+        to.sll_family = libc::AF_PACKET as u16;
+        to.sll_protocol = ETHERTYPE_ETHERCAT.to_be();
+        to.sll_ifindex = self.ifindex;
+        to.sll_halen = 6;
+        let k = frame.len().min(6);
+        to.sll_addr[..k].copy_from_slice(&frame[..k]);
+        // SAFETY: `frame` valid for its length; `to` is a valid sockaddr_ll.
+        let rc = unsafe {
+            libc::sendto(
+                self.fd.as_raw_fd(),
+                frame.as_ptr().cast(),
+                frame.len(),
+                libc::MSG_DONTWAIT,
+                (&raw const to).cast::<libc::sockaddr>(),
+                std::mem::size_of::<libc::sockaddr_ll>() as libc::socklen_t,
+            )
+        };
+        if rc < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(())
+    }
+}
+
+/// ethercrab's TX waker: makes the loop's eventfd readable so `poll` returns at once.
+struct EventFdWake(OwnedFd);
+
+impl Wake for EventFdWake {
+    fn wake(self: Arc<Self>) {
+        self.wake_by_ref();
+    }
+    fn wake_by_ref(self: &Arc<Self>) {
+        let one: u64 = 1;
+        // SAFETY: writes 8 bytes from a valid u64 to an eventfd this struct owns.
+        let _ = unsafe { libc::write(self.0.as_raw_fd(), (&raw const one).cast(), 8) };
+    }
+}
+
+/// The TX/RX loop on a raw socket (see the module docs).
+fn raw_loop(
+    interface: &str,
+    mut tx: PduTx<'static>,
+    mut replies: Replies<'static>,
+) -> Result<(), String> {
+    let socket = RawSocket::open(interface).map_err(|e| e.to_string())?;
+    // SAFETY: plain eventfd(2) call; the result is checked before use.
+    let efd = unsafe { libc::eventfd(0, libc::EFD_NONBLOCK | libc::EFD_CLOEXEC) };
+    if efd < 0 {
+        return Err(format!("eventfd: {}", std::io::Error::last_os_error()));
+    }
+    // SAFETY: `efd` is a fresh descriptor nothing else owns.
+    let wake = Arc::new(EventFdWake(unsafe { OwnedFd::from_raw_fd(efd) }));
+    let waker = Waker::from(Arc::clone(&wake));
+    let mut buf = [0u8; 1600];
+    let mut send_paused_until: Option<Instant> = None;
+    loop {
+        tx.replace_waker(&waker);
+        if tx.should_exit() || replies.exit_requested() {
+            return Ok(());
+        }
+        if send_paused_until.is_none_or(|t| Instant::now() >= t) {
+            send_paused_until = None;
+            while let Some(frame) = tx.next_sendable_frame() {
+                let r = frame.send_blocking(|data| {
+                    replies.sent(data);
+                    socket
+                        .send(data)
+                        .map(|()| data.len())
+                        .map_err(|_| ethercrab::error::Error::SendFrame)
+                });
+                if r.is_err() {
+                    // The frame is sendable again; offering it at once would spin while the
+                    // link is down.
+                    replies.send_failed();
+                    send_paused_until = Some(Instant::now() + SEND_BACKOFF);
+                    break;
+                }
+            }
+        }
+        let mut receive_error = false;
+        loop {
+            match socket.try_recv(&mut buf) {
+                Ok(None) => break,
+                Ok(Some(0)) => {}
+                Ok(Some(n)) => {
+                    replies.deliver(&buf[..n]);
+                }
+                Err(_) => {
+                    replies.receive_failed();
+                    receive_error = true;
+                    break;
+                }
+            }
+        }
+        let mut fds = [
+            libc::pollfd {
+                fd: socket.fd.as_raw_fd(),
+                events: libc::POLLIN,
+                revents: 0,
+            },
+            libc::pollfd {
+                fd: wake.0.as_raw_fd(),
+                events: libc::POLLIN,
+                revents: 0,
+            },
+        ];
+        // A failing socket (interface down or gone) stays "ready": wait the full timeout.
+        let timeout = if receive_error || send_paused_until.is_some() {
+            1
+        } else {
+            POLL_MS
+        };
+        if receive_error {
+            thread::sleep(Duration::from_millis(1));
+        } else {
+            // SAFETY: two valid pollfds.
+            let _ = unsafe { libc::poll(fds.as_mut_ptr(), 2, timeout) };
+        }
+        if fds[1].revents & libc::POLLIN != 0 {
+            let mut v: u64 = 0;
+            // SAFETY: reads 8 bytes into a valid u64 from the eventfd.
+            let _ = unsafe { libc::read(wake.0.as_raw_fd(), (&raw mut v).cast(), 8) };
+        }
+    }
 }
