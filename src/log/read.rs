@@ -74,6 +74,8 @@ pub struct RunLog {
     pub jitter: Vec<JitterHistogram>,
     /// The last status the logger wrote (every flush and at finish).
     pub last_status: Option<LogStatus>,
+    /// The `fourbar.stop` metadata of a real-time run ([`rec::METADATA_STOP`]), when written.
+    pub stop: Option<BTreeMap<String, String>>,
     /// Messages per topic, all topics, whether decoded or not.
     pub message_counts: BTreeMap<String, u64>,
     /// Whether the logger finished cleanly (wrote its summary).
@@ -218,6 +220,7 @@ pub fn parse_log(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Run
                 }
             }
             Record::Metadata(m) if m.name == rec::METADATA_RUN => log.run = m.metadata,
+            Record::Metadata(m) if m.name == rec::METADATA_STOP => log.stop = Some(m.metadata),
             Record::Metadata(m) if m.name == rec::METADATA_SUMMARY => {
                 log.summary = Some(m.metadata);
             }

@@ -26,6 +26,11 @@ pub const TOPIC_STATUS: &str = "/fourbar/log_status";
 pub const METADATA_RUN: &str = "fourbar.run";
 /// Name of the MCAP metadata record written by a clean finish (message and drop counts).
 pub const METADATA_SUMMARY: &str = "fourbar.summary";
+/// Name of the MCAP metadata record of a real-time run's end (`fourbar run`): `outcome`
+/// (`completed`, `stopped`, `interrupted`, `failed`), `reason` (why it stopped, empty when it
+/// completed), `drive_safe`, `drive_report` (the drive's stop sequence and counters, as
+/// printed) and `cycles`/`stale_cycles`/`overruns` of the loop.
+pub const METADATA_STOP: &str = "fourbar.stop";
 /// Name of the attachment holding the run's configuration file verbatim.
 pub const ATTACHMENT_CONFIG: &str = "config.toml";
 /// Version of the layout described in this module; stored in [`METADATA_RUN`] as `log_format`.

@@ -162,6 +162,24 @@ impl Report {
                 dropped.map_or_else(|| "?".to_string(), |d| d.to_string()),
             )?,
         }
+        if let Some(stop) = &log.stop {
+            let get = |k: &str| stop.get(k).map(String::as_str).unwrap_or("?");
+            writeln!(
+                out,
+                "  stop: {} ({} cycles, {} stale, {} overruns); drive safe: {}",
+                match get("reason") {
+                    "" => get("outcome").to_owned(),
+                    r => format!("{}: {r}", get("outcome")),
+                },
+                get("cycles"),
+                get("stale_cycles"),
+                get("overruns"),
+                get("drive_safe")
+            )?;
+            for line in get("drive_report").lines() {
+                writeln!(out, "    {line}")?;
+            }
+        }
         if let Some(reason) = &log.truncated {
             writeln!(
                 out,

@@ -87,6 +87,8 @@ pub struct LogStats {
 struct Shared {
     dropped: AtomicU64,
     stop: AtomicBool,
+    /// Metadata records to write at the finish ([`Logger::add_metadata`]).
+    extra: std::sync::Mutex<Vec<Metadata>>,
 }
 
 /// The control loop's end of the queue. Not `Clone`: the queue has a single producer.
@@ -217,6 +219,7 @@ impl Logger {
         let shared = Arc::new(Shared {
             dropped: AtomicU64::new(0),
             stop: AtomicBool::new(false),
+            extra: std::sync::Mutex::new(Vec::new()),
         });
         let thread_shared = Arc::clone(&shared);
         let thread = thread::Builder::new()
@@ -241,6 +244,17 @@ impl Logger {
     /// Records dropped so far.
     pub fn dropped(&self) -> u64 {
         self.shared.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Adds a metadata record written at the finish, before the summary (e.g. how a run
+    /// ended, known only once it has).
+    pub fn add_metadata(&self, name: &str, metadata: BTreeMap<String, String>) {
+        if let Ok(mut extra) = self.shared.extra.lock() {
+            extra.push(Metadata {
+                name: name.to_owned(),
+                metadata,
+            });
+        }
     }
 
     /// Writes everything still queued, then the summary and footer; returns the counts.
@@ -459,7 +473,15 @@ impl RecordWriter {
         self.mcap.flush().map_err(|e| self.mcap_err(&e))
     }
 
-    fn finish(mut self, dropped: u64, wall_s: f64) -> Result<LogStats, LogError> {
+    fn finish(
+        mut self,
+        dropped: u64,
+        wall_s: f64,
+        extra: Vec<Metadata>,
+    ) -> Result<LogStats, LogError> {
+        for m in &extra {
+            self.mcap.write_metadata(m).map_err(|e| self.mcap_err(&e))?;
+        }
         let mut meta = BTreeMap::new();
         meta.insert("messages".into(), self.messages.to_string());
         meta.insert("dropped".into(), dropped.to_string());
@@ -538,5 +560,10 @@ fn writer_loop(
     }
     w.write_status(&status(&w, &queue))?;
     let wall_s = started.elapsed().as_secs_f64();
-    w.finish(shared.dropped.load(Ordering::Relaxed), wall_s)
+    let extra = shared
+        .extra
+        .lock()
+        .map(|mut e| std::mem::take(&mut *e))
+        .unwrap_or_default();
+    w.finish(shared.dropped.load(Ordering::Relaxed), wall_s, extra)
 }

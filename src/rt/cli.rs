@@ -65,9 +65,14 @@ pub struct RunArgs {
     /// Distributed clocks: SYNC0 at the cycle period (EtherCAT drives).
     #[arg(long)]
     pub dc: bool,
-    /// MCAP run log to write (samples, iterations, timing, jitter histograms).
-    #[arg(long, value_name = "FILE")]
+    /// MCAP run log to write (samples, iterations, timing, jitter histograms, how the run
+    /// ended); by default `run-<UTC time>-<pid>.mcap` in the configuration's log directory
+    /// (`runs/`).
+    #[arg(long, value_name = "FILE", conflicts_with = "no_log")]
     pub log: Option<PathBuf>,
+    /// Do not write an MCAP log.
+    #[arg(long)]
+    pub no_log: bool,
     /// Run as fast as the drive answers instead of at the period (lock-step drives only:
     /// `sim`, `virtual`).
     #[arg(long)]
@@ -193,7 +198,24 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
     let info = RunInfo::new("run")
         .with("drive", format!("{:?}", args.drive).to_lowercase())
         .with("period_s", cfg.simulation.period_s.to_string());
-    let (logger, sender) = match &args.log {
+    if args.virtual_clock_drift_ppm != 0.0 && args.drive != DriveKind::Virtual {
+        return Err(Error::flag(
+            "virtual-clock-drift-ppm",
+            "applies to the virtual drive only (--drive virtual)",
+        ));
+    }
+    let log_path = match &args.log {
+        Some(path) => Some(path.clone()),
+        None if args.no_log || !cfg.log.enabled => None,
+        None => {
+            std::fs::create_dir_all(&cfg.log.directory).map_err(|e| Error::Write {
+                path: cfg.log.directory.clone(),
+                reason: e.to_string(),
+            })?;
+            Some(default_log_path(&cfg.log.directory))
+        }
+    };
+    let (logger, sender) = match &log_path {
         Some(path) => {
             let (l, s) = Logger::create(path, &config_text, &info).map_err(|e| Error::Write {
                 path: path.display().to_string(),
@@ -208,12 +230,6 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
     let iface = args.iface.clone();
     let quantise = args.quantise;
     let drift_ppm = args.virtual_clock_drift_ppm;
-    if drift_ppm != 0.0 && drive != DriveKind::Virtual {
-        return Err(Error::flag(
-            "virtual-clock-drift-ppm",
-            "applies to the virtual drive only (--drive virtual)",
-        ));
-    }
     // The loop (and, for EtherCAT, the master) runs in its own thread so that SCHED_FIFO and
     // pinning apply to it alone.
     let worker = std::thread::Builder::new()
@@ -267,7 +283,15 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
             reason: "the real-time thread panicked".into(),
         })
     });
-    if let Some(l) = logger {
+    if let Some(l) = logger.filter(|l| {
+        // Bad input found once the worker started (a drive setting): nothing ran, no log.
+        let bad_input = matches!(&result, Err(e) if e.exit_code() == 2);
+        if bad_input {
+            let _ = std::fs::remove_file(l.path());
+        }
+        !bad_input
+    }) {
+        l.add_metadata(crate::log::records::METADATA_STOP, stop_metadata(&result));
         let path = l.path().display().to_string();
         match l.finish() {
             Ok(stats) => eprintln!(
@@ -288,6 +312,49 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
         return Err(Error::Drive { reason: r.clone() });
     }
     Ok(())
+}
+
+/// A fresh log path under `dir`: `run-<UTC time>-<pid>.mcap`.
+fn default_log_path(dir: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_secs()).unwrap_or(0));
+    let stamp: String = crate::log::report::utc_stamp(secs)
+        .chars()
+        .filter(|c| !matches!(c, '-' | ':'))
+        .collect();
+    PathBuf::from(dir).join(format!("run-{stamp}-{}.mcap", std::process::id()))
+}
+
+/// How the run ended, for the log's `fourbar.stop` record.
+fn stop_metadata(result: &Result<RtSummary, Error>) -> std::collections::BTreeMap<String, String> {
+    let mut m = std::collections::BTreeMap::new();
+    let mut put = |k: &str, v: String| {
+        m.insert(k.to_owned(), v);
+    };
+    match result {
+        Ok(s) => {
+            let outcome = if s.interrupted {
+                "interrupted"
+            } else if s.stop_reason.is_some() {
+                "stopped"
+            } else {
+                "completed"
+            };
+            put("outcome", outcome.to_owned());
+            put("reason", s.stop_reason.clone().unwrap_or_default());
+            put("drive_safe", s.drive_safe.to_string());
+            put("drive_report", s.drive_report.clone());
+            put("cycles", s.cycles.to_string());
+            put("stale_cycles", s.stale_cycles.to_string());
+            put("overruns", s.latency.overruns.to_string());
+        }
+        Err(e) => {
+            put("outcome", "failed".to_owned());
+            put("reason", e.to_string());
+        }
+    }
+    m
 }
 
 fn describe(m: &Master) -> String {
