@@ -1,12 +1,16 @@
-//! `fourbar run` over real Ethernet frames: the master's raw socket (ethercrab io_uring) on one
-//! end of a veth pair, the virtual drive (AF_PACKET) on the other end inside a network
-//! namespace the test makes and removes. Real-time loop at 1 kHz, ILC iterations, tracking
-//! compared with the pure simulation within quantisation. Needs root and `ip`; otherwise the
-//! test prints why it is skipped.
+//! `fourbar run` over real Ethernet frames: the master's raw socket on one end of a veth pair,
+//! the virtual drive (AF_PACKET) on the other end inside a network namespace the test makes
+//! and removes. Real-time loop at 1 kHz, ILC iterations, tracking compared with the pure
+//! simulation within quantisation; then the `fourbar run` and `fourbar virtual-drive`
+//! commands with their defaults through a fault-injecting relay (loss, delay with jitter,
+//! duplicates, reordering, corruption, a 50-ms blackout, link loss). Needs root and `ip`;
+//! otherwise the tests print why they are skipped.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 #[path = "../crates/ethercat-drive/tests/slave_common/net.rs"]
 mod net;
+#[path = "../crates/ethercat-drive/tests/slave_common/relay.rs"]
+mod relay;
 
 use ethercat_drive::master::{Master, MasterConfig, Transport};
 use ethercat_drive::slave::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
@@ -78,8 +82,6 @@ fn run(dc: bool) {
         net::Veth::new(if dc { "rd" } else { "r" }).expect("create the veth pair and namespace");
     let server = net::serve_in_namespace(&veth, drive.clone());
     let master_cfg = MasterConfig {
-        // Slack for a loaded CI machine: a late frame is waited for, not lost.
-        cycle_timeout_s: 0.05,
         distributed_clocks: dc,
         ..MasterConfig::default()
     };
@@ -139,9 +141,20 @@ fn run(dc: bool) {
         None if !dc => {}
         other => panic!("DC {dc}, SYNC0 offsets {other:?}"),
     }
+    // With the defaults a cycle waits half a period for its reply: one that comes later (a
+    // loaded machine) is used a cycle late, so those cycles see a one-sample-older
+    // measurement and the run is no longer sample-identical to the simulation. Every reply
+    // fresh: equal within quantisation; a few stale (under 5 %): within 5 % more.
+    let stale_share = ec.stale_cycles as f64 / ec.cycles as f64;
+    assert!(stale_share < 0.05, "{ec}");
     for (e, p) in ec.iterations.iter().zip(&pure.iterations) {
+        let slack = if ec.stale_cycles == 0 {
+            0.0
+        } else {
+            0.05 * p.rms_rad
+        };
         assert!(
-            (e.rms_rad - p.rms_rad).abs() <= q / 12f64.sqrt(),
+            (e.rms_rad - p.rms_rad).abs() <= q / 12f64.sqrt() + slack,
             "iteration {}: veth {} vs pure {}",
             e.iteration,
             e.rms_rad,
@@ -151,4 +164,322 @@ fn run(dc: bool) {
     // Over a veth pair no frame is lost; a loaded machine can delay one (counted as late).
     assert_eq!(report.counters.lost_frames, 0, "{report}");
     assert_eq!(report.counters.wkc_errors, 0, "{report}");
+}
+
+/// What one `fourbar run` through the relay gave.
+struct CliRun {
+    rc: i32,
+    stdout: String,
+    stderr: String,
+    injected: ethercat_drive::slave::inprocess::Injected,
+    rms: Vec<f64>,
+    log: std::path::PathBuf,
+}
+
+impl CliRun {
+    /// A counter from the stop report: `name: N`.
+    fn count(&self, name: &str) -> u64 {
+        let key = format!("{name}: ");
+        let at = self
+            .stdout
+            .find(&key)
+            .unwrap_or_else(|| panic!("no '{name}' in:\n{}", self.stdout));
+        self.stdout[at + key.len()..]
+            .split(|c: char| !c.is_ascii_digit())
+            .next()
+            .and_then(|n| n.parse().ok())
+            .unwrap()
+    }
+}
+
+impl std::fmt::Display for CliRun {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "rc {}; relay: {:?}\n--- stdout\n{}\n--- stderr\n{}",
+            self.rc, self.injected, self.stdout, self.stderr
+        )
+    }
+}
+
+/// Three shortened thesis cycles (0.9 s each at 1 kHz); the master and drive defaults.
+const CLI_CONFIG: &str = "[trajectory]\ndwell_s = 0.1\nmove_s = 0.35\n";
+
+/// `fourbar virtual-drive` in the drive namespace, the relay with `faults`, and
+/// `fourbar run --drive ethercat` (3 iterations, log on) in the master namespace;
+/// `cut_after`: take the relay's master-side link down that long after the run started.
+fn cli_through_relay(
+    tag: &str,
+    faults: ethercat_drive::slave::inprocess::Faults,
+    ethercat_toml: Option<&str>,
+    cut_after: Option<std::time::Duration>,
+) -> Option<CliRun> {
+    use std::io::BufRead;
+    use std::process::{Command, Stdio};
+    if let Some(why) = net::veth_skip_reason() {
+        eprintln!("SKIPPED rt_veth relay {tag}: {why}");
+        return None;
+    }
+    let exe = env!("CARGO_BIN_EXE_fourbar");
+    let chain = relay::Chain::new(tag).expect("create the namespaces and veth pairs");
+    let dir = std::env::temp_dir().join(format!("fourbar-relay-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg_path = dir.join("run.toml");
+    std::fs::write(&cfg_path, CLI_CONFIG).unwrap();
+    let mut drive = Command::new("ip")
+        .args(["netns", "exec", &chain.ns_drive, exe, "virtual-drive"])
+        .args(["--iface", &chain.drive_if, "--config"])
+        .arg(&cfg_path)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut drive_err = std::io::BufReader::new(drive.stderr.take().unwrap());
+    let mut first = String::new();
+    drive_err.read_line(&mut first).unwrap();
+    assert!(first.contains("waiting for a master"), "{first}");
+    let relay = relay::Relay::start(&chain, faults);
+    let log = dir.join("run.mcap");
+    let mut cmd = Command::new("ip");
+    cmd.args([
+        "netns",
+        "exec",
+        &chain.ns_master,
+        exe,
+        "run",
+        "--drive",
+        "ethercat",
+    ])
+    .args(["--iface", &chain.master_if, "--iterations", "3", "--config"])
+    .arg(&cfg_path)
+    .arg("--log")
+    .arg(&log);
+    if let Some(t) = ethercat_toml {
+        let p = dir.join("ethercat.toml");
+        std::fs::write(&p, t).unwrap();
+        cmd.arg("--ethercat-config").arg(p);
+    }
+    let child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = std::thread::scope(|s| {
+        if let Some(t) = cut_after {
+            let chain = &chain;
+            s.spawn(move || {
+                std::thread::sleep(t);
+                assert!(chain.cut(), "take the link down");
+            });
+        }
+        child.wait_with_output().unwrap()
+    });
+    let injected = relay.finish();
+    // SAFETY: plain kill(2) of our own child (the `ip netns exec` process execs the drive).
+    unsafe { libc::kill(drive.id() as i32, libc::SIGINT) };
+    let _ = drive.wait();
+    drop(chain);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let rms = stdout
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            (f.len() == 4 && f[0].parse::<usize>().is_ok())
+                .then(|| f[1].parse::<f64>().ok())
+                .flatten()
+        })
+        .collect();
+    Some(CliRun {
+        rc: out.status.code().unwrap_or(-1),
+        stdout,
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        injected,
+        rms,
+        log,
+    })
+}
+
+/// The run completed with rc 0 and the ILC still learned: the third iteration's RMS well
+/// below the first's.
+fn assert_completed_and_learned(r: &CliRun) {
+    assert_eq!(r.rc, 0, "{r}");
+    assert_eq!(r.rms.len(), 3, "{r}");
+    assert!(r.rms[2] < 0.6 * r.rms[0], "{r}");
+    eprintln!("rt_veth relay: rms {:?}; {:?}", r.rms, r.injected);
+    let _ = std::fs::remove_dir_all(r.log.parent().unwrap());
+}
+
+fn faults() -> ethercat_drive::slave::inprocess::Faults {
+    ethercat_drive::slave::inprocess::Faults {
+        seed: 11,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn relay_loss_1_percent() {
+    let Some(r) = cli_through_relay(
+        "l",
+        ethercat_drive::slave::inprocess::Faults {
+            loss: 0.01,
+            ..faults()
+        },
+        None,
+        None,
+    ) else {
+        return;
+    };
+    assert_completed_and_learned(&r);
+    assert!(r.injected.lost > 10, "{r}");
+    // Every lost reply is a frame given up at its deadline.
+    assert!(r.count("lost frames") >= r.injected.lost, "{r}");
+}
+
+#[test]
+fn relay_delay_3_ms_jitter_2_ms() {
+    let Some(r) = cli_through_relay(
+        "d",
+        ethercat_drive::slave::inprocess::Faults {
+            delay_s: 0.003,
+            jitter_s: 0.002,
+            ..faults()
+        },
+        None,
+        None,
+    ) else {
+        return;
+    };
+    assert_completed_and_learned(&r);
+    // Within the default deadline: nothing lost, and late only what was still on its way
+    // when the stop sequence ended (a few frames at 1–5 ms); replies overtaking each other
+    // are counted and their older data discarded.
+    assert_eq!(r.count("lost frames"), 0, "{r}");
+    assert!(r.count("late") <= 5, "{r}");
+    assert!(r.count("reordered") > 0, "{r}");
+}
+
+#[test]
+fn relay_duplicate_1_percent() {
+    let Some(r) = cli_through_relay(
+        "u",
+        ethercat_drive::slave::inprocess::Faults {
+            duplicate: 0.01,
+            ..faults()
+        },
+        None,
+        None,
+    ) else {
+        return;
+    };
+    assert_completed_and_learned(&r);
+    assert!(r.injected.duplicated > 10, "{r}");
+    assert_eq!(r.count("duplicated"), r.injected.duplicated, "{r}");
+}
+
+#[test]
+fn relay_reorder() {
+    let Some(r) = cli_through_relay(
+        "o",
+        ethercat_drive::slave::inprocess::Faults {
+            reorder: 0.02,
+            ..faults()
+        },
+        None,
+        None,
+    ) else {
+        return;
+    };
+    assert_completed_and_learned(&r);
+    assert!(r.injected.reordered > 10, "{r}");
+    // A held reply arrives after the next one: either discarded as older, or (when the
+    // next cycle's own reply had not come yet) simply used a cycle late.
+    assert!(r.count("reordered") > 0, "{r}");
+}
+
+#[test]
+fn relay_corrupt_half_percent() {
+    let Some(r) = cli_through_relay(
+        "c",
+        ethercat_drive::slave::inprocess::Faults {
+            corrupt: 0.005,
+            ..faults()
+        },
+        None,
+        None,
+    ) else {
+        return;
+    };
+    assert_completed_and_learned(&r);
+    assert!(r.injected.corrupted > 3, "{r}");
+    // Each corrupted reply is refused somewhere: unparseable, naming no frame in flight, or
+    // read with a wrong working counter (a flipped bit nobody checks passes as good).
+    let refused = r.count("malformed")
+        + r.count("foreign")
+        + r.count("duplicated")
+        + r.count("wrong working counter")
+        + r.count("late");
+    assert!(refused <= r.injected.corrupted, "{r}");
+    assert!(
+        r.count("lost frames") + r.count("wrong working counter") <= r.injected.corrupted,
+        "{r}"
+    );
+}
+
+/// 50 ms without replies mid-run: survived with a tolerance above 50 cycles; with the
+/// default tolerance it ends in the stop sequence, which the drive confirms, rc 1.
+#[test]
+fn relay_blackout_50_ms() {
+    let blackout = ethercat_drive::slave::inprocess::Faults {
+        from_frame: 1000,
+        blackout: Some((0, 50)),
+        ..faults()
+    };
+    let tolerant = "max_consecutive_bad_cycles = 60\n";
+    let Some(r) = cli_through_relay("bt", blackout, Some(tolerant), None) else {
+        return;
+    };
+    assert_completed_and_learned(&r);
+    assert_eq!(r.injected.lost, 50, "{r}");
+    assert!(r.count("lost frames") >= 50, "{r}");
+    let r = cli_through_relay("bd", blackout, None, None).unwrap();
+    assert_eq!(r.rc, 1, "{r}");
+    assert!(
+        r.stderr
+            .contains("11 consecutive bad process-data cycles (tolerated: 10)")
+            || r.stdout
+                .contains("11 consecutive bad process-data cycles (tolerated: 10)"),
+        "{r}"
+    );
+    assert!(
+        r.stdout
+            .contains("quick stop: done, power stage disabled: yes"),
+        "{r}"
+    );
+    let _ = std::fs::remove_dir_all(r.log.parent().unwrap());
+}
+
+/// The link goes down for good mid-run: the master stops (rc 1), says the drive no longer
+/// answers and that its SM watchdog stops it, and the log is readable with the reason.
+#[test]
+fn relay_link_down_mid_run() {
+    let Some(r) = cli_through_relay("k", faults(), None, Some(std::time::Duration::from_secs(2)))
+    else {
+        return;
+    };
+    assert_eq!(r.rc, 1, "{r}");
+    assert!(r.stdout.contains("the drive no longer answers"), "{r}");
+    assert!(r.stdout.contains("SM watchdog (100 ms"), "{r}");
+    let report = std::process::Command::new(env!("CARGO_BIN_EXE_fourbar"))
+        .arg("report")
+        .arg(&r.log)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&report.stdout);
+    eprintln!("rt_veth link down: {r}\n--- fourbar report\n{text}");
+    assert!(report.status.success(), "{text}");
+    assert!(
+        text.contains("consecutive bad process-data cycles"),
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(r.log.parent().unwrap());
 }
