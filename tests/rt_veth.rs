@@ -214,18 +214,33 @@ fn cli_through_relay(
     ethercat_toml: Option<&str>,
     cut_after: Option<std::time::Duration>,
 ) -> Option<CliRun> {
+    cli_run(tag, faults, ethercat_toml, cut_after, 3, CLI_CONFIG)
+}
+
+fn cli_run(
+    tag: &str,
+    faults: ethercat_drive::slave::inprocess::Faults,
+    ethercat_toml: Option<&str>,
+    cut_after: Option<std::time::Duration>,
+    iterations: u32,
+    config: &str,
+) -> Option<CliRun> {
     use std::io::BufRead;
     use std::process::{Command, Stdio};
     if let Some(why) = net::veth_skip_reason() {
         eprintln!("SKIPPED rt_veth relay {tag}: {why}");
         return None;
     }
-    let exe = env!("CARGO_BIN_EXE_fourbar");
+    // The soak runs a release build of the commands.
+    let exe_override = std::env::var("FOURBAR_EXE").ok();
+    let exe = exe_override
+        .as_deref()
+        .unwrap_or(env!("CARGO_BIN_EXE_fourbar"));
     let chain = relay::Chain::new(tag).expect("create the namespaces and veth pairs");
     let dir = std::env::temp_dir().join(format!("fourbar-relay-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let cfg_path = dir.join("run.toml");
-    std::fs::write(&cfg_path, CLI_CONFIG).unwrap();
+    std::fs::write(&cfg_path, config).unwrap();
     let mut drive = Command::new("ip")
         .args(["netns", "exec", &chain.ns_drive, exe, "virtual-drive"])
         .args(["--iface", &chain.drive_if, "--config"])
@@ -250,7 +265,9 @@ fn cli_through_relay(
         "--drive",
         "ethercat",
     ])
-    .args(["--iface", &chain.master_if, "--iterations", "3", "--config"])
+    .args(["--iface", &chain.master_if, "--iterations"])
+    .arg(iterations.to_string())
+    .arg("--config")
     .arg(&cfg_path)
     .arg("--log")
     .arg(&log);
@@ -481,5 +498,32 @@ fn relay_link_down_mid_run() {
         text.contains("consecutive bad process-data cycles"),
         "{text}"
     );
+    let _ = std::fs::remove_dir_all(r.log.parent().unwrap());
+}
+
+/// The soak of `scripts/soak`: full thesis cycles (3 s each) for about 10 minutes through the
+/// relay at loss 0.1 %, delay 1 ms ± 1 ms, with the defaults. Prints the whole summary
+/// (per-iteration RMS, counters, round trips).
+#[test]
+#[ignore = "about 10 minutes: run by scripts/soak"]
+fn soak_through_relay() {
+    let iterations: u32 = std::env::var("FOURBAR_SOAK_ITERATIONS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(200);
+    let faults = ethercat_drive::slave::inprocess::Faults {
+        loss: 0.001,
+        delay_s: 0.001,
+        jitter_s: 0.001,
+        seed: 5,
+        ..Default::default()
+    };
+    let Some(r) = cli_run("s", faults, None, None, iterations, "") else {
+        return;
+    };
+    println!("soak: relay {:?}\n{}\n{}", r.injected, r.stdout, r.stderr);
+    assert_eq!(r.rc, 0, "{r}");
+    assert_eq!(r.rms.len(), iterations as usize, "{r}");
+    assert!(r.rms[r.rms.len() - 1] < 0.6 * r.rms[0], "{r}");
     let _ = std::fs::remove_dir_all(r.log.parent().unwrap());
 }

@@ -375,6 +375,14 @@ impl core::fmt::Display for StopReport {
             fr.send_errors,
             fr.rtt_max_us as f64 / 1e3
         )?;
+        write!(f, "\n  round trips:")?;
+        for (ub, n) in RTT_BUCKETS_US.iter().zip(fr.rtt_hist) {
+            if *ub == u64::MAX {
+                write!(f, " longer {n}")?;
+            } else {
+                write!(f, " ≤{} ms {n},", *ub as f64 / 1e3)?;
+            }
+        }
         for e in &self.stop_errors {
             write!(f, "\n  during stop: {e}")?;
         }
