@@ -181,11 +181,13 @@ impl Drive for SimDrive {
 
 /// An EtherCAT servo drive (real or virtual) through [`Master`].
 ///
-/// One exchange is one LRW frame through ethercrab, driven by `futures_lite::block_on` on the
-/// loop thread, with the TX/RX thread doing the socket I/O. What that costs inside ethercrab
-/// and async-io, outside this crate's control: an uncontended spin lock on the process image,
-/// and a timer registration per frame deadline (async-io's timer queue, which may allocate).
-/// This module itself allocates nothing per cycle.
+/// One exchange is one LRW frame through ethercrab's PDU loop, polled on the loop thread, with
+/// the TX/RX thread doing the socket I/O; a cycle waits at most half a period for its reply
+/// (the master's module docs). What that costs outside this crate's control: the frame's
+/// future is boxed (one allocation per cycle) so it can stay in flight across cycles; with
+/// distributed clocks, ethercrab's `tx_rx_dc` with a timer registration per frame deadline
+/// (async-io's timer queue, which may allocate). This module itself allocates nothing per
+/// cycle.
 pub struct EthercatDrive {
     master: Option<Master>,
     last_report: Option<StopReport>,

@@ -73,8 +73,10 @@ use transport::TxRxThread;
 const MAX_SUBDEVICES: usize = 2;
 /// Process image bytes: 6 out + 14 in, with room to spare.
 const MAX_PDI: usize = 64;
-/// Frame slots: the cyclic frames in flight until their deadline, plus the others.
-const MAX_FRAMES: usize = 32;
+/// Frame slots: the cyclic frames in flight until their deadline (50 at the default 50 ms
+/// and 1 kHz, 200 would be 4 kHz), plus the others; at most 255 (ethercrab's PDU index is a
+/// byte, and each slot's frames must keep distinct indices).
+const MAX_FRAMES: usize = 128;
 /// Bytes of the cyclic LRW: the drive's inputs, then its outputs (ethercrab maps all read
 /// FMMUs first).
 const PD_LEN: usize = CstInputs::LEN + CstOutputs::LEN;
@@ -413,9 +415,6 @@ struct Exchanged {
 type ReplyFuture =
     Pin<Box<dyn Future<Output = Result<[u8; PD_LEN], ethercrab::error::Error>> + Send>>;
 
-/// A cyclic frame's outcome: its sequence number, and its process image or why it is bad.
-type Resolved = (u64, Result<[u8; PD_LEN], BadCycle>);
-
 /// A read of the AL status register on its way.
 type AlFuture = Pin<Box<dyn Future<Output = Result<u8, ethercrab::error::Error>> + Send>>;
 
@@ -423,7 +422,10 @@ type AlFuture = Pin<Box<dyn Future<Output = Result<u8, ethercrab::error::Error>>
 struct InFlight {
     seq: u64,
     sent_at: Instant,
-    reply: ReplyFuture,
+    /// `None` once answered or given up.
+    reply: Option<ReplyFuture>,
+    /// Answered (`Ok`) or bad, waiting for the frames before it to be resolved.
+    outcome: Option<Result<(), BadCycle>>,
 }
 
 /// Where the drive's process data sits in the logical address space (from its FMMUs).
@@ -494,6 +496,8 @@ pub struct Master {
     waker: Option<(std::thread::ThreadId, Waker)>,
     al_check: Option<(Instant, AlFuture)>,
     al_checked_at: Instant,
+    /// The command held during a run of bad cycles.
+    held: TorqueCommand,
     txrx: Option<TxRxThread>,
     cia: Cia402Master,
     policy: FaultPolicy,
@@ -646,6 +650,10 @@ impl Master {
             waker: None,
             al_check: None,
             al_checked_at: Instant::now(),
+            held: TorqueCommand {
+                per_mille: 0,
+                saturated: false,
+            },
             txrx: Some(txrx),
             cia: Cia402Master::new(),
             policy: FaultPolicy::new(config.max_consecutive_bad_cycles),
@@ -859,8 +867,7 @@ impl Master {
         };
         if self.in_flight.len() >= MAX_IN_FLIGHT {
             // Every slot is waiting for a late reply: give up the oldest now.
-            self.in_flight.pop_front();
-            self.resolve_bad(&mut x, BadCycle::NoAnswer(self.frame_timeout()));
+            self.apply_front(&mut x);
         }
         let reply: ReplyFuture = Box::pin(async move {
             let pdu = ethercrab::Command::lrw(layout.start)
@@ -876,7 +883,8 @@ impl Master {
         self.in_flight.push_back(InFlight {
             seq,
             sent_at: now,
-            reply,
+            reply: Some(reply),
+            outcome: None,
         });
         if self.al_check.is_none() && self.al_checked_at.elapsed() >= AL_CHECK_EVERY {
             let station = self.station;
@@ -893,7 +901,10 @@ impl Master {
         };
         loop {
             self.poll_in_flight(&waker, deadline, &mut x);
-            let own_done = self.in_flight.back().is_none_or(|f| f.seq != seq);
+            let own_done = self
+                .in_flight
+                .back()
+                .is_none_or(|f| f.seq != seq || f.outcome.is_some());
             let now = Instant::now();
             if own_done || now >= wait_until {
                 break;
@@ -910,8 +921,11 @@ impl Master {
         Ok(x)
     }
 
-    /// Polls every cyclic frame in flight once: answered ones are resolved (the newest
-    /// becomes the feedback), ones past their deadline are given up.
+    /// Polls every cyclic frame in flight once: the newest answer becomes the feedback at
+    /// once, ones past their deadline are given up, and the fault policy takes the outcomes
+    /// in the order the frames were sent (so answers that overtake a lost frame do not hide
+    /// it, and a blackout is one run of bad cycles however its deadlines interleave with the
+    /// answers after it).
     fn poll_in_flight(&mut self, waker: &Waker, deadline: Duration, x: &mut Exchanged) {
         let mut cx = Context::from_waker(waker);
         if let Some((sent_at, read)) = self.al_check.as_mut() {
@@ -932,11 +946,15 @@ impl Master {
                 self.al_checked_at = Instant::now();
             }
         }
-        let mut resolved: [Option<Resolved>; MAX_FRAMES] = [None; MAX_FRAMES];
-        let mut n = 0;
         let timeout = self.frame_timeout();
-        self.in_flight.retain_mut(|f| {
-            let r = match f.reply.as_mut().poll(&mut cx) {
+        let mut newest = self.newest_answered;
+        let mut fresh: Option<[u8; PD_LEN]> = None;
+        let mut reordered = 0u64;
+        for f in &mut self.in_flight {
+            let Some(reply) = f.reply.as_mut() else {
+                continue;
+            };
+            let r = match reply.as_mut().poll(&mut cx) {
                 Poll::Ready(Ok(data)) => Ok(data),
                 Poll::Ready(Err(ethercrab::error::Error::WorkingCounter {
                     expected,
@@ -944,32 +962,46 @@ impl Master {
                 })) => Err(BadCycle::WorkingCounter { expected, received }),
                 Poll::Ready(Err(e)) => Err(BadCycle::NoAnswer(Error::EtherCat(e))),
                 Poll::Pending if f.sent_at.elapsed() > deadline => Err(BadCycle::NoAnswer(timeout)),
-                Poll::Pending => return true,
+                Poll::Pending => continue,
             };
-            if n < resolved.len() {
-                resolved[n] = Some((f.seq, r));
-                n += 1;
-            }
-            false
-        });
-        for (seq, r) in resolved.into_iter().flatten() {
-            match r {
-                Ok(data) => {
-                    self.policy.good();
-                    if self.newest_answered.is_some_and(|s| s > seq) {
-                        self.policy.reordered();
-                        continue;
-                    }
-                    self.newest_answered = Some(seq);
-                    self.last_answer = Instant::now();
-                    x.al = AlState::Op;
-                    match CstInputs::unpack(&data[..CstInputs::LEN]) {
-                        Ok(i) => x.inputs = Some(i),
-                        Err(e) => self.resolve_bad(x, BadCycle::NoAnswer(e)),
-                    }
+            // Dropping the future releases its frame slot; a reply still to come is late.
+            f.reply = None;
+            f.outcome = Some(r.map(|data| {
+                if newest.is_some_and(|s| s > f.seq) {
+                    reordered += 1;
+                } else {
+                    newest = Some(f.seq);
+                    fresh = Some(data);
                 }
-                Err(bad) => self.resolve_bad(x, bad),
+            }));
+        }
+        for _ in 0..reordered {
+            self.policy.reordered();
+        }
+        if let Some(data) = fresh {
+            self.newest_answered = newest;
+            self.last_answer = Instant::now();
+            x.al = AlState::Op;
+            match CstInputs::unpack(&data[..CstInputs::LEN]) {
+                Ok(i) => x.inputs = Some(i),
+                Err(e) => x.bad = Some(BadCycle::NoAnswer(e)),
             }
+        }
+        while self.in_flight.front().is_some_and(|f| f.outcome.is_some()) {
+            self.apply_front(x);
+        }
+    }
+
+    /// Takes the oldest frame in flight off the queue and gives its outcome to the fault
+    /// policy (a frame still unanswered is given up).
+    fn apply_front(&mut self, x: &mut Exchanged) {
+        let Some(f) = self.in_flight.pop_front() else {
+            return;
+        };
+        match f.outcome {
+            Some(Ok(())) => self.policy.good(),
+            Some(Err(bad)) => self.resolve_bad(x, bad),
+            None => self.resolve_bad(x, BadCycle::NoAnswer(self.frame_timeout())),
         }
     }
 
@@ -1230,18 +1262,28 @@ impl Master {
     /// One process-data cycle: sends `tau_link_nm` (converted, clipped to the master's limit)
     /// with "enable operation", receives the drive's feedback.
     ///
-    /// A lost frame or a wrong working counter is tolerated up to the fault policy's limit: the
-    /// last good feedback is returned with `fresh = false`. `Err` means the caller must stop
+    /// The feedback is the newest reply that came back (`fresh` when it is new this cycle; else
+    /// the last one again, `fresh = false`). A frame lost, late past its deadline, corrupted
+    /// or with a wrong working counter is a bad cycle, tolerated up to the fault policy's
+    /// limit with the last command held (clipped). `Err` means the caller must stop
     /// (call [`Master::stop`] with the error): too many bad cycles, the drive left OP (the AL
     /// status code says why, e.g. its SM watchdog), a drive fault (0x603F read and decoded), the
     /// drive left operation enabled, or a non-finite torque.
     pub fn cycle(&mut self, tau_link_nm: f64) -> Result<Feedback, Error> {
-        let command = self
+        let computed = self
             .units
             .link_nm_to_command(tau_link_nm, self.config.torque_limit_per_mille)?;
-        if command.saturated {
-            self.policy.torque_limited();
-        }
+        // In a run of bad cycles the controller works from stale feedback: the drive keeps
+        // the last command sent before the run began.
+        let command = if self.policy.consecutive() > 0 {
+            self.held
+        } else {
+            if computed.saturated {
+                self.policy.torque_limited();
+            }
+            self.held = computed;
+            computed
+        };
         let out = CstOutputs {
             target_torque_per_mille: command.per_mille,
             controlword: Controlword::ENABLE_OPERATION_CMD,
