@@ -231,6 +231,12 @@ fn cli_run(
         eprintln!("SKIPPED rt_veth relay {tag}: {why}");
         return None;
     }
+    // One real-time run at a time: two in parallel on a 2-core machine would make each
+    // other's cycles late, which is not what these tests look at.
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _turn = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     // The soak runs a release build of the commands.
     let exe_override = std::env::var("FOURBAR_EXE").ok();
     let exe = exe_override
