@@ -548,10 +548,10 @@ fn blackout_of_50_ms_is_survived_under_the_tolerance_and_stops_beyond_it() {
             .starts_with("11 consecutive bad process-data cycles (tolerated: 10)"),
         "{err}"
     );
-    // The 11th lost frame is given up a deadline (50 ms) after it was sent: within the
-    // blackout or just after it.
+    // The 11th lost frame is given up a deadline (100 ms) after it was sent: after the
+    // blackout.
     assert!(
-        (300 + 10 - before..=300 + 80 - before).contains(&k),
+        (300 + 10 - before..=300 + 140 - before).contains(&k),
         "{k}, {before}"
     );
     let report = master.stop(Some(err));

@@ -73,8 +73,8 @@ use transport::TxRxThread;
 const MAX_SUBDEVICES: usize = 2;
 /// Process image bytes: 6 out + 14 in, with room to spare.
 const MAX_PDI: usize = 64;
-/// Frame slots: the cyclic frames in flight until their deadline (50 at the default 50 ms
-/// and 1 kHz, 200 would be 4 kHz), plus the others; at most 255 (ethercrab's PDU index is a
+/// Frame slots: the cyclic frames in flight until their deadline (100 at the default 100 ms
+/// and 1 kHz; more are given up early), plus the others; at most 255 (ethercrab's PDU index is a
 /// byte, and each slot's frames must keep distinct indices).
 const MAX_FRAMES: usize = 128;
 /// Bytes of the cyclic LRW: the drive's inputs, then its outputs (ethercrab maps all read
@@ -128,7 +128,9 @@ pub struct MasterConfig {
     /// Deadline of a process-data frame in the cyclic exchange, s: a frame not back by then
     /// is given up (a bad cycle) and its reply, if it still comes, is discarded as late. A
     /// cycle itself never waits for its frame longer than half a period (see the module docs),
-    /// so this bounds how old the feedback may be, not how long a cycle takes.
+    /// so this bounds how old the feedback may be, not how long a cycle takes. The default,
+    /// 100 ms, is above the longest round trip measured on a loaded 2-core VM without
+    /// real-time priority (76 ms in 404 000 frames); with SCHED_FIFO it can be far shorter.
     pub cycle_timeout_s: f64,
     /// A cycle waits for its own frame's reply up to the frame deadline instead of half a
     /// period: for lock-step use (a drive whose plant steps once per frame, no real-time
@@ -162,7 +164,7 @@ impl Default for MasterConfig {
             distributed_clocks: false,
             sync0_shift_s: 0.0,
             pdu_timeout_s: 0.1,
-            cycle_timeout_s: 0.05,
+            cycle_timeout_s: 0.1,
             wait_for_reply: false,
             state_timeout_s: 5.0,
             mailbox_timeout_s: 1.0,
