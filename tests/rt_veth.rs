@@ -288,6 +288,10 @@ fn cli_run(
     .arg(&cfg_path)
     .arg("--log")
     .arg(&log);
+    // scripts/soak can run the master at SCHED_FIFO (`--priority`) to compare.
+    if let Ok(p) = std::env::var("FOURBAR_SOAK_PRIORITY") {
+        cmd.args(["--priority", &p]);
+    }
     if let Some(t) = ethercat_toml {
         let p = dir.join("ethercat.toml");
         std::fs::write(&p, t).unwrap();
