@@ -129,8 +129,9 @@ pub struct MasterConfig {
     /// is given up (a bad cycle) and its reply, if it still comes, is discarded as late. A
     /// cycle itself never waits for its frame longer than half a period (see the module docs),
     /// so this bounds how old the feedback may be, not how long a cycle takes. The default,
-    /// 100 ms, is above the longest round trip measured on a loaded 2-core VM without
-    /// real-time priority (76 ms in 404 000 frames); with SCHED_FIFO it can be far shorter.
+    /// 100 ms, matches the drive's SM watchdog: on a loaded 2-core VM round trips of 76–99 ms
+    /// were measured (with and without SCHED_FIFO), so a shorter deadline stops runs there
+    /// that the drive itself would still have carried on.
     pub cycle_timeout_s: f64,
     /// A cycle waits for its own frame's reply up to the frame deadline instead of half a
     /// period: for lock-step use (a drive whose plant steps once per frame, no real-time
