@@ -9,6 +9,9 @@
 /// Size of the modelled ESC address space: the whole 16-bit physical address range.
 pub(crate) const MEM_SIZE: usize = 0x1_0000;
 
+/// First address of process RAM; below it, registers.
+pub(crate) const PROCESS_RAM: u32 = 0x1000;
+
 /// Number of FMMUs (register 0x0004) and SyncManagers (0x0005) this ESC implements.
 pub(crate) const NUM_FMMU: usize = 8;
 /// Number of SyncManagers.
@@ -388,8 +391,14 @@ impl Esc {
     /// Checks SM rules for an access of `len` bytes at `addr`. Returns `false` when an SM
     /// blocks it, and records mailbox/buffer events when the access completes a buffer.
     fn sm_gate(&mut self, addr: u16, len: usize, write: bool, commit: bool) -> bool {
-        let start = u32::from(addr);
-        let end = start + len as u32;
+        // SyncManagers guard process RAM only: the register space below 0x1000 stays
+        // reachable whatever a channel's start address says (ESC datasheet section I,
+        // SyncManager chapter), so a master can always blank a bad configuration.
+        let start = u32::from(addr).max(PROCESS_RAM);
+        let end = u32::from(addr) + len as u32;
+        if start >= end {
+            return true;
+        }
         let mut hits: [(usize, bool); NUM_SM] = [(0, false); NUM_SM];
         let mut nhits = 0;
         for n in 0..NUM_SM {
