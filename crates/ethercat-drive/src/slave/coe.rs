@@ -1,7 +1,21 @@
 //! CoE (CANopen over EtherCAT) SDO server on the mailbox (ETG.1000.6 §5.6.2): expedited,
-//! normal and segmented upload and download, complete access, SDO abort.
+//! normal and segmented upload and download, complete access, SDO abort; SDO Information
+//! is in [`super::sdo_info`].
 
 use super::od::{Od, abort};
+use super::sdo_info;
+
+/// The SDO Information part of a well-formed CoE mailbox message of service 8 (after the
+/// CoE header), or `None` for anything else.
+fn sdo_info_request(req: &[u8]) -> Option<&[u8]> {
+    let len = usize::from(u16::from_le_bytes([*req.first()?, *req.get(1)?]));
+    if req.get(5)? & 0x0F != MBX_TYPE_COE || len < 2 {
+        return None;
+    }
+    let body = req.get(MBX_HEADER..MBX_HEADER + len)?;
+    let service = u16::from_le_bytes([body[0], body[1]]) >> 12;
+    (service == sdo_info::SERVICE_SDO_INFO).then(|| &body[2..])
+}
 
 /// Mailbox header length: length u16, address u16, channel/priority u8, type/counter u8.
 pub(crate) const MBX_HEADER: usize = 6;
@@ -110,8 +124,9 @@ impl CoeServer {
         self.sdo(0x80, index, sub, &code.to_le_bytes())
     }
 
-    /// Handles one mailbox message from SM0 and returns the message for SM1 (`None` for an
-    /// abort sent by the master, which gets no answer). `mbx_len` is the SM1 size; `pre_op`
+    /// Handles one mailbox message from SM0 and returns the messages for SM1, in order (none
+    /// for an abort sent by the master, which gets no answer; several for the fragments of a
+    /// long SDO Information response). `mbx_len` is the SM1 size; `pre_op`
     /// whether the AL state is PRE-OP.
     pub fn handle(
         &mut self,
@@ -119,8 +134,16 @@ impl CoeServer {
         req: &[u8],
         mbx_len: usize,
         pre_op: bool,
-    ) -> Option<Vec<u8>> {
-        Some(self.handle_inner(od, req, mbx_len, pre_op)).filter(|m| !m.is_empty())
+    ) -> Vec<Vec<u8>> {
+        if let Some(info) = sdo_info_request(req) {
+            let bodies = sdo_info::handle(od, info, mbx_len);
+            return bodies
+                .iter()
+                .map(|b| self.message(MBX_TYPE_COE, b))
+                .collect();
+        }
+        let m = self.handle_inner(od, req, mbx_len, pre_op);
+        if m.is_empty() { Vec::new() } else { vec![m] }
     }
 
     fn handle_inner(&mut self, od: &mut Od, req: &[u8], mbx_len: usize, pre_op: bool) -> Vec<u8> {

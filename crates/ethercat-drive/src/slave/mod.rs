@@ -9,8 +9,9 @@
 //! - SII EEPROM image (identity, mailbox, Strings/General/FMMU/SyncManager categories);
 //! - AL state machine INIT → PRE-OP → SAFE-OP → OP with refusals and AL status codes, and the
 //!   SyncManager watchdog;
-//! - CoE SDO server (expedited, normal, segmented, complete access, aborts) over the object
-//!   dictionary (0x1000, 0x1008, 0x1018, 0x1C00, 0x1C12/0x1C13, PDO mappings, CiA 402 objects);
+//! - CoE SDO server (expedited, normal, segmented, complete access, aborts) and SDO
+//!   Information (OD list, object and entry descriptions) over the object dictionary
+//!   (0x1000, 0x1008, 0x1018, 0x1C00, 0x1C12/0x1C13, PDO mappings, CiA 402 objects);
 //! - the CiA 402 drive ([`crate::cia402`] state machine) with a [`PlantModel`].
 //!
 //! Transports: [`inprocess`] (ethercrab's `PduTx`/`PduRx`, no privileges) and [`raw`]
@@ -60,6 +61,7 @@ mod esc;
 pub mod inprocess;
 mod od;
 pub mod raw;
+mod sdo_info;
 mod sii;
 pub mod testing;
 
@@ -865,9 +867,8 @@ impl App {
         self.stats.mailbox_requests += 1;
         let mbx_len = usize::from(esc.sm(1).len);
         let pre_op = self.al == AlState::PreOp;
-        if let Some(reply) = self.coe.handle(&mut self.od, &req, mbx_len, pre_op) {
-            self.outbox.push_back(reply);
-        }
+        let replies = self.coe.handle(&mut self.od, &req, mbx_len, pre_op);
+        self.outbox.extend(replies);
         self.post_mailbox(esc);
     }
 

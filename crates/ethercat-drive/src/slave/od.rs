@@ -48,7 +48,8 @@ pub(crate) enum DataType {
 }
 
 impl DataType {
-    fn len(self) -> usize {
+    /// Size in bytes (a string's maximum length).
+    pub(crate) fn len(self) -> usize {
         match self {
             Self::U8 | Self::I8 => 1,
             Self::U16 | Self::I16 => 2,
@@ -434,6 +435,16 @@ impl Od {
     /// SDO upload: the value bytes.
     pub fn read(&self, index: u16, sub: u8) -> Result<Vec<u8>, u32> {
         Ok(self.entry(index, sub)?.value.clone())
+    }
+
+    /// Every object's index, ascending.
+    pub fn indices(&self) -> impl Iterator<Item = u16> + '_ {
+        let mut last = None;
+        self.entries.iter().filter_map(move |e| {
+            let new = last != Some(e.index);
+            last = Some(e.index);
+            new.then_some(e.index)
+        })
     }
 
     /// All subindices of an object in order, for complete access.

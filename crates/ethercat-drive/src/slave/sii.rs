@@ -156,7 +156,8 @@ pub(crate) fn build_image(id: &Identity, layout: &SmLayout, alias: u16, name: &s
     g[1] = 0; // image string
     g[2] = 1; // order string
     g[3] = 1; // name string
-    g[5] = 0x01 | 0x04 | 0x08; // CoE: SDO, PDO assign, PDO configuration (no complete access)
+    // CoE details: SDO, SDO Information, PDO assign, PDO configuration (no complete access).
+    g[5] = 0x01 | 0x02 | 0x04 | 0x08;
     g[11] = 0x01; // flags: SAFE-OP enabled
     g[16] = 0x11; // physical ports 0 and 1: MII
     push_category(&mut v, category::GENERAL, g);
