@@ -1,17 +1,22 @@
 //! Recovery as a real ESC recovers: whatever a peer wrote into the SyncManager, FMMU,
 //! SII-interface and AL-control registers, a master's standard reset and init (ethercrab's:
 //! AL control INIT + acknowledge, FMMUs, SMs and DC blanked, then the usual bring-up) brings
-//! the drive to OP and cyclic process data again, in process.
+//! the drive to OP and cyclic process data again, in process; and SOEM's init over a veth
+//! pair (skipped, saying why, without root, `ip` or `pysoem`).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+mod slave_common;
 use ethercat_drive::error::AlState;
 use ethercat_drive::slave::testing::{
     InertiaPlant, bring_to_op_cst, build_frame, physical, working_counter,
 };
-use ethercat_drive::slave::{CommandCode, DriveConfig, DriveHandle, VirtualDrive, inprocess};
+use ethercat_drive::slave::{
+    CommandCode, DriveConfig, DriveHandle, PlantClock, VirtualDrive, inprocess,
+};
 use ethercrab::std::ethercat_now;
 use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, Timeouts};
 use futures_lite::future::block_on;
+use slave_common::net::{Veth, serve_in_namespace, sh, veth_skip_reason};
 use std::time::Duration;
 
 const MAX_FRAMES: usize = 16;
@@ -189,4 +194,46 @@ fn a_sync_manager_over_registers_does_not_lock_them() {
     assert_eq!(working_counter(&f, 0), Some(1));
     // Status byte (+5) and PDI control (+7) are not written by the master.
     assert_eq!(f[26..32], [0u8; 6], "SM4 blanked");
+}
+
+/// SOEM's `config_init` (its reset blanks FMMUs, SMs, DC activation and hands the EEPROM to
+/// the master), mapping, SAFE-OP, OP and CST (tests/slave_soem.py) after the same writes.
+#[test]
+fn soem_init_recovers_after_random_register_writes() {
+    if let Some(why) = veth_skip_reason() {
+        eprintln!("SKIPPED soem recovery: {why}");
+        return;
+    }
+    if !sh(&["python3", "-c", "import pysoem"]) {
+        eprintln!("SKIPPED soem recovery: python3 with pysoem is missing (pip install pysoem)");
+        return;
+    }
+    let veth = Veth::new("r").expect("create veth pair and namespace");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/slave_soem.py");
+    for seed in 0..3 {
+        let config = DriveConfig {
+            clock: PlantClock::RealTime { max_step_s: 1e-3 },
+            distributed_clocks: false,
+            ..DriveConfig::default()
+        };
+        let mut d = VirtualDrive::new(config, Box::new(InertiaPlant::new(2e-3, 4.0))).unwrap();
+        bring_to_op_cst(&mut d, 0).unwrap();
+        let mut now = 1_000_000;
+        scribble(&mut d, 1000 + seed, 4000, &mut now);
+        let drive = DriveHandle::new(d);
+        let server = serve_in_namespace(&veth, drive.clone());
+        let out = std::process::Command::new("python3")
+            .arg(script)
+            .arg(&veth.master_end)
+            .output()
+            .expect("run python3");
+        drive.stop();
+        let _ = server.join();
+        assert!(
+            out.status.success(),
+            "seed {seed}: {}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
 }
