@@ -237,3 +237,28 @@ fn soem_init_recovers_after_random_register_writes() {
         );
     }
 }
+
+/// A repeat request toggled while SM1 is disabled (as a blanking of the SM registers can do)
+/// only acknowledges it: posting the last reply into a disabled channel left "mailbox
+/// full" set with a stale reply, which the next master read as the answer to its request.
+#[test]
+fn a_repeat_request_on_a_disabled_mailbox_posts_nothing() {
+    let mut d = drive_in_op(); // its bring-up exchanged SDOs: there is a last reply
+    let mut now = 1_000_000;
+    let mut send = |d: &mut VirtualDrive, cmd, ado: u16, data: &[u8]| {
+        let mut f = build_frame(&[(cmd, physical(0, ado), data)]);
+        now += 10_000;
+        d.process_frame(&mut f, now);
+        f
+    };
+    // SM1 activate: disabled, repeat bit toggled.
+    send(&mut d, CommandCode::Bwr, 0x080E, &[0x02]);
+    let f = send(&mut d, CommandCode::Brd, 0x080D, &[0]);
+    assert_eq!(f[26] & 0x08, 0, "SM1 not full while disabled");
+    // Enabled again with the same repeat bit: no repeat pending, still nothing to read.
+    send(&mut d, CommandCode::Bwr, 0x080E, &[0x03]);
+    let f = send(&mut d, CommandCode::Brd, 0x080D, &[0]);
+    assert_eq!(f[26] & 0x08, 0, "no stale reply in SM1");
+    let f = send(&mut d, CommandCode::Brd, 0x080F, &[0]);
+    assert_eq!(f[26] & 0x02, 0x02, "repeat acknowledged");
+}

@@ -850,7 +850,10 @@ impl App {
                 }
             }
             // Mailbox repeat (ETG.1000.4 §6.7.2): the master lost a reply; post it again.
-            if n == 1 && (sm.activate ^ sm.pdi_control) & 0x02 != 0 {
+            // A disabled channel only acknowledges the toggle (nothing to post it into).
+            if n == 1 && sm.activate & 0x01 == 0 {
+                esc.ack_repeat(1);
+            } else if n == 1 && (sm.activate ^ sm.pdi_control) & 0x02 != 0 {
                 if let Some(last) = self.last_reply.clone() {
                     self.write_mailbox(esc, &last);
                 }
