@@ -1,6 +1,8 @@
-//! Interoperability of SDO Information: SOEM (through `pysoem`, its `od` reads the object
-//! list, object and entry descriptions) over real frames on a veth pair. Needs root, `ip`
-//! and `pysoem`; otherwise the test prints why it is skipped and passes.
+//! Interoperability of SDO Information over real frames on a veth pair, with two independent
+//! masters: SOEM (through `pysoem`, whose `od` reads the object list, object and entry
+//! descriptions) and KickCAT (its Python wheel `kickcat`, the master that asks for SDO
+//! Information). Needs root, `ip` and the Python package; otherwise a test prints why it is
+//! skipped and passes.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod slave_common;
@@ -9,17 +11,18 @@ use ethercat_drive::slave::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 use slave_common::net::{Veth, serve_in_namespace, sh, veth_skip_reason};
 use std::process::Command;
 
-#[test]
-fn soem_reads_the_object_dictionary() {
+/// Runs `script IFACE` against a fresh drive on a veth pair; its last stdout line, or why the
+/// test cannot run here.
+fn run_master(tag: &str, module: &str, script: &str) -> Result<String, String> {
     if let Some(why) = veth_skip_reason() {
-        eprintln!("SKIPPED slave_soem_info: {why}");
-        return;
+        return Err(why.to_string());
     }
-    if !sh(&["python3", "-c", "import pysoem"]) {
-        eprintln!("SKIPPED slave_soem_info: python3 with pysoem is missing (pip install pysoem)");
-        return;
+    if !sh(&["python3", "-c", &format!("import {module}")]) {
+        return Err(format!(
+            "python3 with {module} is missing (pip install {module})"
+        ));
     }
-    let veth = Veth::new("i").expect("create veth pair and namespace");
+    let veth = Veth::new(tag).expect("create veth pair and namespace");
     let config = DriveConfig {
         clock: PlantClock::RealTime { max_step_s: 1e-3 },
         ..DriveConfig::default()
@@ -28,7 +31,6 @@ fn soem_reads_the_object_dictionary() {
         VirtualDrive::new(config, Box::new(InertiaPlant::new(2e-3, 4.0))).unwrap(),
     );
     let server = serve_in_namespace(&veth, drive.clone());
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/slave_soem_info.py");
     let out = Command::new("python3")
         .arg(script)
         .arg(&veth.master_end)
@@ -42,7 +44,19 @@ fn soem_reads_the_object_dictionary() {
         "{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let line = stdout.lines().last().unwrap_or_default();
+    Ok(stdout.lines().last().unwrap_or_default().to_string())
+}
+
+#[test]
+fn soem_reads_the_object_dictionary() {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/slave_soem_info.py");
+    let line = match run_master("i", "pysoem", script) {
+        Ok(l) => l,
+        Err(why) => {
+            eprintln!("SKIPPED soem_reads_the_object_dictionary: {why}");
+            return;
+        }
+    };
     // Objects as SOEM decoded them: name, object code (7 VAR, 8 ARRAY, 9 RECORD), data type,
     // entries [name, data type, bit length, access] (pysoem lists entries for arrays and
     // records only).
@@ -57,4 +71,32 @@ fn soem_reads_the_object_dictionary() {
         assert!(line.contains(want), "{want}\nnot in\n{line}");
     }
     eprintln!("SOEM object dictionary: {line}");
+}
+
+#[test]
+fn kickcat_reads_object_and_entry_descriptions() {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/slave_kickcat_info.py");
+    let line = match run_master("k", "kickcat", script) {
+        Ok(l) => l,
+        Err(why) => {
+            eprintln!("SKIPPED kickcat_reads_object_and_entry_descriptions: {why}");
+            return;
+        }
+    };
+    eprintln!("KickCAT descriptions: {line}");
+    // KickCAT's own decoding of our responses (its description strings).
+    for want in [
+        r#""1018": ["Identity object""#,
+        "data type:    Identity",
+        "object code:  RECORD",
+        "max subindex: 4",
+        r#""6041:0": ["Statusword""#,
+        "object access:read(PreOP,SafeOP,OP), TxPDO",
+        r#""6071:0": ["Target torque""#,
+        "object access:read(PreOP,SafeOP,OP), write(PreOP,SafeOP,OP), RxPDO",
+        "data type:    integer 16",
+        r#""1018:1": ["Vendor ID""#,
+    ] {
+        assert!(line.contains(want), "{want} not in {line}");
+    }
 }
