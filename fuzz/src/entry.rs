@@ -182,8 +182,11 @@ pub fn mcap_read(data: &[u8]) {
     }
 }
 
+/// A target's entry function.
+pub type Target = fn(&[u8]);
+
 /// Every target by name, for the replay of stored inputs.
-pub const TARGETS: [(&str, fn(&[u8])); 6] = [
+pub const TARGETS: [(&str, Target); 6] = [
     ("drive_frames", drive_frames),
     ("master_inputs", master_inputs),
     ("model_import", model_import),

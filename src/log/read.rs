@@ -6,12 +6,13 @@
 //! short by a copy or a full disk (reading stops at the first damaged record and
 //! [`RunLog::truncated`] says why; everything before it is kept).
 
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use mcap::McapResult;
-use mcap::records::Record;
+use mcap::records::{Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::{McapError, McapResult};
 use serde::de::DeserializeOwned;
 
 use super::LogError;
@@ -129,12 +130,84 @@ impl<'a> Records<'a> {
                     self.rest = &self.rest[len..];
                 }
                 Ok(LinearReadEvent::Record { data, opcode }) => {
+                    if !matches!(
+                        opcode,
+                        op::CHANNEL | op::MESSAGE | op::METADATA | op::ATTACHMENT | op::FOOTER
+                    ) {
+                        // Not used here: not decoded, so its fields cannot do harm.
+                        return Some(Ok(Record::Unknown {
+                            opcode,
+                            data: Cow::Borrowed(&[]),
+                        }));
+                    }
+                    if let Err(len) = check_lengths(opcode, data) {
+                        return Some(Err(McapError::RecordTooLarge { opcode, len }));
+                    }
                     return Some(mcap::parse_record(opcode, data).map(Record::into_owned));
                 }
                 Err(e) => return Some(Err(e)),
             }
         }
         None
+    }
+}
+
+/// Checks that every length-prefixed field of a record this reader decodes fits inside the
+/// record: the mcap crate reserves a string's claimed length before reading it, so a forged
+/// length in a damaged file would allocate gigabytes. `Err` carries the claimed length.
+fn check_lengths(opcode: u8, data: &[u8]) -> Result<(), u64> {
+    struct Cursor<'a>(&'a [u8]);
+    impl Cursor<'_> {
+        fn skip(&mut self, n: u64) -> Result<(), u64> {
+            let n_usize = usize::try_from(n).map_err(|_| n)?;
+            self.0 = self.0.get(n_usize..).ok_or(n)?;
+            Ok(())
+        }
+        fn uint(&mut self, n: usize) -> Result<u64, u64> {
+            let b = self.0.get(..n).ok_or(n as u64)?;
+            let mut v = [0u8; 8];
+            v[..n].copy_from_slice(b);
+            self.0 = &self.0[n..];
+            Ok(u64::from_le_bytes(v))
+        }
+        fn string(&mut self) -> Result<(), u64> {
+            let n = self.uint(4)?;
+            self.skip(n)
+        }
+        fn map(&mut self) -> Result<(), u64> {
+            let n = self.uint(4)?;
+            let inner = self.0.get(..usize::try_from(n).map_err(|_| n)?).ok_or(n)?;
+            let mut entries = Cursor(inner);
+            while !entries.0.is_empty() {
+                entries.string()?;
+                entries.string()?;
+            }
+            self.skip(n)
+        }
+    }
+    let mut c = Cursor(data);
+    match opcode {
+        // id u16, schema id u16, topic, message encoding, metadata map
+        op::CHANNEL => {
+            c.skip(4)?;
+            c.string()?;
+            c.string()?;
+            c.map()
+        }
+        // name, metadata map
+        op::METADATA => {
+            c.string()?;
+            c.map()
+        }
+        // log time u64, create time u64, name, media type, data (u64 length), crc u32
+        op::ATTACHMENT => {
+            c.skip(16)?;
+            c.string()?;
+            c.string()?;
+            let n = c.uint(8)?;
+            c.skip(n)
+        }
+        _ => Ok(()),
     }
 }
 
