@@ -20,7 +20,8 @@ use std::time::{Duration, Instant};
 static STORAGE: PduStorage<16, { PduStorage::element_size(1100) }> = PduStorage::new();
 
 /// (sent by the master, answered by the drive), in order.
-type Capture = Arc<Mutex<Vec<(Vec<u8>, Vec<u8>)>>>;
+type Frames = Vec<(Vec<u8>, Vec<u8>)>;
+type Capture = Arc<Mutex<Frames>>;
 
 fn write(dir: &Path, target: &str, name: &str, bytes: &[u8]) {
     let d = dir.join(target);
@@ -28,7 +29,7 @@ fn write(dir: &Path, target: &str, name: &str, bytes: &[u8]) {
     std::fs::write(d.join(name), bytes).expect("write seed");
 }
 
-fn capture(dc: bool) -> (Vec<(Vec<u8>, Vec<u8>)>, usize) {
+fn capture(dc: bool) -> (Frames, usize) {
     let (mut tx, mut rx, pdu_loop) = STORAGE.try_split().expect("split once");
     let config = DriveConfig {
         distributed_clocks: dc,
