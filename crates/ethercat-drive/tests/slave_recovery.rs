@@ -49,9 +49,26 @@ impl Rng {
 /// frame of its own as a peer on the segment would send them. Only EEPROM writes are left
 /// out (see below).
 fn scribble(drive: &mut VirtualDrive, seed: u64, writes: usize, now_ns: &mut u64) {
+    scribble_with(drive, seed, writes, now_ns, false);
+}
+
+/// [`scribble`]; with `any_command`, each write is one of BWR, APWR, FPWR, BRW or ARMW
+/// anywhere in the registers or the first KiB of process RAM, or an LWR/LRW at a logical
+/// address near the process image.
+fn scribble_with(
+    drive: &mut VirtualDrive,
+    seed: u64,
+    writes: usize,
+    now_ns: &mut u64,
+    any_command: bool,
+) {
     let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
     for _ in 0..writes {
-        let (start, end) = REGIONS[rng.below(REGIONS.len() as u64) as usize];
+        let (start, end) = if any_command {
+            (0x0000, 0x1400)
+        } else {
+            REGIONS[rng.below(REGIONS.len() as u64) as usize]
+        };
         let addr = start + rng.below(u64::from(end - start)) as u16;
         let len = 1 + rng.below(16) as usize;
         let mut data: Vec<u8> = (0..len).map(|_| rng.next() as u8).collect();
@@ -60,7 +77,20 @@ fn scribble(drive: &mut VirtualDrive, seed: u64, writes: usize, now_ns: &mut u64
         if let Some(b) = data.get_mut(usize::from(0x0502u16.wrapping_sub(addr))) {
             *b &= !0x01;
         }
-        let mut f = build_frame(&[(CommandCode::Bwr, physical(0, addr), &data)]);
+        let (cmd, address) = if any_command {
+            match rng.below(7) {
+                0 => (CommandCode::Bwr, physical(0, addr)),
+                1 => (CommandCode::Apwr, physical(0, addr)),
+                2 => (CommandCode::Fpwr, physical(0x1000, addr)),
+                3 => (CommandCode::Brw, physical(0, addr)),
+                4 => (CommandCode::Armw, physical(0, addr)),
+                5 => (CommandCode::Lwr, (rng.below(64) as u32).to_le_bytes()),
+                _ => (CommandCode::Lrw, (rng.below(64) as u32).to_le_bytes()),
+            }
+        } else {
+            (CommandCode::Bwr, physical(0, addr))
+        };
+        let mut f = build_frame(&[(cmd, address, &data)]);
         *now_ns += 20_000;
         let _ = drive.process_frame(&mut f, *now_ns);
     }
@@ -165,6 +195,21 @@ fn ethercrab_init_recovers_after_random_register_writes() {
         let mut d = drive_in_op();
         let mut now = 1_000_000;
         scribble(&mut d, seed, 4000, &mut now);
+        let handle = DriveHandle::new(d);
+        if let Err(e) = ethercrab_to_op(&handle) {
+            failures.push(format!("seed {seed}: {e}; drive {:?}", handle.status()));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn ethercrab_init_recovers_after_random_writes_of_any_command_anywhere() {
+    let mut failures = Vec::new();
+    for seed in 0..seeds() {
+        let mut d = drive_in_op();
+        let mut now = 1_000_000;
+        scribble_with(&mut d, 500 + seed, 4000, &mut now, true);
         let handle = DriveHandle::new(d);
         if let Err(e) = ethercrab_to_op(&handle) {
             failures.push(format!("seed {seed}: {e}; drive {:?}", handle.status()));
