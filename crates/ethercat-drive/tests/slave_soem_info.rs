@@ -31,7 +31,16 @@ fn run_master(tag: &str, module: &str, script: &str) -> Result<String, String> {
         VirtualDrive::new(config, Box::new(InertiaPlant::new(2e-3, 4.0))).unwrap(),
     );
     let server = serve_in_namespace(&veth, drive.clone());
-    let out = Command::new("python3")
+    // As for SOEM in slave_soem.rs: the masters' frame timeouts are a few ms, so the Python
+    // process gets a real-time priority where the machine allows it.
+    let mut cmd = if sh(&["chrt", "--help"]) {
+        let mut c = Command::new("chrt");
+        c.args(["-f", "20", "python3"]);
+        c
+    } else {
+        Command::new("python3")
+    };
+    let out = cmd
         .arg(script)
         .arg(&veth.master_end)
         .output()
