@@ -9,8 +9,9 @@
 //! - SII EEPROM image (identity, mailbox, Strings/General/FMMU/SyncManager categories);
 //! - AL state machine INIT → PRE-OP → SAFE-OP → OP with refusals and AL status codes, and the
 //!   SyncManager watchdog;
-//! - CoE SDO server (expedited, normal, segmented, complete access, aborts) over the object
-//!   dictionary (0x1000, 0x1008, 0x1018, 0x1C00, 0x1C12/0x1C13, PDO mappings, CiA 402 objects);
+//! - CoE SDO server (expedited, normal, segmented, complete access, aborts) and SDO
+//!   Information (OD list, object and entry descriptions) over the object dictionary
+//!   (0x1000, 0x1008, 0x1018, 0x1C00, 0x1C12/0x1C13, PDO mappings, CiA 402 objects);
 //! - the CiA 402 drive ([`crate::cia402`] state machine) with a [`PlantModel`].
 //!
 //! Transports: [`inprocess`] (ethercrab's `PduTx`/`PduRx`, no privileges) and [`raw`]
@@ -60,6 +61,7 @@ mod esc;
 pub mod inprocess;
 mod od;
 pub mod raw;
+mod sdo_info;
 mod sii;
 pub mod testing;
 
@@ -848,7 +850,10 @@ impl App {
                 }
             }
             // Mailbox repeat (ETG.1000.4 §6.7.2): the master lost a reply; post it again.
-            if n == 1 && (sm.activate ^ sm.pdi_control) & 0x02 != 0 {
+            // A disabled channel only acknowledges the toggle (nothing to post it into).
+            if n == 1 && sm.activate & 0x01 == 0 {
+                esc.ack_repeat(1);
+            } else if n == 1 && (sm.activate ^ sm.pdi_control) & 0x02 != 0 {
                 if let Some(last) = self.last_reply.clone() {
                     self.write_mailbox(esc, &last);
                 }
@@ -865,9 +870,8 @@ impl App {
         self.stats.mailbox_requests += 1;
         let mbx_len = usize::from(esc.sm(1).len);
         let pre_op = self.al == AlState::PreOp;
-        if let Some(reply) = self.coe.handle(&mut self.od, &req, mbx_len, pre_op) {
-            self.outbox.push_back(reply);
-        }
+        let replies = self.coe.handle(&mut self.od, &req, mbx_len, pre_op);
+        self.outbox.extend(replies);
         self.post_mailbox(esc);
     }
 
