@@ -370,8 +370,12 @@ fn relay_loss_1_percent() {
     };
     assert_completed_and_learned(&r);
     assert!(r.injected.lost > 10, "{r}");
-    // Every lost reply is a frame given up at its deadline.
-    assert!(r.count("lost frames") >= r.injected.lost, "{r}");
+    // Every lost reply is a frame given up at its deadline, or one still awaited when the
+    // stop sequence released the bus (lost in the last deadline before the end).
+    assert!(
+        r.count("lost frames") + r.count("unanswered at the stop") >= r.injected.lost,
+        "{r}"
+    );
 }
 
 #[test]

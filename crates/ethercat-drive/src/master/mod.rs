@@ -359,13 +359,14 @@ impl core::fmt::Display for StopReport {
         writeln!(
             f,
             "  cycles: {}, lost frames: {}, wrong working counter: {}, longest bad run: {}, \
-             torque clipped: {}, reordered: {}",
+             torque clipped: {}, reordered: {}, unanswered at the stop: {}",
             c.cycles,
             c.lost_frames,
             c.wkc_errors,
             c.max_consecutive_bad,
             c.torque_limited,
-            c.reordered
+            c.reordered,
+            c.unanswered_at_stop
         )?;
         write!(
             f,
@@ -412,6 +413,20 @@ struct Exchanged {
     /// An AL state other than OP read on the side this cycle.
     al_seen: Option<AlState>,
     dc: Option<DcCycle>,
+}
+
+impl Exchanged {
+    /// Nothing came back (yet).
+    const fn none() -> Self {
+        Self {
+            al: AlState::Unknown(0),
+            inputs: None,
+            bad: None,
+            tripped: None,
+            al_seen: None,
+            dc: None,
+        }
+    }
 }
 
 /// A cyclic frame's reply: the process image bytes (inputs, then outputs).
@@ -860,14 +875,7 @@ impl Master {
         let seq = self.seq;
         self.seq += 1;
         let expected = self.expected_wkc;
-        let mut x = Exchanged {
-            al: AlState::Unknown(0),
-            inputs: None,
-            bad: None,
-            tripped: None,
-            al_seen: None,
-            dc: None,
-        };
+        let mut x = Exchanged::none();
         if self.in_flight.len() >= MAX_IN_FLIGHT {
             // Every slot is waiting for a late reply: give up the oldest now.
             self.apply_front(&mut x);
@@ -1063,14 +1071,7 @@ impl Master {
         let seq = self.seq;
         self.seq += 1;
         let resp = within(deadline, g.tx_rx_dc(md));
-        let mut x = Exchanged {
-            al: AlState::Unknown(0),
-            inputs: None,
-            bad: None,
-            tripped: None,
-            al_seen: None,
-            dc: None,
-        };
+        let mut x = Exchanged::none();
         let bad = match resp {
             None => BadCycle::NoAnswer(self.frame_timeout()),
             Some(Err(e)) => BadCycle::NoAnswer(Error::EtherCat(e)),
@@ -1451,8 +1452,17 @@ impl Master {
                 });
             }
         }
-        // Frames still on their way are given up (their replies are counted late).
-        self.in_flight.clear();
+        // Frames still on their way are given up: answered ones resolved as in a cycle, the
+        // others counted as unanswered at the stop (a reply that still comes is counted late).
+        let mut x = Exchanged::none();
+        while let Some(f) = self.in_flight.front() {
+            if f.outcome.is_some() {
+                self.apply_front(&mut x);
+            } else {
+                self.in_flight.pop_front();
+                self.policy.unanswered_at_stop();
+            }
+        }
         self.al_check = None;
         // AL: OP → SAFE-OP → PRE-OP → INIT. Skipped when the link is dead: each step would
         // only wait for its timeout.

@@ -47,6 +47,9 @@ pub struct Counters {
     pub torque_limited: u64,
     /// Replies that came after the reply to a newer frame (their older data discarded).
     pub reordered: u64,
+    /// Frames still unanswered when the stop sequence released the bus, before their
+    /// deadline had passed (lost or merely slow: a reply that still comes is counted late).
+    pub unanswered_at_stop: u64,
     /// What the transport saw, frame by frame (filled in by the master).
     pub frames: FrameCounts,
 }
@@ -79,6 +82,7 @@ impl FaultPolicy {
                 max_consecutive_bad: 0,
                 torque_limited: 0,
                 reordered: 0,
+                unanswered_at_stop: 0,
                 frames: FrameCounts {
                     sent: 0,
                     replies: 0,
@@ -125,6 +129,11 @@ impl FaultPolicy {
     /// Records a reply that came after the reply to a newer frame.
     pub fn reordered(&mut self) {
         self.counters.reordered += 1;
+    }
+
+    /// Records a frame still unanswered when the bus was released.
+    pub fn unanswered_at_stop(&mut self) {
+        self.counters.unanswered_at_stop += 1;
     }
 
     /// Records a torque command clipped by the limit.
