@@ -250,7 +250,7 @@ pub fn read_log(path: impl AsRef<Path>, options: &ReadOptions) -> Result<RunLog,
         path: path.to_path_buf(),
         op: "read",
         kind: match &e {
-            prototype::input::InputError::Io(_) => std::io::ErrorKind::Other,
+            prototype::input::InputError::Io { kind, .. } => *kind,
             _ => std::io::ErrorKind::InvalidInput,
         },
         message: e.to_string(),

@@ -15,7 +15,12 @@ pub const MAX_TEXT_BYTES: u64 = 16 * 1024 * 1024;
 #[non_exhaustive]
 pub enum InputError {
     /// The operating system refused (missing file, permissions, …).
-    Io(String),
+    Io {
+        /// The OS error kind (`NotFound` for a missing file).
+        kind: std::io::ErrorKind,
+        /// The OS error text.
+        message: String,
+    },
     /// A directory, device, FIFO or socket.
     NotRegular(&'static str),
     /// Larger than the limit.
@@ -35,7 +40,7 @@ pub enum InputError {
 impl fmt::Display for InputError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Io(m) => write!(f, "{m}"),
+            Self::Io { message, .. } => write!(f, "{message}"),
             Self::NotRegular(what) => write!(f, "not a regular file ({what})"),
             Self::TooLarge {
                 size: Some(size),
@@ -52,6 +57,13 @@ impl fmt::Display for InputError {
 }
 
 impl std::error::Error for InputError {}
+
+fn io(e: std::io::Error) -> InputError {
+    InputError::Io {
+        kind: e.kind(),
+        message: e.to_string(),
+    }
+}
 
 fn kind(meta: &std::fs::Metadata) -> &'static str {
     use std::os::unix::fs::FileTypeExt;
@@ -76,9 +88,9 @@ fn kind(meta: &std::fs::Metadata) -> &'static str {
 /// # Errors
 /// [`InputError`]: not readable, not a regular file, or larger than `limit`.
 pub fn read_bytes(path: &Path, limit: u64) -> Result<Vec<u8>, InputError> {
-    let file = std::fs::File::open(path).map_err(|e| InputError::Io(e.to_string()))?;
+    let file = std::fs::File::open(path).map_err(io)?;
     // The type and size of the file opened, not of the path (which may change meanwhile).
-    let meta = file.metadata().map_err(|e| InputError::Io(e.to_string()))?;
+    let meta = file.metadata().map_err(io)?;
     if !meta.is_file() {
         return Err(InputError::NotRegular(kind(&meta)));
     }
@@ -90,9 +102,7 @@ pub fn read_bytes(path: &Path, limit: u64) -> Result<Vec<u8>, InputError> {
     }
     // A file that grows while it is read is still cut at the limit.
     let mut bytes = Vec::new();
-    file.take(limit + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| InputError::Io(e.to_string()))?;
+    file.take(limit + 1).read_to_end(&mut bytes).map_err(io)?;
     if bytes.len() as u64 > limit {
         return Err(InputError::TooLarge { size: None, limit });
     }

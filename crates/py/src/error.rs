@@ -176,7 +176,10 @@ impl Error {
     pub(crate) fn read_text(path: &std::path::Path, shown: &str) -> Result<String, Self> {
         use prototype::input::{InputError, MAX_TEXT_BYTES, read_text};
         read_text(path, MAX_TEXT_BYTES).map_err(|e| match e {
-            InputError::Io(_) if !path.exists() => Self::FileNotFound {
+            InputError::Io {
+                kind: std::io::ErrorKind::NotFound,
+                ..
+            } => Self::FileNotFound {
                 path: shown.to_owned(),
             },
             other => Self::Io {
