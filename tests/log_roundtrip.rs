@@ -320,29 +320,39 @@ fn schemas_list_exactly_the_serialized_fields() {
     fn keys_of(v: &serde_json::Value) -> BTreeSet<String> {
         v.as_object().unwrap().keys().cloned().collect()
     }
+    // (schema, a record with every optional field present, the default record)
+    let timing_full = TimingRecord {
+        sync0_offset_ns: Some(1),
+        ..TimingRecord::default()
+    };
     let cases = [
         (
             records::SCHEMA_SAMPLE,
+            serde_json::to_value(SampleRecord::default()).unwrap(),
             serde_json::to_value(SampleRecord::default()).unwrap(),
         ),
         (
             records::SCHEMA_ITERATION,
             serde_json::to_value(IterationRecord::default()).unwrap(),
+            serde_json::to_value(IterationRecord::default()).unwrap(),
         ),
         (
             records::SCHEMA_TIMING,
+            serde_json::to_value(timing_full).unwrap(),
             serde_json::to_value(TimingRecord::default()).unwrap(),
         ),
         (
             records::SCHEMA_JITTER,
             serde_json::to_value(JitterHistogram::new(1)).unwrap(),
+            serde_json::to_value(JitterHistogram::new(1)).unwrap(),
         ),
         (
             records::SCHEMA_STATUS,
             serde_json::to_value(fourbar::log::LogStatus::default()).unwrap(),
+            serde_json::to_value(fourbar::log::LogStatus::default()).unwrap(),
         ),
     ];
-    for (schema, value) in cases {
+    for (schema, value, minimal) in cases {
         let schema: serde_json::Value = serde_json::from_str(schema).unwrap();
         let fields = keys_of(&value);
         assert_eq!(
@@ -357,24 +367,23 @@ fn schemas_list_exactly_the_serialized_fields() {
             .iter()
             .map(|v| v.as_str().unwrap().to_string())
             .collect();
-        assert_eq!(required, fields, "{}", schema["title"]);
-        // Type of each field as serialized matches the schema's type.
+        // An absent optional field is left out of the message, so it is not required.
+        assert_eq!(required, keys_of(&minimal), "{}", schema["title"]);
+        // Type of each field as serialized matches the schema's type, and it is one type:
+        // viewers that compile the schema (Lichtblick, Foxglove) refuse a list of types such
+        // as a nullable ["integer", "null"] and drop the whole channel.
         for (name, v) in value.as_object().unwrap() {
-            // One type, or a list of them (a nullable field).
-            let types: Vec<&str> = match &schema["properties"][name]["type"] {
-                serde_json::Value::Array(a) => a.iter().map(|t| t.as_str().unwrap()).collect(),
-                t => vec![t.as_str().unwrap()],
-            };
-            let ty = types.join("|");
-            let ok = types.iter().any(|&t| match t {
+            let ty = schema["properties"][name]["type"]
+                .as_str()
+                .unwrap_or_else(|| panic!("{} field {name}: not one type", schema["title"]));
+            let ok = match ty {
                 "number" => v.is_number(),
                 "integer" => v.is_i64() || v.is_u64(),
                 "boolean" => v.is_boolean(),
                 "string" => v.is_string(),
                 "array" => v.is_array(),
-                "null" => v.is_null(),
                 _ => false,
-            });
+            };
             assert!(ok, "{} field {name}: {v} is not {ty}", schema["title"]);
         }
     }
@@ -545,4 +554,63 @@ fn damaged_logs_never_panic() {
         flips_ok > 0,
         "flips in indexes and padding leave the file readable"
     );
+}
+
+/// Log times are Unix times: the run's start (stored as `log_time_origin_ns`) plus the record's
+/// time since the start, so a viewer's clock shows the day of the run.
+#[test]
+fn log_times_are_wall_clock_from_the_stored_origin() {
+    let path = temp_path("wall_clock.mcap");
+    let origin = 1_765_000_000_123_456_789_u64;
+    let options = LoggerOptions {
+        time_origin_unix_ns: Some(origin),
+        ..LoggerOptions::default()
+    };
+    let (logger, mut tx) = Logger::create_with(&path, "", &RunInfo::new("clock"), options).unwrap();
+    tx.send(SampleRecord {
+        t_s: 1.5,
+        ..SampleRecord::default()
+    });
+    tx.send(TimingRecord {
+        t_ns: 2_000,
+        ..TimingRecord::default()
+    });
+    logger.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let mut times = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        times.insert(m.channel.topic.clone(), m.log_time);
+    }
+    assert_eq!(times[records::TOPIC_SAMPLE], origin + 1_500_000_000);
+    assert_eq!(times[records::TOPIC_TIMING], origin + 2_000);
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let run = summary
+        .metadata_indexes
+        .iter()
+        .find(|i| i.name == records::METADATA_RUN)
+        .unwrap();
+    let meta = mcap::read::metadata(&bytes, run).unwrap();
+    assert_eq!(meta.metadata["log_time_origin_ns"], origin.to_string());
+
+    // Without an explicit origin: the wall clock at creation (within the test's run time).
+    let before = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    let (logger, mut tx) = Logger::create(&path, "", &RunInfo::new("clock")).unwrap();
+    tx.send(SampleRecord::default());
+    logger.finish().unwrap();
+    let after = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    let bytes = std::fs::read(&path).unwrap();
+    let t = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .find(|m| m.channel.topic == records::TOPIC_SAMPLE)
+        .unwrap()
+        .log_time;
+    assert!((before..=after).contains(&t), "{before} <= {t} <= {after}");
 }

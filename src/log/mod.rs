@@ -25,12 +25,14 @@
 //! | real-time cycle timing ([`TimingRecord`]) | `/fourbar/timing`, `fourbar.TimingRecord` |
 //! | wake-latency histograms ([`JitterHistogram`]) | `/fourbar/jitter`, `fourbar.JitterHistogram` |
 //! | logger progress ([`LogStatus`], every flush) | `/fourbar/log_status`, `fourbar.LogStatus` |
-//! | run description | metadata `fourbar.run`: `fourbar_version`, `log_format`, `command`, `started_unix_s`, `config_toml`, caller fields |
+//! | run description | metadata `fourbar.run`: `fourbar_version`, `log_format`, `command`, `started_unix_s`, `log_time_origin_ns`, `config_toml`, caller fields |
 //! | configuration file | attachment `config.toml` (`application/toml`) |
 //! | clean-finish counts | metadata `fourbar.summary`: `messages`, `dropped`, `wall_s`, `finished_unix_s` |
 //!
 //! Messages are JSON (`json` message encoding) with JSON schemas (`jsonschema` schema encoding,
-//! texts in [`records`]); log time = the record's `t_s` (or `t_ns`) since the start of the run.
+//! texts in [`records`]); log time = the run's start as Unix time (metadata `log_time_origin_ns`:
+//! the wall clock at the start, so a viewer's clock shows the day and time of the run) plus the
+//! record's `t_s` (or `t_ns`) since the start of the run.
 //! Chunks are zstd-compressed; a finished file has the usual summary section (statistics, chunk
 //! and metadata indexes).
 //!

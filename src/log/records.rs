@@ -6,8 +6,9 @@
 //! (`/fourbar/sample.error_rad`, say).
 //!
 //! Times: `t_s` is the time since the start of the run in seconds (simulated time in an offline
-//! run, loop time in a real-time run) and becomes the message's MCAP `log_time` in nanoseconds,
-//! so it must not decrease on a topic.
+//! run, loop time in a real-time run); the message's MCAP `log_time` is the run's start as Unix
+//! time (metadata `log_time_origin_ns`) plus `t_s`, in nanoseconds, so that logs of one day sort
+//! and align in a viewer. `t_s` must not decrease on a topic.
 
 use serde::{Deserialize, Deserializer, Serialize};
 
@@ -161,7 +162,9 @@ pub struct TimingRecord {
     /// With distributed clocks: how long after the drive's SYNC0 pulse this cycle's frame
     /// passed it, ns (steady when the loop follows the drive's clock); `null` without. Logs
     /// written before the field existed read as `None`.
-    #[serde(default)]
+    /// Left out of the JSON message when absent (not `null`): viewers that compile the schema
+    /// to a typed decoder do not accept a nullable type.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sync0_offset_ns: Option<u64>,
 }
 
@@ -331,9 +334,9 @@ pub const SCHEMA_TIMING: &str = r#"{
     "wake_latency_ns": {"type": "integer", "description": "actual minus scheduled wake-up, ns"},
     "compute_ns": {"type": "integer", "description": "time computing the cycle, ns"},
     "overrun": {"type": "boolean", "description": "the cycle missed its deadline"},
-    "sync0_offset_ns": {"type": ["integer", "null"], "description": "time from the drive's SYNC0 pulse to this cycle's frame, ns (null without distributed clocks)"}
+    "sync0_offset_ns": {"type": "integer", "description": "time from the drive's SYNC0 pulse to this cycle's frame, ns (absent without distributed clocks)"}
   },
-  "required": ["t_ns", "cycle", "wake_latency_ns", "compute_ns", "overrun", "sync0_offset_ns"]
+  "required": ["t_ns", "cycle", "wake_latency_ns", "compute_ns", "overrun"]
 }"#;
 
 /// JSON schema of [`JitterHistogram`].

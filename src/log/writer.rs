@@ -59,6 +59,9 @@ pub struct LoggerOptions {
     /// lands in the middle of flushes, where the kernel may stop a write.
     #[doc(hidden)]
     pub slow_writes: Option<Duration>,
+    /// Unix time (ns) of the run's time 0: every message's log time is this plus the record's
+    /// time since the start. `None` (the default): the wall clock when the log is created.
+    pub time_origin_unix_ns: Option<u64>,
 }
 
 impl Default for LoggerOptions {
@@ -69,6 +72,7 @@ impl Default for LoggerOptions {
             compress: true,
             chunk_size_bytes: 4 << 20,
             slow_writes: None,
+            time_origin_unix_ns: None,
         }
     }
 }
@@ -309,11 +313,16 @@ struct RecordWriter {
     json: Vec<u8>,
     messages: u64,
     last_log_time: u64,
+    /// Unix time of the run's time 0, ns (added to every record's time).
+    origin_ns: u64,
 }
 
 impl RecordWriter {
     fn new(path: &Path, sink: TailFile, options: &LoggerOptions) -> Result<Self, LogError> {
         let err = |e: mcap::McapError| LogError::write(path, &e);
+        let origin_ns = options
+            .time_origin_unix_ns
+            .unwrap_or_else(|| u64::try_from(unix_now().as_nanos()).unwrap_or(u64::MAX));
         let mut mcap = WriteOptions::new()
             .compression(options.compress.then_some(Compression::Zstd))
             // One thread: the machine's cores belong to the control loop and the simulation.
@@ -367,7 +376,8 @@ impl RecordWriter {
             status,
             json: Vec::with_capacity(1024),
             messages: 0,
-            last_log_time: 0,
+            last_log_time: origin_ns,
+            origin_ns,
         })
     }
 
@@ -387,6 +397,7 @@ impl RecordWriter {
         meta.insert("log_format".into(), rec::LOG_FORMAT_VERSION.to_string());
         meta.insert("command".into(), run.command.clone());
         meta.insert("started_unix_s".into(), now.as_secs().to_string());
+        meta.insert("log_time_origin_ns".into(), self.origin_ns.to_string());
         meta.insert("config_toml".into(), config_toml.into());
         self.mcap
             .write_metadata(&Metadata {
@@ -396,7 +407,7 @@ impl RecordWriter {
             .map_err(|e| self.mcap_err(&e))?;
         self.mcap
             .attach(&Attachment {
-                log_time: 0,
+                log_time: self.origin_ns,
                 create_time: u64::try_from(now.as_nanos()).unwrap_or(u64::MAX),
                 name: rec::ATTACHMENT_CONFIG.into(),
                 media_type: "application/toml".into(),
@@ -442,11 +453,16 @@ impl RecordWriter {
     }
 
     fn write_record(&mut self, record: &LogRecord) -> Result<(), LogError> {
+        let o = self.origin_ns;
         match record {
-            LogRecord::Sample(r) => self.write_json(Which::Sample, log_time_ns(r.t_s), r),
-            LogRecord::Iteration(r) => self.write_json(Which::Iteration, log_time_ns(r.t_s), r),
-            LogRecord::Timing(r) => self.write_json(Which::Timing, r.t_ns, r),
-            LogRecord::Jitter(r) => self.write_json(Which::Jitter, r.t_ns, r),
+            LogRecord::Sample(r) => {
+                self.write_json(Which::Sample, o.saturating_add(log_time_ns(r.t_s)), r)
+            }
+            LogRecord::Iteration(r) => {
+                self.write_json(Which::Iteration, o.saturating_add(log_time_ns(r.t_s)), r)
+            }
+            LogRecord::Timing(r) => self.write_json(Which::Timing, o.saturating_add(r.t_ns), r),
+            LogRecord::Jitter(r) => self.write_json(Which::Jitter, o.saturating_add(r.t_ns), r),
         }
     }
 
