@@ -133,7 +133,7 @@ fn round_trip_exact_values() {
     assert_eq!(log.run["command"], "simulate --k 3");
     assert_eq!(log.run["seed"], "7");
     assert_eq!(log.run["config_toml"], CONFIG);
-    assert_eq!(log.run["log_format"], "1");
+    assert_eq!(log.run["log_format"], "2");
     assert_eq!(log.dropped(), Some(0));
     let data_messages = 2500 + 3 + 10 + 1;
     let status = log.message_counts[records::TOPIC_STATUS];
@@ -159,14 +159,20 @@ fn round_trip_exact_values() {
         .expect("a finished log has a summary");
     let stats_rec = summary.stats.expect("statistics record");
     assert_eq!(stats_rec.message_count, data_messages + status);
-    assert_eq!(stats_rec.channel_count, 5);
+    // The five record topics and the (here empty) scene.
+    assert_eq!(stats_rec.channel_count, 6);
     let mut topics = BTreeSet::new();
     let mut n = 0_u64;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        assert_eq!(m.channel.message_encoding, "json");
         let schema = m.channel.schema.as_ref().unwrap();
-        assert_eq!(schema.encoding, "jsonschema");
+        if m.channel.topic == "/fourbar/sample" {
+            assert_eq!(m.channel.message_encoding, "protobuf");
+            assert_eq!(schema.encoding, "protobuf");
+        } else {
+            assert_eq!(m.channel.message_encoding, "json");
+            assert_eq!(schema.encoding, "jsonschema");
+        }
         topics.insert(m.channel.topic.clone());
         n += 1;
     }
@@ -198,8 +204,8 @@ fn non_finite_values_read_back_as_nan() {
     logger.finish().unwrap();
     let log = read_log(&path, &ReadOptions::default()).unwrap();
     assert!(log.samples[0].error_rad.is_nan());
-    // JSON has no infinity: it is stored as null and reads back as NaN.
-    assert!(log.samples[0].tau_link_nm.is_nan());
+    // Samples are protobuf doubles: an infinity stays one.
+    assert_eq!(log.samples[0].tau_link_nm, f64::INFINITY);
     assert_eq!(log.samples[0].measured_rad, 0.0);
 }
 

@@ -517,11 +517,18 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         })?;
         let config_toml = toml::to_string(&cfg).unwrap_or_default();
         let info = LogRunInfo::new("simulate").with("summary", describe(&cfg));
-        let (logger, tx) =
-            Logger::create(&path, &config_toml, &info).map_err(|e| Error::Write {
-                path: path.display().to_string(),
-                reason: e.reason(),
-            })?;
+        let scene = crate::log::scene::source_for(&plant_model, &cfg);
+        let (logger, tx) = Logger::create_with_scene(
+            &path,
+            &config_toml,
+            &info,
+            crate::log::LoggerOptions::default(),
+            Some(scene),
+        )
+        .map_err(|e| Error::Write {
+            path: path.display().to_string(),
+            reason: e.reason(),
+        })?;
         (Some(logger), Some(tx))
     } else {
         (None, None)

@@ -20,7 +20,8 @@
 //!
 //! | what | where |
 //! | --- | --- |
-//! | samples ([`SampleRecord`]) | topic `/fourbar/sample`, schema `fourbar.SampleRecord` |
+//! | samples ([`SampleRecord`]) | topic `/fourbar/sample`, protobuf schema `samplerecord.SampleRecord` |
+//! | 3D scene (every 20th logged sample: linkage measured and desired, torque arrow) | `/fourbar/scene`, `foxglove.SceneUpdate` (protobuf, [`scene`]) |
 //! | iteration metrics ([`IterationRecord`]) | `/fourbar/iteration`, `fourbar.IterationRecord` |
 //! | real-time cycle timing ([`TimingRecord`]) | `/fourbar/timing`, `fourbar.TimingRecord` |
 //! | wake-latency histograms ([`JitterHistogram`]) | `/fourbar/jitter`, `fourbar.JitterHistogram` |
@@ -29,8 +30,10 @@
 //! | configuration file | attachment `config.toml` (`application/toml`) |
 //! | clean-finish counts | metadata `fourbar.summary`: `messages`, `dropped`, `wall_s`, `finished_unix_s` |
 //!
-//! Messages are JSON (`json` message encoding) with JSON schemas (`jsonschema` schema encoding,
-//! texts in [`records`]); log time = the run's start as Unix time (metadata `log_time_origin_ns`:
+//! Samples and the scene are protobuf (fast to write, decoded natively by Foxglove and
+//! Lichtblick); the small records are JSON (`json` message encoding) with JSON schemas
+//! (`jsonschema` schema encoding, texts in [`records`]); logs of format 1 held samples in JSON and
+//! still read; log time = the run's start as Unix time (metadata `log_time_origin_ns`:
 //! the wall clock at the start, so a viewer's clock shows the day and time of the run) plus the
 //! record's `t_s` (or `t_ns`) since the start of the run.
 //! Chunks are zstd-compressed; a finished file has the usual summary section (statistics, chunk
@@ -68,6 +71,7 @@ pub mod cli;
 pub mod read;
 pub mod records;
 pub mod report;
+pub mod scene;
 pub mod selftest;
 mod tail_file;
 mod writer;
@@ -211,7 +215,8 @@ impl LogError {
                     None => "none".into(),
                 };
                 format!(
-                    "log format {found} is not one this fourbar reads (it reads format \"{}\")",
+                    "log format {found} is not one this fourbar reads (it reads format \"{}\" to format \"{}\")",
+                    records::OLDEST_LOG_FORMAT,
                     records::LOG_FORMAT_VERSION
                 )
             }

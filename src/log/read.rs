@@ -159,6 +159,87 @@ fn decode<T: DeserializeOwned>(
     })
 }
 
+/// The protobuf wire form of [`SampleRecord`](rec::SampleRecord) as the writer's
+/// `foxglove::Encode` derive lays it out (fields numbered in declaration order from 1), decoded
+/// with prost; `tests/log_roundtrip.rs` checks the two agree on every field.
+#[derive(Clone, PartialEq, prost::Message)]
+struct SampleProto {
+    #[prost(double, tag = "1")]
+    t_s: f64,
+    #[prost(uint32, tag = "2")]
+    iteration: u32,
+    #[prost(uint32, tag = "3")]
+    sample: u32,
+    #[prost(double, tag = "4")]
+    desired_rad: f64,
+    #[prost(double, tag = "5")]
+    desired_vel_rad_s: f64,
+    #[prost(double, tag = "6")]
+    reference_rad: f64,
+    #[prost(double, tag = "7")]
+    measured_rad: f64,
+    #[prost(double, tag = "8")]
+    measured_vel_rad_s: f64,
+    #[prost(double, tag = "9")]
+    error_rad: f64,
+    #[prost(double, tag = "10")]
+    tau_link_nm: f64,
+    #[prost(double, tag = "11")]
+    tau_motor_nm: f64,
+    #[prost(double, tag = "12")]
+    correction: f64,
+    #[prost(double, tag = "13")]
+    acc_ff_rad_s2: f64,
+    #[prost(double, tag = "14")]
+    p_rad_s2: f64,
+    #[prost(double, tag = "15")]
+    i_rad_s2: f64,
+    #[prost(double, tag = "16")]
+    d_rad_s2: f64,
+    #[prost(double, tag = "17")]
+    u_rad_s2: f64,
+    #[prost(bool, tag = "18")]
+    saturated: bool,
+}
+
+fn decode_sample(
+    path: &Path,
+    topic: &str,
+    sequence: u32,
+    encoding: &str,
+    data: &[u8],
+) -> Result<rec::SampleRecord, LogError> {
+    if encoding != "protobuf" {
+        return decode(path, topic, sequence, data);
+    }
+    let p = <SampleProto as prost::Message>::decode(data).map_err(|e| LogError::BadMessage {
+        path: path.to_path_buf(),
+        topic: topic.into(),
+        sequence,
+        message: e.to_string(),
+    })?;
+    Ok(rec::SampleRecord {
+        t_s: p.t_s,
+        iteration: p.iteration,
+        sample: p.sample,
+        desired_rad: p.desired_rad,
+        desired_vel_rad_s: p.desired_vel_rad_s,
+        reference_rad: p.reference_rad,
+        measured_rad: p.measured_rad,
+        measured_vel_rad_s: p.measured_vel_rad_s,
+        error_rad: p.error_rad,
+        tau_link_nm: p.tau_link_nm,
+        tau_motor_nm: p.tau_motor_nm,
+        correction: p.correction,
+        acc_ff_rad_s2: p.acc_ff_rad_s2,
+        p_rad_s2: p.p_rad_s2,
+        i_rad_s2: p.i_rad_s2,
+        d_rad_s2: p.d_rad_s2,
+        u_rad_s2: p.u_rad_s2,
+        saturated: p.saturated,
+    })
+}
+
 /// Reads a run log. See the [module documentation](self) for what is tolerated.
 ///
 /// Errors: the file cannot be read, is not MCAP, is damaged before the run description, is an
@@ -184,7 +265,8 @@ pub fn parse_log(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Run
         path: path.to_path_buf(),
         ..RunLog::default()
     };
-    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    // Channel id → (topic, message encoding).
+    let mut topics: BTreeMap<u16, (String, String)> = BTreeMap::new();
     let mut config_from_attachment = None;
     let mut first_error = None;
     let mut footer = false;
@@ -199,10 +281,10 @@ pub fn parse_log(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Run
         match record {
             Record::Footer(_) => footer = true,
             Record::Channel(c) => {
-                topics.insert(c.id, c.topic);
+                topics.insert(c.id, (c.topic, c.message_encoding));
             }
             Record::Message { header, data } => {
-                let Some(topic) = topics.get(&header.channel_id) else {
+                let Some((topic, encoding)) = topics.get(&header.channel_id) else {
                     continue;
                 };
                 *log.message_counts.entry(topic.clone()).or_insert(0) += 1;
@@ -215,7 +297,8 @@ pub fn parse_log(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Run
                         log.last_status = Some(decode(path, topic, seq, &data)?);
                     }
                     rec::TOPIC_SAMPLE if options.samples => {
-                        log.samples.push(decode(path, topic, seq, &data)?);
+                        log.samples
+                            .push(decode_sample(path, topic, seq, encoding, &data)?);
                     }
                     rec::TOPIC_TIMING if options.timing => {
                         log.timing.push(decode(path, topic, seq, &data)?);
@@ -245,7 +328,10 @@ pub fn parse_log(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Run
         });
     }
     let format = log.run.get("log_format").map(String::as_str);
-    if format != Some(rec::LOG_FORMAT_VERSION.to_string().as_str()) {
+    let known = format
+        .and_then(|f| f.parse::<u32>().ok().filter(|v| v.to_string() == f))
+        .is_some_and(|v| (rec::OLDEST_LOG_FORMAT..=rec::LOG_FORMAT_VERSION).contains(&v));
+    if !known {
         return Err(LogError::UnsupportedFormat {
             path: path.to_path_buf(),
             found: format.map(str::to_string),

@@ -30,7 +30,11 @@ pub const METADATA_SUMMARY: &str = "fourbar.summary";
 /// Name of the attachment holding the run's configuration file verbatim.
 pub const ATTACHMENT_CONFIG: &str = "config.toml";
 /// Version of the layout described in this module; stored in [`METADATA_RUN`] as `log_format`.
-pub const LOG_FORMAT_VERSION: u32 = 1;
+/// Format 2 writes [`SampleRecord`] in protobuf and adds the 3D scene; format 1 (all JSON) is
+/// still read.
+pub const LOG_FORMAT_VERSION: u32 = 2;
+/// The oldest log format this version reads.
+pub const OLDEST_LOG_FORMAT: u32 = 1;
 
 /// Accepts `null` (how JSON spells a non-finite number) as NaN, so a log that recorded a NaN
 /// still reads back.
@@ -39,7 +43,10 @@ fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
 }
 
 /// One controller sample: the reference chain, the measurement and every computed-torque term.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+///
+/// Written as protobuf (schema `samplerecord.SampleRecord`, fields numbered 1… in the order
+/// below, from the `foxglove::Encode` derive); JSON in logs of format 1.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, foxglove::Encode)]
 pub struct SampleRecord {
     /// Time since the start of the run, s.
     #[serde(deserialize_with = "f64_or_nan")]

@@ -13,7 +13,8 @@ use rtrb::{Consumer, Producer, PushError, RingBuffer};
 use serde::Serialize;
 
 use super::LogError;
-use super::records::{self as rec, LogRecord, LogStatus};
+use super::records::{self as rec, LogRecord, LogStatus, SampleRecord};
+use super::scene::{self, SceneSource};
 use super::tail_file::TailFile;
 
 /// Describes the run for the file's `fourbar.run` metadata record.
@@ -188,6 +189,18 @@ impl Logger {
         run_info: &RunInfo,
         options: LoggerOptions,
     ) -> Result<(Logger, LogSender), LogError> {
+        Self::create_with_scene(path, config_toml, run_info, options, None)
+    }
+
+    /// [`create_with`](Self::create_with), also drawing the 3D scene on
+    /// [`TOPIC_SCENE`](scene::TOPIC_SCENE) from the logged samples when `scene` is given.
+    pub fn create_with_scene(
+        path: impl AsRef<Path>,
+        config_toml: &str,
+        run_info: &RunInfo,
+        options: LoggerOptions,
+        scene: Option<SceneSource>,
+    ) -> Result<(Logger, LogSender), LogError> {
         let path = path.as_ref().to_path_buf();
         if options.queue_capacity == 0 {
             return Err(LogError::BadOption {
@@ -206,7 +219,7 @@ impl Logger {
         let sink = TailFile::create(&path, options.slow_writes)
             .map_err(|e| LogError::io(&path, "create", &e))?;
         let started = Instant::now();
-        let mut writer = RecordWriter::new(&path, sink, &options)?;
+        let mut writer = RecordWriter::new(&path, sink, &options, scene)?;
         writer.write_header(config_toml, run_info)?;
 
         let (mut producer, mut consumer) = RingBuffer::new(options.queue_capacity);
@@ -310,6 +323,8 @@ struct RecordWriter {
     timing: Channel,
     jitter: Channel,
     status: Channel,
+    scene: Channel,
+    scene_source: Option<SceneSource>,
     json: Vec<u8>,
     messages: u64,
     last_log_time: u64,
@@ -318,7 +333,12 @@ struct RecordWriter {
 }
 
 impl RecordWriter {
-    fn new(path: &Path, sink: TailFile, options: &LoggerOptions) -> Result<Self, LogError> {
+    fn new(
+        path: &Path,
+        sink: TailFile,
+        options: &LoggerOptions,
+        scene_source: Option<SceneSource>,
+    ) -> Result<Self, LogError> {
         let err = |e: mcap::McapError| LogError::write(path, &e);
         let origin_ns = options
             .time_origin_unix_ns
@@ -335,17 +355,32 @@ impl RecordWriter {
             .create(sink)
             .map_err(err)?;
         let no_meta = BTreeMap::new();
+        let mut proto_channel = |topic: &str, schema: Option<foxglove::Schema>| {
+            let schema = schema.ok_or_else(|| LogError::Mcap {
+                path: path.to_path_buf(),
+                message: format!("no protobuf schema for {topic}"),
+            })?;
+            let schema_id = mcap
+                .add_schema(&schema.name, &schema.encoding, &schema.data)
+                .map_err(err)?;
+            let id = mcap
+                .add_channel(schema_id, topic, "protobuf", &no_meta)
+                .map_err(err)?;
+            Ok::<_, LogError>(Channel { id, sequence: 0 })
+        };
+        let sample = proto_channel(
+            rec::TOPIC_SAMPLE,
+            <SampleRecord as foxglove::Encode>::get_schema(),
+        )?;
+        let scene = proto_channel(
+            scene::TOPIC_SCENE,
+            <foxglove::schemas::SceneUpdate as foxglove::Encode>::get_schema(),
+        )?;
         let mut channel = |topic: &str, schema_name: &str, schema: &str| -> Result<Channel, _> {
             let schema_id = mcap.add_schema(schema_name, "jsonschema", schema.as_bytes())?;
             let id = mcap.add_channel(schema_id, topic, "json", &no_meta)?;
             Ok(Channel { id, sequence: 0 })
         };
-        let sample = channel(
-            rec::TOPIC_SAMPLE,
-            "fourbar.SampleRecord",
-            rec::SCHEMA_SAMPLE,
-        )
-        .map_err(err)?;
         let iteration = channel(
             rec::TOPIC_ITERATION,
             "fourbar.IterationRecord",
@@ -374,6 +409,8 @@ impl RecordWriter {
             timing,
             jitter,
             status,
+            scene,
+            scene_source,
             json: Vec::with_capacity(1024),
             messages: 0,
             last_log_time: origin_ns,
@@ -417,23 +454,15 @@ impl RecordWriter {
         self.flush()
     }
 
-    fn write_json<T: Serialize>(
-        &mut self,
-        which: Which,
-        log_time: u64,
-        value: &T,
-    ) -> Result<(), LogError> {
-        self.json.clear();
-        serde_json::to_writer(&mut self.json, value).map_err(|e| LogError::Mcap {
-            path: self.path.clone(),
-            message: format!("cannot encode a record as JSON: {e}"),
-        })?;
+    /// Writes already encoded bytes in `self.json` on `which`'s channel.
+    fn write_encoded(&mut self, which: Which, log_time: u64) -> Result<(), LogError> {
         let channel = match which {
             Which::Sample => &mut self.sample,
             Which::Iteration => &mut self.iteration,
             Which::Timing => &mut self.timing,
             Which::Jitter => &mut self.jitter,
             Which::Status => &mut self.status,
+            Which::Scene => &mut self.scene,
         };
         let header = MessageHeader {
             channel_id: channel.id,
@@ -445,19 +474,69 @@ impl RecordWriter {
         self.mcap
             .write_to_known_channel(&header, &self.json)
             .map_err(|e| LogError::write(&self.path, &e))?;
-        if !matches!(which, Which::Status) {
+        if !matches!(which, Which::Status | Which::Scene) {
             self.messages += 1;
         }
         self.last_log_time = self.last_log_time.max(log_time);
         Ok(())
     }
 
+    fn write_proto<T: foxglove::Encode>(
+        &mut self,
+        which: Which,
+        log_time: u64,
+        value: &T,
+    ) -> Result<(), LogError> {
+        self.json.clear();
+        value.encode(&mut self.json).map_err(|e| LogError::Mcap {
+            path: self.path.clone(),
+            message: format!("cannot encode a record as protobuf: {e}"),
+        })?;
+        self.write_encoded(which, log_time)
+    }
+
+    /// The sample in protobuf and, every `every_samples` samples, the scene drawn from it.
+    fn write_sample(&mut self, r: &SampleRecord) -> Result<(), LogError> {
+        let log_time = self.origin_ns.saturating_add(log_time_ns(r.t_s));
+        self.write_proto(Which::Sample, log_time, r)?;
+        let Some(src) = &self.scene_source else {
+            return Ok(());
+        };
+        if r.sample % src.every_samples.max(1) != 0 {
+            return Ok(());
+        }
+        let Some(measured) = (src.kinematics)(r.measured_rad) else {
+            return Ok(());
+        };
+        let desired = (src.kinematics)(r.desired_rad);
+        let update = scene::scene_update(
+            log_time,
+            &measured,
+            desired.as_ref(),
+            r.tau_link_nm,
+            src.torque_limit_nm,
+        );
+        self.write_proto(Which::Scene, log_time, &update)
+    }
+
+    fn write_json<T: Serialize>(
+        &mut self,
+        which: Which,
+        log_time: u64,
+        value: &T,
+    ) -> Result<(), LogError> {
+        self.json.clear();
+        serde_json::to_writer(&mut self.json, value).map_err(|e| LogError::Mcap {
+            path: self.path.clone(),
+            message: format!("cannot encode a record as JSON: {e}"),
+        })?;
+        self.write_encoded(which, log_time)
+    }
+
     fn write_record(&mut self, record: &LogRecord) -> Result<(), LogError> {
         let o = self.origin_ns;
         match record {
-            LogRecord::Sample(r) => {
-                self.write_json(Which::Sample, o.saturating_add(log_time_ns(r.t_s)), r)
-            }
+            LogRecord::Sample(r) => self.write_sample(r),
             LogRecord::Iteration(r) => {
                 self.write_json(Which::Iteration, o.saturating_add(log_time_ns(r.t_s)), r)
             }
@@ -508,6 +587,7 @@ enum Which {
     Timing,
     Jitter,
     Status,
+    Scene,
 }
 
 /// Runs [`drain_loop`]; when writing fails, asks the run to stop (as Ctrl-C does, see

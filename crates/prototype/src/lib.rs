@@ -12,7 +12,7 @@ use std::path::Path;
 
 pub use description::Description;
 pub use error::{ErrorKind, ImportError, Location};
-pub use planar::{Evaluation, InputRange, MAX_JOINTS, MAX_LOOPS, PlanarModel};
+pub use planar::{Evaluation, InputRange, MAX_JOINTS, MAX_LOOPS, PlanarModel, Skeleton};
 
 /// The two file formats, told apart by the root element.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -190,6 +190,19 @@ pub struct Evaluation {
     pub newton_iterations: u32,
 }
 
+/// A drawing of the mechanism at one state ([`PlanarModel::skeleton`]), plane coordinates, m.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Skeleton {
+    /// Link segments (from, to).
+    pub segments: Vec<[[f64; 2]; 2]>,
+    /// Revolute joint axes.
+    pub pivots: Vec<[f64; 2]>,
+    /// Prismatic bodies (sliders), at the point they carry.
+    pub sliders: Vec<[f64; 2]>,
+    /// The input joint and the first point its body carries.
+    pub input: [[f64; 2]; 2],
+}
+
 /// A planar one-degree-of-freedom closed chain built from a mechanism file.
 ///
 /// Implements [`fourbar_core::Model`]; `Clone + Send + Sync`, no interior mutability, so one
@@ -1139,6 +1152,57 @@ impl PlanarModel {
             .map(|j| self.bodies[j].sign * ev.positions[j])
             .sum();
         Some(self.bodies[i].angle0_rad + turned)
+    }
+
+    /// Where to draw the mechanism at the state of `ev` (plane coordinates, m): each body from
+    /// its joint to the joints it carries and to its loop-closure points, the ground's pivots
+    /// joined as the ground link.
+    #[must_use]
+    pub fn skeleton(&self, ev: &Evaluation) -> Skeleton {
+        let fr = self.frames(&ev.positions);
+        let pt = |v: V2| [v.x, v.y];
+        let mut carried: Vec<Vec<V2>> = vec![Vec::new(); self.n];
+        let mut ground: Vec<V2> = Vec::new();
+        let mut carry = |body: usize, x: V2, ground: &mut Vec<V2>| match body {
+            GROUND => ground.push(x),
+            b => carried[b].push(x),
+        };
+        for (k, b) in self.bodies[..self.n].iter().enumerate() {
+            if !b.prismatic {
+                carry(b.parent, fr.axis[k], &mut ground);
+            }
+        }
+        for cl in &self.closures[..self.n_loops] {
+            carry(cl.body1, Self::point(&fr, cl.body1, cl.p1), &mut ground);
+            carry(cl.body2, Self::point(&fr, cl.body2, cl.p2), &mut ground);
+        }
+        let anchor: Vec<V2> = (0..self.n)
+            .map(|k| match (self.bodies[k].prismatic, carried[k].first()) {
+                (false, _) => fr.axis[k],
+                (true, Some(&x)) => x,
+                (true, None) => fr.t[k],
+            })
+            .collect();
+        let mut sk = Skeleton::default();
+        for w in ground.windows(2) {
+            sk.segments.push([pt(w[0]), pt(w[1])]);
+        }
+        for k in 0..self.n {
+            for &x in &carried[k] {
+                if (x - anchor[k]).norm() > 1e-12 {
+                    sk.segments.push([pt(anchor[k]), pt(x)]);
+                }
+            }
+            if self.bodies[k].prismatic {
+                sk.sliders.push(pt(anchor[k]));
+            } else {
+                sk.pivots.push(pt(anchor[k]));
+            }
+        }
+        let i = self.input;
+        let tip = carried[i].first().copied().unwrap_or(anchor[i]);
+        sk.input = [pt(anchor[i]), pt(tip)];
+        sk
     }
 
     /// Movable joints (= moving bodies) in the model.
