@@ -25,6 +25,9 @@ from typing import Any, Iterator, Optional
 import pytest
 
 mcap_reader = pytest.importorskip("mcap.reader", reason="the Python `mcap` package is not installed")
+mcap_protobuf = pytest.importorskip(
+    "mcap_protobuf.decoder", reason="the Python `mcap-protobuf-support` package is not installed"
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = "/fourbar/sample"
@@ -95,6 +98,29 @@ def _messages(path: Path) -> Iterator[tuple[Any, Any, Any]]:
         yield from reader.iter_messages()
 
 
+# Fields of the protobuf sample record, in field-number order (src/log/records.rs).
+SAMPLE_FIELDS = [
+    "t_s", "iteration", "sample", "desired_rad", "desired_vel_rad_s", "reference_rad",
+    "measured_rad", "measured_vel_rad_s", "error_rad", "tau_link_nm", "tau_motor_nm",
+    "correction", "acc_ff_rad_s2", "p_rad_s2", "i_rad_s2", "d_rad_s2", "u_rad_s2", "saturated",
+]
+
+
+def _decode(schema: Any, channel: Any, message: Any) -> dict[str, Any]:
+    """A message as a dict: JSON parsed, protobuf decoded from the schema stored in the file."""
+    if channel.message_encoding == "json":
+        value: dict[str, Any] = json.loads(message.data)
+        return value
+    decoder = mcap_protobuf.DecoderFactory().decoder_for(channel.message_encoding, schema)
+    assert decoder is not None, channel.topic
+    msg = decoder(message.data)
+    return {f.name: getattr(msg, f.name) for f in msg.DESCRIPTOR.fields}
+
+
+def _samples(path: Path) -> list[dict[str, Any]]:
+    return [_decode(s, c, m) for s, c, m in _messages(path) if c.topic == SAMPLE]
+
+
 def _check_samples(samples: list[dict[str, Any]]) -> None:
     """Sample k must be the selftest's: t_s = k/1000, error_rad = k*1e-6, ... (recomputed here)."""
     for k, s in enumerate(samples):
@@ -110,11 +136,17 @@ def _check_samples(samples: list[dict[str, Any]]) -> None:
 def _check_schema_and_encoding(path: Path) -> dict[str, int]:
     counts: dict[str, int] = {}
     for schema, channel, message in _messages(path):
-        assert channel.message_encoding == "json"
-        assert schema is not None and schema.encoding == "jsonschema"
-        doc = json.loads(schema.data)
-        value = json.loads(message.data)
-        assert set(value) == set(doc["required"]) == set(doc["properties"]), channel.topic
+        assert schema is not None
+        if channel.topic == SAMPLE:
+            assert channel.message_encoding == "protobuf" and schema.encoding == "protobuf"
+            assert list(_decode(schema, channel, message)) == SAMPLE_FIELDS
+        else:
+            assert channel.message_encoding == "json"
+            assert schema.encoding == "jsonschema"
+            doc = json.loads(schema.data)
+            value = json.loads(message.data)
+            # Optional fields (absent when they have no value) are in properties, not required.
+            assert set(doc["required"]) <= set(value) <= set(doc["properties"]), channel.topic
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
     return counts
 
@@ -137,7 +169,7 @@ def test_sigkill_leaves_a_readable_file(tmp_path: Path) -> None:
     killed_at = child.signal(signal.SIGKILL)
     child.wait()
 
-    samples = [json.loads(m.data) for _, c, m in _messages(path) if c.topic == SAMPLE]
+    samples = _samples(path)
     _check_samples(samples)
     last_t = samples[-1]["t_s"] if samples else 0.0
     # Flushes every 0.5 s; 1.2 s of slack for a loaded machine ("lose at most about a second").
@@ -185,7 +217,7 @@ def test_sigint_finishes_the_file(tmp_path: Path) -> None:
     assert names == {"fourbar.run", "fourbar.summary"}
     counts = _check_schema_and_encoding(path)
     assert sum(counts.values()) == total
-    samples = [json.loads(m.data) for _, c, m in _messages(path) if c.topic == SAMPLE]
+    samples = _samples(path)
     _check_samples(samples)
     assert len(samples) >= 500
 
