@@ -22,6 +22,7 @@
 //! | --- | --- |
 //! | samples ([`SampleRecord`]) | topic `/fourbar/sample`, protobuf schema `samplerecord.SampleRecord` |
 //! | 3D scene (every 20th logged sample: linkage measured and desired, torque arrow) | `/fourbar/scene`, `foxglove.SceneUpdate` (protobuf, [`scene`]) |
+//! | its frame tree (world → fourbar, with every scene) | `/fourbar/tf`, `foxglove.FrameTransforms` (protobuf) |
 //! | iteration metrics ([`IterationRecord`]) | `/fourbar/iteration`, `fourbar.IterationRecord` |
 //! | real-time cycle timing ([`TimingRecord`]) | `/fourbar/timing`, `fourbar.TimingRecord` |
 //! | wake-latency histograms ([`JitterHistogram`]) | `/fourbar/jitter`, `fourbar.JitterHistogram` |

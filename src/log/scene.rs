@@ -12,8 +12,9 @@ use std::sync::Arc;
 
 use fourbar_core::FourBarModel;
 use foxglove::schemas::{
-    ArrowPrimitive, Color, CubePrimitive, LinePrimitive, Point3, Pose, Quaternion, SceneEntity,
-    SceneUpdate, SpherePrimitive, Timestamp, Vector3, line_primitive,
+    ArrowPrimitive, Color, CubePrimitive, FrameTransform, FrameTransforms, LinePrimitive, Point3,
+    Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
+    line_primitive,
 };
 use prototype::PlanarModel;
 
@@ -182,10 +183,7 @@ pub fn scene_update(
     tau_link_nm: f64,
     torque_limit_nm: f64,
 ) -> SceneUpdate {
-    let ts = Timestamp::new(
-        u32::try_from(log_time_ns / 1_000_000_000).unwrap_or(u32::MAX),
-        (log_time_ns % 1_000_000_000) as u32,
-    );
+    let ts = timestamp(log_time_ns);
     let scale = l_scale(measured);
     let mut entities = vec![entity(
         ENTITY_MEASURED,
@@ -284,10 +282,47 @@ pub fn source_for(model: &crate::models::AnyModel, cfg: &crate::config::Config) 
     };
     SceneSource {
         kinematics: match model {
-            crate::models::AnyModel::FourBar(m) => four_bar(m.clone()),
+            crate::models::AnyModel::FourBar(m) => four_bar(*m),
             crate::models::AnyModel::Planar(m) => planar(m.clone()),
         },
         every_samples: every,
         torque_limit_nm,
     }
+}
+
+/// Topic of the frame tree (`foxglove.FrameTransforms`, protobuf): [`WORLD_FRAME`] →
+/// [`SCENE_FRAME`], identity, with every scene (a 3D panel needs a known frame to draw in, and
+/// one sent with each scene is found after any seek).
+pub const TOPIC_TF: &str = "/fourbar/tf";
+/// Root frame of the tree.
+pub const WORLD_FRAME: &str = "world";
+
+/// The frame tree at `log_time_ns`.
+#[must_use]
+pub fn frame_transforms(log_time_ns: u64) -> FrameTransforms {
+    FrameTransforms {
+        transforms: vec![FrameTransform {
+            timestamp: Some(timestamp(log_time_ns)),
+            parent_frame_id: WORLD_FRAME.into(),
+            child_frame_id: SCENE_FRAME.into(),
+            translation: Some(Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+            }),
+            rotation: Some(Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            }),
+        }],
+    }
+}
+
+fn timestamp(log_time_ns: u64) -> Timestamp {
+    Timestamp::new(
+        u32::try_from(log_time_ns / 1_000_000_000).unwrap_or(u32::MAX),
+        (log_time_ns % 1_000_000_000) as u32,
+    )
 }

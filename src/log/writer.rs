@@ -324,6 +324,7 @@ struct RecordWriter {
     jitter: Channel,
     status: Channel,
     scene: Channel,
+    tf: Channel,
     scene_source: Option<SceneSource>,
     json: Vec<u8>,
     messages: u64,
@@ -376,6 +377,10 @@ impl RecordWriter {
             scene::TOPIC_SCENE,
             <foxglove::schemas::SceneUpdate as foxglove::Encode>::get_schema(),
         )?;
+        let tf = proto_channel(
+            scene::TOPIC_TF,
+            <foxglove::schemas::FrameTransforms as foxglove::Encode>::get_schema(),
+        )?;
         let mut channel = |topic: &str, schema_name: &str, schema: &str| -> Result<Channel, _> {
             let schema_id = mcap.add_schema(schema_name, "jsonschema", schema.as_bytes())?;
             let id = mcap.add_channel(schema_id, topic, "json", &no_meta)?;
@@ -410,6 +415,7 @@ impl RecordWriter {
             jitter,
             status,
             scene,
+            tf,
             scene_source,
             json: Vec::with_capacity(1024),
             messages: 0,
@@ -424,6 +430,11 @@ impl RecordWriter {
 
     /// Stores the run description and configuration, then flushes so the file is complete.
     fn write_header(&mut self, config_toml: &str, run: &RunInfo) -> Result<(), LogError> {
+        // A first status at the run's start, before the metadata closes the chunk holding the
+        // channels: a chunk without a message records its start as log time 0 (1970), and
+        // viewers that take the time range from the chunk index (Lichtblick) then refuse a
+        // range of 56 years.
+        self.write_status(&LogStatus::default())?;
         let now = unix_now();
         let mut meta = BTreeMap::new();
         for (k, v) in &run.fields {
@@ -463,6 +474,7 @@ impl RecordWriter {
             Which::Jitter => &mut self.jitter,
             Which::Status => &mut self.status,
             Which::Scene => &mut self.scene,
+            Which::Tf => &mut self.tf,
         };
         let header = MessageHeader {
             channel_id: channel.id,
@@ -474,7 +486,7 @@ impl RecordWriter {
         self.mcap
             .write_to_known_channel(&header, &self.json)
             .map_err(|e| LogError::write(&self.path, &e))?;
-        if !matches!(which, Which::Status | Which::Scene) {
+        if !matches!(which, Which::Status | Which::Scene | Which::Tf) {
             self.messages += 1;
         }
         self.last_log_time = self.last_log_time.max(log_time);
@@ -516,6 +528,7 @@ impl RecordWriter {
             r.tau_link_nm,
             src.torque_limit_nm,
         );
+        self.write_proto(Which::Tf, log_time, &scene::frame_transforms(log_time))?;
         self.write_proto(Which::Scene, log_time, &update)
     }
 
@@ -588,6 +601,7 @@ enum Which {
     Jitter,
     Status,
     Scene,
+    Tf,
 }
 
 /// Runs [`drain_loop`]; when writing fails, asks the run to stop (as Ctrl-C does, see

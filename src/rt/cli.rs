@@ -194,10 +194,17 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
         .with("period_s", cfg.simulation.period_s.to_string());
     let (logger, sender) = match &args.log {
         Some(path) => {
-            let (l, s) = Logger::create(path, &config_text, &info).map_err(|e| Error::Write {
-                path: path.display().to_string(),
-                reason: e.to_string(),
-            })?;
+            // The 3D scene from the configured mechanism's kinematics (none if it does not load;
+            // the run itself reports that).
+            let scene = crate::models::plant_model(&cfg)
+                .ok()
+                .map(|m| crate::log::scene::source_for(&m, &cfg));
+            let options = crate::log::LoggerOptions::default();
+            let (l, s) = Logger::create_with_scene(path, &config_text, &info, options, scene)
+                .map_err(|e| Error::Write {
+                    path: path.display().to_string(),
+                    reason: e.to_string(),
+                })?;
             (Some(l), Some(s))
         }
         None => (None, None),
