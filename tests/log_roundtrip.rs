@@ -271,9 +271,14 @@ fn file_is_complete_while_being_written() {
     };
     let (logger, mut tx) =
         Logger::create_with(&path, CONFIG, &RunInfo::new("live"), options).unwrap();
-    // Right after create: configuration only, and already a valid file.
+    // Right after create: configuration and the first logger status only, and already a valid
+    // file.
     let bytes = std::fs::read(&path).unwrap();
-    assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 0);
+    let first: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap().channel.topic.clone())
+        .collect();
+    assert_eq!(first, [records::TOPIC_STATUS]);
     let early = parse_log(&path, &bytes, &ReadOptions::default()).unwrap();
     assert_eq!(early.config_toml.as_deref(), Some(CONFIG));
     assert!(!early.finished);
