@@ -4,7 +4,7 @@
 //! [`IterationRecord`], [`TimingRecord`], [`JitterHistogram`]) into a bounded single-producer
 //! single-consumer ring: a push never blocks, never allocates and never takes a lock; when the
 //! ring is full the record is dropped and counted. The [`Logger`] owns the thread that drains the
-//! ring, formats each record as JSON and writes it to an MCAP file (zstd-compressed chunks, JSON
+//! ring, encodes each record (protobuf or JSON) and writes it to an MCAP file (LZ4-compressed chunks,
 //! schemas that Foxglove can plot), with the run's configuration stored in the file.
 //!
 //! Crash safety: every flush period (0.5 s by default) the writer closes the current chunk and
@@ -37,7 +37,8 @@
 //! still read; log time = the run's start as Unix time (metadata `log_time_origin_ns`:
 //! the wall clock at the start, so a viewer's clock shows the day and time of the run) plus the
 //! record's `t_s` (or `t_ns`) since the start of the run.
-//! Chunks are zstd-compressed; a finished file has the usual summary section (statistics, chunk
+//! Chunks are LZ4-compressed (measured on the main job: zstd's compression alone cost a third of
+//! the run's CPU time; LZ4 writes files about 30 % larger at a quarter of that cost); a finished file has the usual summary section (statistics, chunk
 //! and metadata indexes).
 //!
 //! ```

@@ -51,7 +51,7 @@ pub struct LoggerOptions {
     /// How often the writer closes a chunk and makes the file complete on disk (0.5 s): the
     /// most data a SIGKILL can lose.
     pub flush_period: Duration,
-    /// Compress chunks with zstd (on by default; JSON compresses about tenfold).
+    /// Compress chunks with LZ4 (on by default).
     pub compress: bool,
     /// Uncompressed size at which a chunk is closed even before the flush period, bytes.
     pub chunk_size_bytes: u64,
@@ -345,7 +345,7 @@ impl RecordWriter {
             .time_origin_unix_ns
             .unwrap_or_else(|| u64::try_from(unix_now().as_nanos()).unwrap_or(u64::MAX));
         let mut mcap = WriteOptions::new()
-            .compression(options.compress.then_some(Compression::Zstd))
+            .compression(options.compress.then_some(Compression::Lz4))
             // One thread: the machine's cores belong to the control loop and the simulation.
             .compression_threads(0)
             .chunk_size(Some(options.chunk_size_bytes))
