@@ -625,3 +625,59 @@ fn log_times_are_wall_clock_from_the_stored_origin() {
         .log_time;
     assert!((before..=after).contains(&t), "{before} <= {t} <= {after}");
 }
+
+/// A log of format 1 (samples in JSON, as earlier versions wrote them) still reads.
+#[test]
+fn a_format_1_log_with_json_samples_reads() {
+    let path = temp_path("format1.mcap");
+    let mut g = Lcg(7);
+    let written: Vec<SampleRecord> = (0..20).map(|k| random_sample(&mut g, k)).collect();
+    {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(
+            std::fs::File::create(&path).unwrap(),
+        ))
+        .unwrap();
+        w.write_metadata(&mcap::records::Metadata {
+            name: records::METADATA_RUN.into(),
+            metadata: [
+                ("command".to_string(), "simulate".to_string()),
+                ("log_format".to_string(), "1".to_string()),
+            ]
+            .into(),
+        })
+        .unwrap();
+        let schema = w
+            .add_schema(
+                "fourbar.SampleRecord",
+                "jsonschema",
+                records::SCHEMA_SAMPLE.as_bytes(),
+            )
+            .unwrap();
+        let ch = w
+            .add_channel(schema, records::TOPIC_SAMPLE, "json", &Default::default())
+            .unwrap();
+        for (k, s) in written.iter().enumerate() {
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: k as u32,
+                    log_time: k as u64,
+                    publish_time: k as u64,
+                },
+                &serde_json::to_vec(s).unwrap(),
+            )
+            .unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let log = read_log(&path, &ReadOptions::default()).unwrap();
+    assert_eq!(log.samples.len(), written.len());
+    for (got, want) in log.samples.iter().zip(&written) {
+        // JSON has no infinity or NaN (null reads as NaN): compare the finite fields exactly.
+        assert_eq!(got.sample, want.sample);
+        assert_eq!(got.t_s, want.t_s);
+        if want.error_rad.is_finite() {
+            assert_eq!(got.error_rad, want.error_rad);
+        }
+    }
+}
