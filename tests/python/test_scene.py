@@ -145,3 +145,19 @@ def test_slider_crank_scene_has_a_slider(tmp_path: Path) -> None:
     (p0, s0), (p1, s1) = min(travel, key=lambda x: x[1]), max(travel, key=lambda x: x[1])
     assert s1 - s0 > 1e-3
     assert abs(math.dist(p0, p1) - (s1 - s0)) <= 1e-6
+
+
+def test_animate_writes_a_gif_of_the_last_logged_iteration(tmp_path: Path) -> None:
+    binary = _binary_or_skip()
+    animate = pytest.importorskip("fourbar.animate", reason="the fourbar Python package is not installed")
+    image = pytest.importorskip("PIL.Image", reason="Pillow (matplotlib's) is not installed")
+    path = _simulate(binary, tmp_path)
+    out = tmp_path / "run.gif"
+    frames = animate.animate(path, out, fps=10)
+    # 10 frames per second of the 3 s cycle.
+    assert 28 <= frames <= 32, frames
+    with image.open(out) as im:
+        assert im.n_frames == frames
+    # A bad iteration is one error line and exit 2.
+    assert animate.main([str(path), str(tmp_path / "x.gif"), "--iteration", "5"]) == 2
+    assert not (tmp_path / "x.gif").exists()
