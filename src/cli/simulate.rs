@@ -619,6 +619,13 @@ fn civil_from_days(days: u64) -> (u64, u64, u64) {
 
 fn report(args: &SimulateArgs, result: &RunResult) -> Result<(), Error> {
     print!("{}", summary_table(&result.metrics));
+    // The plot only for a person at a terminal (not in pipes, files or dumb terminals).
+    if std::io::IsTerminal::is_terminal(&std::io::stdout())
+        && std::env::var("TERM").is_ok_and(|t| t != "dumb")
+    {
+        let rms: Vec<f64> = result.metrics.iter().map(|m| m.rms_rad).collect();
+        print!("{}", crate::log::report::rms_plot(&rms, 60, 8));
+    }
     for e in &result.watchdog_events {
         println!(
             "watchdog at iteration {}: {:?}; {:?} (restored iteration {})",

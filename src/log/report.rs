@@ -244,3 +244,92 @@ mod tests {
         assert_eq!(config_summary("= nope"), "1 lines (not valid TOML)");
     }
 }
+
+/// A small text plot of the RMS error per iteration on a log scale (decades on the left,
+/// iterations along the bottom), `height` rows by at most `width` columns; each column shows
+/// the largest RMS of the iterations it covers. Empty if there is nothing finite and positive.
+#[must_use]
+pub fn rms_plot(rms_rad: &[f64], width: usize, height: usize) -> String {
+    use std::fmt::Write as _;
+    let logs: Vec<f64> = rms_rad
+        .iter()
+        .map(|&r| {
+            if r > 0.0 && r.is_finite() {
+                r.log10()
+            } else {
+                f64::NAN
+            }
+        })
+        .collect();
+    let (lo, hi) = logs
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() || width == 0 || height < 2 {
+        return String::new();
+    }
+    let (lo, hi) = (lo.floor(), hi.ceil().max(lo.floor() + 1.0));
+    let n = logs.len();
+    let cols = width.min(n);
+    let mut grid = vec![vec![' '; cols]; height];
+    #[allow(clippy::needless_range_loop)] // c picks both the column and its iterations
+    for c in 0..cols {
+        let (a, b) = (c * n / cols, ((c + 1) * n / cols).max(c * n / cols + 1));
+        let v = logs[a..b.min(n)]
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(f64::NEG_INFINITY, f64::max);
+        if v.is_finite() {
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            let row = (((hi - v) / (hi - lo)) * (height - 1) as f64).round() as usize;
+            grid[row.min(height - 1)][c] = '*';
+        }
+    }
+    let mut out = String::new();
+    for (r, line) in grid.iter().enumerate() {
+        #[allow(clippy::cast_precision_loss)]
+        let decade = hi - (hi - lo) * r as f64 / (height - 1) as f64;
+        let label = if r == 0 || r == height - 1 || (decade - decade.round()).abs() < 1e-9 {
+            format!("1e{:<3}", decade.round() as i64)
+        } else {
+            String::new()
+        };
+        let _ = writeln!(out, "{label:>6} |{}", line.iter().collect::<String>());
+    }
+    let _ = writeln!(out, "{:>6} +{}", "", "-".repeat(cols));
+    let _ = writeln!(
+        out,
+        "{:>6}  1{:>w$}  RMS [rad] per iteration",
+        "",
+        n,
+        w = cols.saturating_sub(1)
+    );
+    out
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod plot_tests {
+    use super::rms_plot;
+
+    #[test]
+    fn rms_plot_falls_one_row_per_decade_over_the_columns() {
+        // 1e-1 .. 1e-8 over 8 iterations: one star per row, top-left to bottom-right.
+        let rms: Vec<f64> = (1..=8).map(|k| 10_f64.powi(-k)).collect();
+        let plot = rms_plot(&rms, 60, 8);
+        let rows: Vec<&str> = plot.lines().collect();
+        assert_eq!(rows.len(), 10, "{plot}");
+        for (r, row) in rows[..8].iter().enumerate() {
+            let bar = row.split_once('|').unwrap().1;
+            assert_eq!(bar.find('*'), Some(r), "{plot}");
+            assert_eq!(bar.matches('*').count(), 1, "{plot}");
+        }
+        assert!(rows[0].trim_start().starts_with("1e-1 "), "{plot}");
+        assert!(rows[7].trim_start().starts_with("1e-8 "), "{plot}");
+        assert!(rms_plot(&[], 60, 8).is_empty());
+        assert!(rms_plot(&[f64::NAN, 0.0], 60, 8).is_empty());
+    }
+}
