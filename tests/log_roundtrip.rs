@@ -133,7 +133,7 @@ fn round_trip_exact_values() {
     assert_eq!(log.run["command"], "simulate --k 3");
     assert_eq!(log.run["seed"], "7");
     assert_eq!(log.run["config_toml"], CONFIG);
-    assert_eq!(log.run["log_format"], "1");
+    assert_eq!(log.run["log_format"], "2");
     assert_eq!(log.dropped(), Some(0));
     let data_messages = 2500 + 3 + 10 + 1;
     let status = log.message_counts[records::TOPIC_STATUS];
@@ -159,14 +159,20 @@ fn round_trip_exact_values() {
         .expect("a finished log has a summary");
     let stats_rec = summary.stats.expect("statistics record");
     assert_eq!(stats_rec.message_count, data_messages + status);
-    assert_eq!(stats_rec.channel_count, 5);
+    // The five record topics, the (here empty) scene and its frame tree.
+    assert_eq!(stats_rec.channel_count, 7);
     let mut topics = BTreeSet::new();
     let mut n = 0_u64;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        assert_eq!(m.channel.message_encoding, "json");
         let schema = m.channel.schema.as_ref().unwrap();
-        assert_eq!(schema.encoding, "jsonschema");
+        if m.channel.topic == "/fourbar/sample" {
+            assert_eq!(m.channel.message_encoding, "protobuf");
+            assert_eq!(schema.encoding, "protobuf");
+        } else {
+            assert_eq!(m.channel.message_encoding, "json");
+            assert_eq!(schema.encoding, "jsonschema");
+        }
         topics.insert(m.channel.topic.clone());
         n += 1;
     }
@@ -198,8 +204,8 @@ fn non_finite_values_read_back_as_nan() {
     logger.finish().unwrap();
     let log = read_log(&path, &ReadOptions::default()).unwrap();
     assert!(log.samples[0].error_rad.is_nan());
-    // JSON has no infinity: it is stored as null and reads back as NaN.
-    assert!(log.samples[0].tau_link_nm.is_nan());
+    // Samples are protobuf doubles: an infinity stays one.
+    assert_eq!(log.samples[0].tau_link_nm, f64::INFINITY);
     assert_eq!(log.samples[0].measured_rad, 0.0);
 }
 
@@ -265,9 +271,14 @@ fn file_is_complete_while_being_written() {
     };
     let (logger, mut tx) =
         Logger::create_with(&path, CONFIG, &RunInfo::new("live"), options).unwrap();
-    // Right after create: configuration only, and already a valid file.
+    // Right after create: configuration and the first logger status only, and already a valid
+    // file.
     let bytes = std::fs::read(&path).unwrap();
-    assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 0);
+    let first: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap().channel.topic.clone())
+        .collect();
+    assert_eq!(first, [records::TOPIC_STATUS]);
     let early = parse_log(&path, &bytes, &ReadOptions::default()).unwrap();
     assert_eq!(early.config_toml.as_deref(), Some(CONFIG));
     assert!(!early.finished);
@@ -320,29 +331,39 @@ fn schemas_list_exactly_the_serialized_fields() {
     fn keys_of(v: &serde_json::Value) -> BTreeSet<String> {
         v.as_object().unwrap().keys().cloned().collect()
     }
+    // (schema, a record with every optional field present, the default record)
+    let timing_full = TimingRecord {
+        sync0_offset_ns: Some(1),
+        ..TimingRecord::default()
+    };
     let cases = [
         (
             records::SCHEMA_SAMPLE,
+            serde_json::to_value(SampleRecord::default()).unwrap(),
             serde_json::to_value(SampleRecord::default()).unwrap(),
         ),
         (
             records::SCHEMA_ITERATION,
             serde_json::to_value(IterationRecord::default()).unwrap(),
+            serde_json::to_value(IterationRecord::default()).unwrap(),
         ),
         (
             records::SCHEMA_TIMING,
+            serde_json::to_value(timing_full).unwrap(),
             serde_json::to_value(TimingRecord::default()).unwrap(),
         ),
         (
             records::SCHEMA_JITTER,
             serde_json::to_value(JitterHistogram::new(1)).unwrap(),
+            serde_json::to_value(JitterHistogram::new(1)).unwrap(),
         ),
         (
             records::SCHEMA_STATUS,
             serde_json::to_value(fourbar::log::LogStatus::default()).unwrap(),
+            serde_json::to_value(fourbar::log::LogStatus::default()).unwrap(),
         ),
     ];
-    for (schema, value) in cases {
+    for (schema, value, minimal) in cases {
         let schema: serde_json::Value = serde_json::from_str(schema).unwrap();
         let fields = keys_of(&value);
         assert_eq!(
@@ -357,24 +378,23 @@ fn schemas_list_exactly_the_serialized_fields() {
             .iter()
             .map(|v| v.as_str().unwrap().to_string())
             .collect();
-        assert_eq!(required, fields, "{}", schema["title"]);
-        // Type of each field as serialized matches the schema's type.
+        // An absent optional field is left out of the message, so it is not required.
+        assert_eq!(required, keys_of(&minimal), "{}", schema["title"]);
+        // Type of each field as serialized matches the schema's type, and it is one type:
+        // viewers that compile the schema (Lichtblick, Foxglove) refuse a list of types such
+        // as a nullable ["integer", "null"] and drop the whole channel.
         for (name, v) in value.as_object().unwrap() {
-            // One type, or a list of them (a nullable field).
-            let types: Vec<&str> = match &schema["properties"][name]["type"] {
-                serde_json::Value::Array(a) => a.iter().map(|t| t.as_str().unwrap()).collect(),
-                t => vec![t.as_str().unwrap()],
-            };
-            let ty = types.join("|");
-            let ok = types.iter().any(|&t| match t {
+            let ty = schema["properties"][name]["type"]
+                .as_str()
+                .unwrap_or_else(|| panic!("{} field {name}: not one type", schema["title"]));
+            let ok = match ty {
                 "number" => v.is_number(),
                 "integer" => v.is_i64() || v.is_u64(),
                 "boolean" => v.is_boolean(),
                 "string" => v.is_string(),
                 "array" => v.is_array(),
-                "null" => v.is_null(),
                 _ => false,
-            });
+            };
             assert!(ok, "{} field {name}: {v} is not {ty}", schema["title"]);
         }
     }
@@ -545,4 +565,119 @@ fn damaged_logs_never_panic() {
         flips_ok > 0,
         "flips in indexes and padding leave the file readable"
     );
+}
+
+/// Log times are Unix times: the run's start (stored as `log_time_origin_ns`) plus the record's
+/// time since the start, so a viewer's clock shows the day of the run.
+#[test]
+fn log_times_are_wall_clock_from_the_stored_origin() {
+    let path = temp_path("wall_clock.mcap");
+    let origin = 1_765_000_000_123_456_789_u64;
+    let options = LoggerOptions {
+        time_origin_unix_ns: Some(origin),
+        ..LoggerOptions::default()
+    };
+    let (logger, mut tx) = Logger::create_with(&path, "", &RunInfo::new("clock"), options).unwrap();
+    tx.send(SampleRecord {
+        t_s: 1.5,
+        ..SampleRecord::default()
+    });
+    tx.send(TimingRecord {
+        t_ns: 2_000,
+        ..TimingRecord::default()
+    });
+    logger.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let mut times = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        times.insert(m.channel.topic.clone(), m.log_time);
+    }
+    assert_eq!(times[records::TOPIC_SAMPLE], origin + 1_500_000_000);
+    assert_eq!(times[records::TOPIC_TIMING], origin + 2_000);
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let run = summary
+        .metadata_indexes
+        .iter()
+        .find(|i| i.name == records::METADATA_RUN)
+        .unwrap();
+    let meta = mcap::read::metadata(&bytes, run).unwrap();
+    assert_eq!(meta.metadata["log_time_origin_ns"], origin.to_string());
+
+    // Without an explicit origin: the wall clock at creation (within the test's run time).
+    let before = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    let (logger, mut tx) = Logger::create(&path, "", &RunInfo::new("clock")).unwrap();
+    tx.send(SampleRecord::default());
+    logger.finish().unwrap();
+    let after = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    let bytes = std::fs::read(&path).unwrap();
+    let t = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .find(|m| m.channel.topic == records::TOPIC_SAMPLE)
+        .unwrap()
+        .log_time;
+    assert!((before..=after).contains(&t), "{before} <= {t} <= {after}");
+}
+
+/// A log of format 1 (samples in JSON, as earlier versions wrote them) still reads.
+#[test]
+fn a_format_1_log_with_json_samples_reads() {
+    let path = temp_path("format1.mcap");
+    let mut g = Lcg(7);
+    let written: Vec<SampleRecord> = (0..20).map(|k| random_sample(&mut g, k)).collect();
+    {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(
+            std::fs::File::create(&path).unwrap(),
+        ))
+        .unwrap();
+        w.write_metadata(&mcap::records::Metadata {
+            name: records::METADATA_RUN.into(),
+            metadata: [
+                ("command".to_string(), "simulate".to_string()),
+                ("log_format".to_string(), "1".to_string()),
+            ]
+            .into(),
+        })
+        .unwrap();
+        let schema = w
+            .add_schema(
+                "fourbar.SampleRecord",
+                "jsonschema",
+                records::SCHEMA_SAMPLE.as_bytes(),
+            )
+            .unwrap();
+        let ch = w
+            .add_channel(schema, records::TOPIC_SAMPLE, "json", &Default::default())
+            .unwrap();
+        for (k, s) in written.iter().enumerate() {
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: k as u32,
+                    log_time: k as u64,
+                    publish_time: k as u64,
+                },
+                &serde_json::to_vec(s).unwrap(),
+            )
+            .unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let log = read_log(&path, &ReadOptions::default()).unwrap();
+    assert_eq!(log.samples.len(), written.len());
+    for (got, want) in log.samples.iter().zip(&written) {
+        // JSON has no infinity or NaN (null reads as NaN): compare the finite fields exactly.
+        assert_eq!(got.sample, want.sample);
+        assert_eq!(got.t_s, want.t_s);
+        if want.error_rad.is_finite() {
+            assert_eq!(got.error_rad, want.error_rad);
+        }
+    }
 }

@@ -311,7 +311,12 @@ struct Progress {
     table: Vec<IterationMetrics>,
     last: Option<IterationMetrics>,
     csv: Option<MetricsCsv>,
+    /// Every iteration's RMS for the terminal plot, up to [`PLOT_ITERATIONS`] (8 bytes each).
+    plot_rms: Vec<f64>,
 }
+
+/// Runs longer than this get no terminal plot, so memory stays flat in the iterations.
+const PLOT_ITERATIONS: usize = 100_000;
 
 /// The metrics CSV, written row by row as iterations complete (opened before the run, so a
 /// path that cannot be written is refused before any computing).
@@ -441,6 +446,9 @@ impl RunSink for Progress {
             self.table.push(*m);
         }
         self.last = Some(*m);
+        if self.plot_rms.len() < PLOT_ITERATIONS {
+            self.plot_rms.push(m.rms_rad);
+        }
         if let Some(csv) = self.csv.as_mut() {
             csv.row(m);
         }
@@ -617,11 +625,18 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         create_log_dir(&cfg.log.directory)?;
         let config_toml = toml::to_string(&cfg).unwrap_or_default();
         let info = LogRunInfo::new("simulate").with("summary", describe(&cfg));
-        let (logger, tx) =
-            Logger::create(&path, &config_toml, &info).map_err(|e| Error::Write {
-                path: path.display().to_string(),
-                reason: e.reason(),
-            })?;
+        let scene = crate::log::scene::source_for(&plant_model, &cfg);
+        let (logger, tx) = Logger::create_with_scene(
+            &path,
+            &config_toml,
+            &info,
+            crate::log::LoggerOptions::default(),
+            Some(scene),
+        )
+        .map_err(|e| Error::Write {
+            path: path.display().to_string(),
+            reason: e.reason(),
+        })?;
         (Some(logger), Some(tx))
     } else {
         (None, None)
@@ -639,6 +654,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         table: Vec::with_capacity(TABLE_ITERATIONS.len() + 1),
         last: None,
         csv,
+        plot_rms: Vec::new(),
     };
     eprintln!("{}", describe(&cfg));
     let outcome = crate::runner::run_with_models(
@@ -670,7 +686,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
     {
         table.push(last);
     }
-    report(&table, &result)?;
+    report(&table, &progress.plot_rms, &result)?;
     if let Some(csv) = csv {
         super::out(format_args!("metrics: {}\n", csv?.display()))?;
     }
@@ -742,8 +758,16 @@ pub fn create_log_dir(dir: &str) -> Result<(), Error> {
     })
 }
 
-fn report(table: &[IterationMetrics], result: &RunResult) -> Result<(), Error> {
+fn report(table: &[IterationMetrics], rms: &[f64], result: &RunResult) -> Result<(), Error> {
     let mut text = summary_table(table);
+    // The plot only for a person at a terminal (not in pipes, files or dumb terminals), and
+    // only when every iteration's RMS was kept (see `PLOT_ITERATIONS`).
+    if std::io::IsTerminal::is_terminal(&std::io::stdout())
+        && std::env::var("TERM").is_ok_and(|t| t != "dumb")
+        && rms.len() < PLOT_ITERATIONS
+    {
+        text.push_str(&crate::log::report::rms_plot(rms, 60, 8));
+    }
     for e in &result.watchdog_events {
         let _ = writeln!(
             text,

@@ -4,7 +4,7 @@
 //! [`IterationRecord`], [`TimingRecord`], [`JitterHistogram`]) into a bounded single-producer
 //! single-consumer ring: a push never blocks, never allocates and never takes a lock; when the
 //! ring is full the record is dropped and counted. The [`Logger`] owns the thread that drains the
-//! ring, formats each record as JSON and writes it to an MCAP file (zstd-compressed chunks, JSON
+//! ring, encodes each record (protobuf or JSON) and writes it to an MCAP file (LZ4-compressed chunks,
 //! schemas that Foxglove can plot), with the run's configuration stored in the file.
 //!
 //! Crash safety: every flush period (0.5 s by default) the writer closes the current chunk and
@@ -20,18 +20,25 @@
 //!
 //! | what | where |
 //! | --- | --- |
-//! | samples ([`SampleRecord`]) | topic `/fourbar/sample`, schema `fourbar.SampleRecord` |
+//! | samples ([`SampleRecord`]) | topic `/fourbar/sample`, protobuf schema `samplerecord.SampleRecord` |
+//! | 3D scene (every 20th logged sample: linkage measured and desired, torque arrow) | `/fourbar/scene`, `foxglove.SceneUpdate` (protobuf, [`scene`]) |
+//! | its frame tree (world → fourbar, with every scene) | `/fourbar/tf`, `foxglove.FrameTransforms` (protobuf) |
 //! | iteration metrics ([`IterationRecord`]) | `/fourbar/iteration`, `fourbar.IterationRecord` |
 //! | real-time cycle timing ([`TimingRecord`]) | `/fourbar/timing`, `fourbar.TimingRecord` |
 //! | wake-latency histograms ([`JitterHistogram`]) | `/fourbar/jitter`, `fourbar.JitterHistogram` |
 //! | logger progress ([`LogStatus`], every flush) | `/fourbar/log_status`, `fourbar.LogStatus` |
-//! | run description | metadata `fourbar.run`: `fourbar_version`, `log_format`, `command`, `started_unix_s`, `config_toml`, caller fields |
+//! | run description | metadata `fourbar.run`: `fourbar_version`, `log_format`, `command`, `started_unix_s`, `log_time_origin_ns`, `config_toml`, caller fields |
 //! | configuration file | attachment `config.toml` (`application/toml`) |
 //! | clean-finish counts | metadata `fourbar.summary`: `messages`, `dropped`, `wall_s`, `finished_unix_s` |
 //!
-//! Messages are JSON (`json` message encoding) with JSON schemas (`jsonschema` schema encoding,
-//! texts in [`records`]); log time = the record's `t_s` (or `t_ns`) since the start of the run.
-//! Chunks are zstd-compressed; a finished file has the usual summary section (statistics, chunk
+//! Samples and the scene are protobuf (fast to write, decoded natively by Foxglove and
+//! Lichtblick); the small records are JSON (`json` message encoding) with JSON schemas
+//! (`jsonschema` schema encoding, texts in [`records`]); logs of format 1 held samples in JSON and
+//! still read; log time = the run's start as Unix time (metadata `log_time_origin_ns`:
+//! the wall clock at the start, so a viewer's clock shows the day and time of the run) plus the
+//! record's `t_s` (or `t_ns`) since the start of the run.
+//! Chunks are LZ4-compressed (measured on the main job: zstd's compression alone cost a third of
+//! the run's CPU time; LZ4 writes files about 30 % larger at a quarter of that cost); a finished file has the usual summary section (statistics, chunk
 //! and metadata indexes).
 //!
 //! ```
@@ -66,6 +73,7 @@ pub mod cli;
 pub mod read;
 pub mod records;
 pub mod report;
+pub mod scene;
 pub mod selftest;
 mod tail_file;
 mod writer;
@@ -209,7 +217,8 @@ impl LogError {
                     None => "none".into(),
                 };
                 format!(
-                    "log format {found} is not one this fourbar reads (it reads format \"{}\")",
+                    "log format {found} is not one this fourbar reads (it reads format \"{}\" to format \"{}\")",
+                    records::OLDEST_LOG_FORMAT,
                     records::LOG_FORMAT_VERSION
                 )
             }

@@ -6,8 +6,9 @@
 //! (`/fourbar/sample.error_rad`, say).
 //!
 //! Times: `t_s` is the time since the start of the run in seconds (simulated time in an offline
-//! run, loop time in a real-time run) and becomes the message's MCAP `log_time` in nanoseconds,
-//! so it must not decrease on a topic.
+//! run, loop time in a real-time run); the message's MCAP `log_time` is the run's start as Unix
+//! time (metadata `log_time_origin_ns`) plus `t_s`, in nanoseconds, so that logs of one day sort
+//! and align in a viewer. `t_s` must not decrease on a topic.
 
 use serde::{Deserialize, Deserializer, Serialize};
 
@@ -34,7 +35,11 @@ pub const METADATA_STOP: &str = "fourbar.stop";
 /// Name of the attachment holding the run's configuration file verbatim.
 pub const ATTACHMENT_CONFIG: &str = "config.toml";
 /// Version of the layout described in this module; stored in [`METADATA_RUN`] as `log_format`.
-pub const LOG_FORMAT_VERSION: u32 = 1;
+/// Format 2 writes [`SampleRecord`] in protobuf and adds the 3D scene; format 1 (all JSON) is
+/// still read.
+pub const LOG_FORMAT_VERSION: u32 = 2;
+/// The oldest log format this version reads.
+pub const OLDEST_LOG_FORMAT: u32 = 1;
 
 /// Accepts `null` (how JSON spells a non-finite number) as NaN, so a log that recorded a NaN
 /// still reads back.
@@ -43,7 +48,10 @@ fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
 }
 
 /// One controller sample: the reference chain, the measurement and every computed-torque term.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+///
+/// Written as protobuf (schema `samplerecord.SampleRecord`, fields numbered 1… in the order
+/// below, from the `foxglove::Encode` derive); JSON in logs of format 1.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, foxglove::Encode)]
 pub struct SampleRecord {
     /// Time since the start of the run, s.
     #[serde(deserialize_with = "f64_or_nan")]
@@ -166,7 +174,9 @@ pub struct TimingRecord {
     /// With distributed clocks: how long after the drive's SYNC0 pulse this cycle's frame
     /// passed it, ns (steady when the loop follows the drive's clock); `null` without. Logs
     /// written before the field existed read as `None`.
-    #[serde(default)]
+    /// Left out of the JSON message when absent (not `null`): viewers that compile the schema
+    /// to a typed decoder do not accept a nullable type.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sync0_offset_ns: Option<u64>,
 }
 
@@ -336,9 +346,9 @@ pub const SCHEMA_TIMING: &str = r#"{
     "wake_latency_ns": {"type": "integer", "description": "actual minus scheduled wake-up, ns"},
     "compute_ns": {"type": "integer", "description": "time computing the cycle, ns"},
     "overrun": {"type": "boolean", "description": "the cycle missed its deadline"},
-    "sync0_offset_ns": {"type": ["integer", "null"], "description": "time from the drive's SYNC0 pulse to this cycle's frame, ns (null without distributed clocks)"}
+    "sync0_offset_ns": {"type": "integer", "description": "time from the drive's SYNC0 pulse to this cycle's frame, ns (absent without distributed clocks)"}
   },
-  "required": ["t_ns", "cycle", "wake_latency_ns", "compute_ns", "overrun", "sync0_offset_ns"]
+  "required": ["t_ns", "cycle", "wake_latency_ns", "compute_ns", "overrun"]
 }"#;
 
 /// JSON schema of [`JitterHistogram`].

@@ -13,7 +13,8 @@ use rtrb::{Consumer, Producer, PushError, RingBuffer};
 use serde::Serialize;
 
 use super::LogError;
-use super::records::{self as rec, LogRecord, LogStatus};
+use super::records::{self as rec, LogRecord, LogStatus, SampleRecord};
+use super::scene::{self, SceneSource};
 use super::tail_file::TailFile;
 
 /// Describes the run for the file's `fourbar.run` metadata record.
@@ -50,7 +51,7 @@ pub struct LoggerOptions {
     /// How often the writer closes a chunk and makes the file complete on disk (0.5 s): the
     /// most data a SIGKILL can lose.
     pub flush_period: Duration,
-    /// Compress chunks with zstd (on by default; JSON compresses about tenfold).
+    /// Compress chunks with LZ4 (on by default).
     pub compress: bool,
     /// Uncompressed size at which a chunk is closed even before the flush period, bytes.
     pub chunk_size_bytes: u64,
@@ -59,6 +60,9 @@ pub struct LoggerOptions {
     /// lands in the middle of flushes, where the kernel may stop a write.
     #[doc(hidden)]
     pub slow_writes: Option<Duration>,
+    /// Unix time (ns) of the run's time 0: every message's log time is this plus the record's
+    /// time since the start. `None` (the default): the wall clock when the log is created.
+    pub time_origin_unix_ns: Option<u64>,
 }
 
 impl Default for LoggerOptions {
@@ -69,6 +73,7 @@ impl Default for LoggerOptions {
             compress: true,
             chunk_size_bytes: 4 << 20,
             slow_writes: None,
+            time_origin_unix_ns: None,
         }
     }
 }
@@ -186,6 +191,18 @@ impl Logger {
         run_info: &RunInfo,
         options: LoggerOptions,
     ) -> Result<(Logger, LogSender), LogError> {
+        Self::create_with_scene(path, config_toml, run_info, options, None)
+    }
+
+    /// [`create_with`](Self::create_with), also drawing the 3D scene on
+    /// [`TOPIC_SCENE`](scene::TOPIC_SCENE) from the logged samples when `scene` is given.
+    pub fn create_with_scene(
+        path: impl AsRef<Path>,
+        config_toml: &str,
+        run_info: &RunInfo,
+        options: LoggerOptions,
+        scene: Option<SceneSource>,
+    ) -> Result<(Logger, LogSender), LogError> {
         let path = path.as_ref().to_path_buf();
         if options.queue_capacity == 0 {
             return Err(LogError::BadOption {
@@ -204,7 +221,7 @@ impl Logger {
         let sink = TailFile::create(&path, options.slow_writes)
             .map_err(|e| LogError::io(&path, "create", &e))?;
         let started = Instant::now();
-        let mut writer = RecordWriter::new(&path, sink, &options)?;
+        let mut writer = RecordWriter::new(&path, sink, &options, scene)?;
         writer.write_header(config_toml, run_info)?;
 
         let (mut producer, mut consumer) = RingBuffer::new(options.queue_capacity);
@@ -320,16 +337,29 @@ struct RecordWriter {
     timing: Channel,
     jitter: Channel,
     status: Channel,
+    scene: Channel,
+    tf: Channel,
+    scene_source: Option<SceneSource>,
     json: Vec<u8>,
     messages: u64,
     last_log_time: u64,
+    /// Unix time of the run's time 0, ns (added to every record's time).
+    origin_ns: u64,
 }
 
 impl RecordWriter {
-    fn new(path: &Path, sink: TailFile, options: &LoggerOptions) -> Result<Self, LogError> {
+    fn new(
+        path: &Path,
+        sink: TailFile,
+        options: &LoggerOptions,
+        scene_source: Option<SceneSource>,
+    ) -> Result<Self, LogError> {
         let err = |e: mcap::McapError| LogError::write(path, &e);
+        let origin_ns = options
+            .time_origin_unix_ns
+            .unwrap_or_else(|| u64::try_from(unix_now().as_nanos()).unwrap_or(u64::MAX));
         let mut mcap = WriteOptions::new()
-            .compression(options.compress.then_some(Compression::Zstd))
+            .compression(options.compress.then_some(Compression::Lz4))
             // One thread: the machine's cores belong to the control loop and the simulation.
             .compression_threads(0)
             .chunk_size(Some(options.chunk_size_bytes))
@@ -340,17 +370,36 @@ impl RecordWriter {
             .create(sink)
             .map_err(err)?;
         let no_meta = BTreeMap::new();
+        let mut proto_channel = |topic: &str, schema: Option<foxglove::Schema>| {
+            let schema = schema.ok_or_else(|| LogError::Mcap {
+                path: path.to_path_buf(),
+                message: format!("no protobuf schema for {topic}"),
+            })?;
+            let schema_id = mcap
+                .add_schema(&schema.name, &schema.encoding, &schema.data)
+                .map_err(err)?;
+            let id = mcap
+                .add_channel(schema_id, topic, "protobuf", &no_meta)
+                .map_err(err)?;
+            Ok::<_, LogError>(Channel { id, sequence: 0 })
+        };
+        let sample = proto_channel(
+            rec::TOPIC_SAMPLE,
+            <SampleRecord as foxglove::Encode>::get_schema(),
+        )?;
+        let scene = proto_channel(
+            scene::TOPIC_SCENE,
+            <foxglove::schemas::SceneUpdate as foxglove::Encode>::get_schema(),
+        )?;
+        let tf = proto_channel(
+            scene::TOPIC_TF,
+            <foxglove::schemas::FrameTransforms as foxglove::Encode>::get_schema(),
+        )?;
         let mut channel = |topic: &str, schema_name: &str, schema: &str| -> Result<Channel, _> {
             let schema_id = mcap.add_schema(schema_name, "jsonschema", schema.as_bytes())?;
             let id = mcap.add_channel(schema_id, topic, "json", &no_meta)?;
             Ok(Channel { id, sequence: 0 })
         };
-        let sample = channel(
-            rec::TOPIC_SAMPLE,
-            "fourbar.SampleRecord",
-            rec::SCHEMA_SAMPLE,
-        )
-        .map_err(err)?;
         let iteration = channel(
             rec::TOPIC_ITERATION,
             "fourbar.IterationRecord",
@@ -379,9 +428,13 @@ impl RecordWriter {
             timing,
             jitter,
             status,
+            scene,
+            tf,
+            scene_source,
             json: Vec::with_capacity(1024),
             messages: 0,
-            last_log_time: 0,
+            last_log_time: origin_ns,
+            origin_ns,
         })
     }
 
@@ -391,6 +444,11 @@ impl RecordWriter {
 
     /// Stores the run description and configuration, then flushes so the file is complete.
     fn write_header(&mut self, config_toml: &str, run: &RunInfo) -> Result<(), LogError> {
+        // A first status at the run's start, before the metadata closes the chunk holding the
+        // channels: a chunk without a message records its start as log time 0 (1970), and
+        // viewers that take the time range from the chunk index (Lichtblick) then refuse a
+        // range of 56 years.
+        self.write_status(&LogStatus::default())?;
         let now = unix_now();
         let mut meta = BTreeMap::new();
         for (k, v) in &run.fields {
@@ -401,6 +459,7 @@ impl RecordWriter {
         meta.insert("log_format".into(), rec::LOG_FORMAT_VERSION.to_string());
         meta.insert("command".into(), run.command.clone());
         meta.insert("started_unix_s".into(), now.as_secs().to_string());
+        meta.insert("log_time_origin_ns".into(), self.origin_ns.to_string());
         meta.insert("config_toml".into(), config_toml.into());
         self.mcap
             .write_metadata(&Metadata {
@@ -410,7 +469,7 @@ impl RecordWriter {
             .map_err(|e| self.mcap_err(&e))?;
         self.mcap
             .attach(&Attachment {
-                log_time: 0,
+                log_time: self.origin_ns,
                 create_time: u64::try_from(now.as_nanos()).unwrap_or(u64::MAX),
                 name: rec::ATTACHMENT_CONFIG.into(),
                 media_type: "application/toml".into(),
@@ -418,6 +477,73 @@ impl RecordWriter {
             })
             .map_err(|e| self.mcap_err(&e))?;
         self.flush()
+    }
+
+    /// Writes already encoded bytes in `self.json` on `which`'s channel.
+    fn write_encoded(&mut self, which: Which, log_time: u64) -> Result<(), LogError> {
+        let channel = match which {
+            Which::Sample => &mut self.sample,
+            Which::Iteration => &mut self.iteration,
+            Which::Timing => &mut self.timing,
+            Which::Jitter => &mut self.jitter,
+            Which::Status => &mut self.status,
+            Which::Scene => &mut self.scene,
+            Which::Tf => &mut self.tf,
+        };
+        let header = MessageHeader {
+            channel_id: channel.id,
+            sequence: channel.sequence,
+            log_time,
+            publish_time: log_time,
+        };
+        channel.sequence = channel.sequence.wrapping_add(1);
+        self.mcap
+            .write_to_known_channel(&header, &self.json)
+            .map_err(|e| LogError::write(&self.path, &e))?;
+        if !matches!(which, Which::Status | Which::Scene | Which::Tf) {
+            self.messages += 1;
+        }
+        self.last_log_time = self.last_log_time.max(log_time);
+        Ok(())
+    }
+
+    fn write_proto<T: foxglove::Encode>(
+        &mut self,
+        which: Which,
+        log_time: u64,
+        value: &T,
+    ) -> Result<(), LogError> {
+        self.json.clear();
+        value.encode(&mut self.json).map_err(|e| LogError::Mcap {
+            path: self.path.clone(),
+            message: format!("cannot encode a record as protobuf: {e}"),
+        })?;
+        self.write_encoded(which, log_time)
+    }
+
+    /// The sample in protobuf and, every `every_samples` samples, the scene drawn from it.
+    fn write_sample(&mut self, r: &SampleRecord) -> Result<(), LogError> {
+        let log_time = self.origin_ns.saturating_add(log_time_ns(r.t_s));
+        self.write_proto(Which::Sample, log_time, r)?;
+        let Some(src) = &self.scene_source else {
+            return Ok(());
+        };
+        if r.sample % src.every_samples.max(1) != 0 {
+            return Ok(());
+        }
+        let Some(measured) = (src.kinematics)(r.measured_rad) else {
+            return Ok(());
+        };
+        let desired = (src.kinematics)(r.desired_rad);
+        let update = scene::scene_update(
+            log_time,
+            &measured,
+            desired.as_ref(),
+            r.tau_link_nm,
+            src.torque_limit_nm,
+        );
+        self.write_proto(Which::Tf, log_time, &scene::frame_transforms(log_time))?;
+        self.write_proto(Which::Scene, log_time, &update)
     }
 
     fn write_json<T: Serialize>(
@@ -431,36 +557,18 @@ impl RecordWriter {
             path: self.path.clone(),
             message: format!("cannot encode a record as JSON: {e}"),
         })?;
-        let channel = match which {
-            Which::Sample => &mut self.sample,
-            Which::Iteration => &mut self.iteration,
-            Which::Timing => &mut self.timing,
-            Which::Jitter => &mut self.jitter,
-            Which::Status => &mut self.status,
-        };
-        let header = MessageHeader {
-            channel_id: channel.id,
-            sequence: channel.sequence,
-            log_time,
-            publish_time: log_time,
-        };
-        channel.sequence = channel.sequence.wrapping_add(1);
-        self.mcap
-            .write_to_known_channel(&header, &self.json)
-            .map_err(|e| LogError::write(&self.path, &e))?;
-        if !matches!(which, Which::Status) {
-            self.messages += 1;
-        }
-        self.last_log_time = self.last_log_time.max(log_time);
-        Ok(())
+        self.write_encoded(which, log_time)
     }
 
     fn write_record(&mut self, record: &LogRecord) -> Result<(), LogError> {
+        let o = self.origin_ns;
         match record {
-            LogRecord::Sample(r) => self.write_json(Which::Sample, log_time_ns(r.t_s), r),
-            LogRecord::Iteration(r) => self.write_json(Which::Iteration, log_time_ns(r.t_s), r),
-            LogRecord::Timing(r) => self.write_json(Which::Timing, r.t_ns, r),
-            LogRecord::Jitter(r) => self.write_json(Which::Jitter, r.t_ns, r),
+            LogRecord::Sample(r) => self.write_sample(r),
+            LogRecord::Iteration(r) => {
+                self.write_json(Which::Iteration, o.saturating_add(log_time_ns(r.t_s)), r)
+            }
+            LogRecord::Timing(r) => self.write_json(Which::Timing, o.saturating_add(r.t_ns), r),
+            LogRecord::Jitter(r) => self.write_json(Which::Jitter, o.saturating_add(r.t_ns), r),
         }
     }
 
@@ -514,6 +622,8 @@ enum Which {
     Timing,
     Jitter,
     Status,
+    Scene,
+    Tf,
 }
 
 /// Runs [`drain_loop`]; when writing fails, asks the run to stop (as Ctrl-C does, see
