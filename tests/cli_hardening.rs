@@ -352,6 +352,28 @@ fn run_flags_out_of_range_are_refused() {
         "{line}"
     );
 
+    // A mistyped interface is bad input found before anything starts: one line, no log.
+    let log = std::env::temp_dir().join(format!("fourbar-iface-{}.mcap", std::process::id()));
+    let out = bin()
+        .args([
+            "run",
+            "--drive",
+            "ethercat",
+            "--iface",
+            "nosuchif0",
+            "--iterations",
+            "1",
+        ])
+        .args(["--log", log.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let line = one_line(&out, 2, "missing interface");
+    assert!(
+        line.contains("nosuchif0") && line.contains("no network interface"),
+        "{line}"
+    );
+    assert!(!log.exists(), "a log was left: {log:?}");
+
     let ec = temp_file("ec.toml", "[units]\nbogus_key = 1\n");
     let mut args = run.to_vec();
     args.extend(["--ethercat-config", &ec]);

@@ -656,7 +656,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         csv,
         plot_rms: Vec::new(),
     };
-    eprintln!("{}", describe(&cfg));
+    eprintln!("{}", prototype::error::readable(&describe(&cfg)));
     let outcome = crate::runner::run_with_models(
         &cfg,
         plant_model,

@@ -131,6 +131,13 @@ fn check_flags(args: &RunArgs) -> Result<(), Error> {
             ));
         }
     }
+    if let (DriveKind::Ethercat, Some(iface)) = (args.drive, &args.iface) {
+        // Before the log is created and the worker starts: a mistyped interface or a missing
+        // CAP_NET_RAW is bad input, not a drive that stopped the run.
+        Transport::raw_socket(iface)
+            .preflight()
+            .map_err(|e| Error::flag("iface", format!("{iface}: {e}")))?;
+    }
     if args.iface.is_some() && args.drive != DriveKind::Ethercat {
         return Err(Error::flag(
             "iface",

@@ -19,10 +19,16 @@ pub fn readable(message: &str) -> String {
             out.push(' ');
         }
         let chars = word.chars().count();
+        // A number may sit in punctuation: "(0.000…01" or "1e308,".
         let core = word.trim_end_matches(|c: char| !c.is_ascii_alphanumeric());
+        let lead = core.len()
+            - core
+                .trim_start_matches(['(', '[', '{', '"', '\'', '='])
+                .len();
         if chars > 24
-            && let Ok(v) = core.parse::<f64>()
+            && let Ok(v) = core[lead..].parse::<f64>()
         {
+            out.push_str(&core[..lead]);
             out.push_str(&format!("{v:e}"));
             out.push_str(&word[core.len()..]);
         } else if chars > MAX_WORD {
@@ -50,6 +56,11 @@ mod readable_tests {
         assert!(s.len() < 100, "{s}");
         assert!(s.ends_with("…(50000002 characters) x"), "{s}");
         assert_eq!(readable("must be > 0 s, got -1"), "must be > 0 s, got -1");
+        let tiny = 3.0 / 1e308_f64;
+        assert_eq!(
+            readable(&format!("({tiny} periods)")),
+            format!("({tiny:e} periods)")
+        );
     }
 }
 

@@ -295,8 +295,12 @@ impl Transport {
         self
     }
 
-    /// Checks what can be checked before starting (interface exists, raw socket permitted).
-    fn preflight(&self) -> Result<(), Error> {
+    /// Checks what can be checked before starting (interface exists, raw socket permitted),
+    /// so that a mistyped interface is reported before anything else is set up.
+    ///
+    /// # Errors
+    /// [`Error::InvalidInterface`] or the OS error of opening the socket.
+    pub fn preflight(&self) -> Result<(), Error> {
         match &self.kind {
             Kind::RawSocket { interface } => RawSocket::open(interface).map(drop),
             Kind::Custom(_) => Ok(()),
