@@ -287,6 +287,12 @@ fn analysis_options_that_make_an_estimate_meaningless_are_refused() {
         let line = fails(&["analyze", flag, "0"], 2);
         assert!(line.contains(flag), "{line}");
     }
+    // A stride of a whole cycle or more evaluates a single point.
+    let line = fails(&["analyze", "--stride", "3000"], 2);
+    assert!(
+        line.contains("--stride") && line.contains("3000 samples"),
+        "{line}"
+    );
 }
 
 #[test]

@@ -414,6 +414,16 @@ pub fn analyze_cancellable(
     let stop = || cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed));
     let lin = LinearCycle::new(cfg)?;
     let n = lin.samples;
+    if options.stride_samples >= n {
+        return Err(Error::flag(
+            "stride",
+            format!(
+                "must be below the cycle's {n} samples, got {} (a larger stride evaluates the \
+                 cycle at t = 0 only)",
+                options.stride_samples
+            ),
+        ));
+    }
     let ts = lin.ts_s;
     let ilc_cfg = cfg.ilc.to_ilc(ts);
     let law_op = LawOperator::new(&ilc_cfg, n)?;
