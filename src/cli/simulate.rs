@@ -329,22 +329,11 @@ struct MetricsCsv {
 
 impl MetricsCsv {
     fn create(path: &std::path::Path) -> Result<Self, Error> {
-        let write_err = |p: &std::path::Path, e: &std::io::Error| Error::Write {
-            path: p.display().to_string(),
+        super::check_output(path)?;
+        let file = std::fs::File::create(path).map_err(|e| Error::Write {
+            path: path.display().to_string(),
             reason: e.to_string(),
-        };
-        if path.is_dir() {
-            return Err(Error::Write {
-                path: path.display().to_string(),
-                reason: "is a directory (name a file)".to_owned(),
-            });
-        }
-        if let Some(dir) = path.parent()
-            && !dir.as_os_str().is_empty()
-        {
-            std::fs::create_dir_all(dir).map_err(|e| write_err(dir, &e))?;
-        }
-        let file = std::fs::File::create(path).map_err(|e| write_err(path, &e))?;
+        })?;
         let mut csv = Self {
             path: path.to_path_buf(),
             out: std::io::BufWriter::new(file),
