@@ -1,4 +1,4 @@
-//! `fourbar.analyze`: the convergence analysis of `fourbar analyze` (issue 3), configured like
+//! `fourbar.analyze`: the convergence analysis of `fourbar analyze`, configured like
 //! `fourbar.simulate`, returned as nested Python data plus the text report.
 
 use fourbar::analysis::{AnalysisOptions, analyze};
