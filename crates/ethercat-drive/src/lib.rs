@@ -20,6 +20,8 @@ pub mod cia402;
 pub mod error;
 #[cfg(feature = "std")]
 pub mod master;
+#[cfg(feature = "std")]
+mod packet;
 pub mod pdo;
 #[cfg(feature = "std")]
 pub mod slave;

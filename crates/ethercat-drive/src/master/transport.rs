@@ -14,6 +14,7 @@
 //! to end. A failed send (link down) is counted and retried after a pause, never fatal.
 
 use crate::error::Error;
+use crate::packet::{OpenError, PacketSocket, Received};
 use ethercrab::{PduRx, PduTx};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::sync::Arc;
@@ -302,7 +303,7 @@ impl Transport {
     /// [`Error::InvalidInterface`] or the OS error of opening the socket.
     pub fn preflight(&self) -> Result<(), Error> {
         match &self.kind {
-            Kind::RawSocket { interface } => RawSocket::open(interface).map(drop),
+            Kind::RawSocket { interface } => open_socket(interface).map(drop),
             Kind::Custom(_) => Ok(()),
         }
     }
@@ -397,130 +398,26 @@ impl TxRxThread {
     }
 }
 
-/// EtherCAT EtherType.
-const ETHERTYPE_ETHERCAT: u16 = 0x88A4;
 /// Longest wait of the loop in `poll`, so an exit request is seen promptly.
 const POLL_MS: i32 = 2;
 /// Pause after a refused send before frames are offered to the interface again.
 const SEND_BACKOFF: Duration = Duration::from_millis(1);
 
-fn os_error(what: &'static str) -> Error {
-    Error::Os {
-        what,
-        kind: std::io::Error::last_os_error().kind(),
-    }
-}
-
-/// A non-blocking AF_PACKET socket bound to one interface for EtherCAT frames.
-struct RawSocket {
-    fd: OwnedFd,
-    ifindex: i32,
-}
-
-impl RawSocket {
-    fn open(interface: &str) -> Result<Self, Error> {
-        let name = std::ffi::CString::new(interface).map_err(|_| Error::InvalidInterface {
-            reason: "interface name contains a NUL byte",
-        })?;
-        // SAFETY: `name` is a valid NUL-terminated string for the duration of the call.
-        let ifindex = unsafe { libc::if_nametoindex(name.as_ptr()) };
-        if ifindex == 0 {
-            return Err(Error::InvalidInterface {
-                reason: "no network interface with this name",
-            });
-        }
-        let proto = ETHERTYPE_ETHERCAT.to_be();
-        // SAFETY: plain socket(2) call; the result is checked before use.
-        let raw = unsafe {
-            libc::socket(
-                libc::AF_PACKET,
-                libc::SOCK_RAW | libc::SOCK_NONBLOCK | libc::SOCK_CLOEXEC,
-                i32::from(proto),
-            )
-        };
-        if raw < 0 {
-            return Err(os_error(
-                "opening a raw EtherCAT socket (needs root or CAP_NET_RAW)",
-            ));
-        }
-        // SAFETY: `raw` is a fresh, valid descriptor that nothing else owns.
-        let fd = unsafe { OwnedFd::from_raw_fd(raw) };
-        // SAFETY: sockaddr_ll is plain data; all-zero is a valid starting value.
-        let mut addr: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
-        addr.sll_family = libc::AF_PACKET as u16;
-        addr.sll_protocol = proto;
-        #[allow(clippy::cast_possible_wrap)]
-        let ifindex = ifindex as i32;
-        addr.sll_ifindex = ifindex;
-        // SAFETY: `addr` is a valid sockaddr_ll and the length matches it.
-        let rc = unsafe {
-            libc::bind(
-                fd.as_raw_fd(),
-                (&raw const addr).cast::<libc::sockaddr>(),
-                std::mem::size_of::<libc::sockaddr_ll>() as libc::socklen_t,
-            )
-        };
-        if rc < 0 {
-            return Err(os_error("binding the raw EtherCAT socket"));
-        }
-        Ok(Self { fd, ifindex })
-    }
-
-    /// One incoming frame if there is one (`Ok(None)`: none now, or one this host sent).
-    fn try_recv(&self, buf: &mut [u8]) -> std::io::Result<Option<usize>> {
-        // SAFETY: zeroed sockaddr_ll is valid; recvfrom writes at most `len` bytes.
-        let mut from: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
-        let mut len = std::mem::size_of::<libc::sockaddr_ll>() as libc::socklen_t;
-        // SAFETY: `buf` is valid for `buf.len()` bytes, `from`/`len` describe a valid address.
-        let got = unsafe {
-            libc::recvfrom(
-                self.fd.as_raw_fd(),
-                buf.as_mut_ptr().cast(),
-                buf.len(),
-                libc::MSG_DONTWAIT,
-                (&raw mut from).cast::<libc::sockaddr>(),
-                &raw mut len,
-            )
-        };
-        if got < 0 {
-            let e = std::io::Error::last_os_error();
-            return match e.kind() {
-                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted => Ok(None),
-                _ => Err(e),
-            };
-        }
-        if from.sll_pkttype == libc::PACKET_OUTGOING {
-            return Ok(Some(0));
-        }
-        #[allow(clippy::cast_sign_loss)]
-        Ok(Some(got as usize))
-    }
-
-    fn send(&self, frame: &[u8]) -> std::io::Result<()> {
-        // SAFETY: zeroed sockaddr_ll is valid; fields set below.
-        let mut to: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
-        to.sll_family = libc::AF_PACKET as u16;
-        to.sll_protocol = ETHERTYPE_ETHERCAT.to_be();
-        to.sll_ifindex = self.ifindex;
-        to.sll_halen = 6;
-        let k = frame.len().min(6);
-        to.sll_addr[..k].copy_from_slice(&frame[..k]);
-        // SAFETY: `frame` valid for its length; `to` is a valid sockaddr_ll.
-        let rc = unsafe {
-            libc::sendto(
-                self.fd.as_raw_fd(),
-                frame.as_ptr().cast(),
-                frame.len(),
-                libc::MSG_DONTWAIT,
-                (&raw const to).cast::<libc::sockaddr>(),
-                std::mem::size_of::<libc::sockaddr_ll>() as libc::socklen_t,
-            )
-        };
-        if rc < 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-        Ok(())
-    }
+/// The non-blocking raw socket of the TX/RX loop, its failures as the master's errors.
+fn open_socket(interface: &str) -> Result<PacketSocket, Error> {
+    PacketSocket::open(interface, true).map_err(|e| match e {
+        OpenError::NoSuchInterface => Error::InvalidInterface {
+            reason: "no network interface with this name",
+        },
+        OpenError::Socket(e) => Error::Os {
+            what: "opening a raw EtherCAT socket (needs root or CAP_NET_RAW)",
+            kind: e.kind(),
+        },
+        OpenError::Bind(e) => Error::Os {
+            what: "binding the raw EtherCAT socket",
+            kind: e.kind(),
+        },
+    })
 }
 
 /// ethercrab's TX waker: makes the loop's eventfd readable so `poll` returns at once.
@@ -543,7 +440,7 @@ fn raw_loop(
     mut tx: PduTx<'static>,
     mut replies: Replies<'static>,
 ) -> Result<(), String> {
-    let socket = RawSocket::open(interface).map_err(|e| e.to_string())?;
+    let socket = open_socket(interface).map_err(|e| e.to_string())?;
     // SAFETY: plain eventfd(2) call; the result is checked before use.
     let efd = unsafe { libc::eventfd(0, libc::EFD_NONBLOCK | libc::EFD_CLOEXEC) };
     if efd < 0 {
@@ -565,7 +462,7 @@ fn raw_loop(
                 let r = frame.send_blocking(|data| {
                     replies.sent(data);
                     socket
-                        .send(data)
+                        .send(data, true)
                         .map(|()| data.len())
                         .map_err(|_| ethercrab::error::Error::SendFrame)
                 });
@@ -580,10 +477,10 @@ fn raw_loop(
         }
         let mut receive_error = false;
         loop {
-            match socket.try_recv(&mut buf) {
-                Ok(None) => break,
-                Ok(Some(0)) => {}
-                Ok(Some(n)) => {
+            match socket.recv(&mut buf, true) {
+                Ok(Received::Nothing) => break,
+                Ok(Received::Own | Received::Frame(0)) => {}
+                Ok(Received::Frame(n)) => {
                     replies.deliver(&buf[..n]);
                 }
                 Err(_) => {
@@ -595,7 +492,7 @@ fn raw_loop(
         }
         let mut fds = [
             libc::pollfd {
-                fd: socket.fd.as_raw_fd(),
+                fd: socket.raw_fd(),
                 events: libc::POLLIN,
                 revents: 0,
             },
