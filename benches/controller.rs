@@ -12,13 +12,13 @@ use common::group;
 use criterion::measurement::Measurement;
 use criterion::{Criterion, criterion_group, criterion_main};
 use fourbar::config::Config;
-use fourbar::controller::Controller;
+use fourbar::controller;
 use fourbar::core::{Integrator, Plant};
 use fourbar::runner::{RunOptions, controller_model, plant_model, run};
 
 fn controller_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     let cfg = Config::default();
-    let mut ctrl = Controller::new(controller_model(&cfg).unwrap(), &cfg, 1).unwrap();
+    let mut ctrl = controller::build(controller_model(&cfg).unwrap(), &cfg).unwrap();
     let n = ctrl.samples_per_cycle();
     // Measurements along the cycle: the desired state plus a small tracking error.
     let meas: Vec<(f64, f64)> = (0..n)
@@ -50,7 +50,7 @@ fn closed_loop_sample<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     // plant's state, the plant stepped under its torque, the state fed back to the next
     // sample (so this is the latency of one sample, which is what the scenario adds up).
     let cfg = Config::default();
-    let mut ctrl = Controller::new(controller_model(&cfg).unwrap(), &cfg, 1).unwrap();
+    let mut ctrl = controller::build(controller_model(&cfg).unwrap(), &cfg).unwrap();
     let n = ctrl.samples_per_cycle();
     let mut plant = Plant::new(
         plant_model(&cfg).unwrap(),

@@ -5,7 +5,7 @@
 //!
 //! `cargo bench --bench instructions -- ROUTINE N` with ROUTINE one of `model`
 //! (`FourBarModel::reduced`), `imported` (`PlanarModel::reduced` of examples/fourbar.urdf),
-//! `ct` (`ComputedTorque::step`), `controller` (`Controller::step`) and `scenario` (N
+//! `ct` (`ComputedTorque::evaluate`), `controller` (`Controller::step`) and `scenario` (N
 //! iterations of the thesis scenario, 3000 samples each). Without a routine (as
 //! `cargo bench` runs every bench binary) it prints this usage and exits successfully.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
@@ -17,8 +17,7 @@ use std::process::ExitCode;
 
 use common::{STATES, cycle_states};
 use fourbar::config::Config;
-use fourbar::controller::Controller;
-use fourbar::core::control::{ComputedTorque, CtOptions, PidGains};
+use fourbar::core::control::{ComputedTorque, PidGains};
 use fourbar::core::params::RobotParams;
 use fourbar::core::trajectory::{IlcCycle, Trajectory};
 use fourbar::core::{FourBarModel, Model};
@@ -81,20 +80,16 @@ fn main() -> ExitCode {
                 .collect();
             let model =
                 FourBarModel::new(RobotParams::THESIS.with_link1_inertia_offset(0.001)).unwrap();
-            let mut ct = ComputedTorque::new(
-                model,
-                PidGains::pid_from_response_time(0.25),
-                CtOptions::default(),
-            );
+            let ct = ComputedTorque::new(model, PidGains::pid_from_response_time(0.25));
             repeat(n, |k| {
                 let j = k & (STATES - 1);
                 let (th, thd, _) = states[j];
-                black_box(ct.step(&refs[j], th, thd, 1e-3).unwrap());
+                black_box(ct.evaluate(&refs[j], th, thd, 0.0).unwrap());
             });
         }
         "controller" => {
             let cfg = Config::default();
-            let mut ctrl = Controller::new(controller_model(&cfg).unwrap(), &cfg, 1).unwrap();
+            let mut ctrl = fourbar::controller::build(controller_model(&cfg).unwrap(), &cfg).unwrap();
             let samples = ctrl.samples_per_cycle();
             let mut i = 0usize;
             repeat(n, |k| {

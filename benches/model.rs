@@ -13,7 +13,7 @@ use std::hint::black_box;
 use common::{STATES, cycle_states, group};
 use criterion::measurement::Measurement;
 use criterion::{Criterion, criterion_group, criterion_main};
-use fourbar::core::control::{ComputedTorque, CtOptions, PidGains};
+use fourbar::core::control::{ComputedTorque, PidGains};
 use fourbar::core::params::RobotParams;
 use fourbar::core::trajectory::{IlcCycle, Setpoint, Trajectory};
 use fourbar::core::{FourBarModel, Integrator, Model, Plant};
@@ -85,20 +85,16 @@ fn computed_torque<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     // The thesis controller: perturbed model (+0.001 kg·m² on link 1), PID with Tr = 0.25 s.
     let perturbed =
         FourBarModel::new(RobotParams::THESIS.with_link1_inertia_offset(0.001)).unwrap();
-    let mut ct = ComputedTorque::new(
-        perturbed,
-        PidGains::pid_from_response_time(0.25),
-        CtOptions::default(),
-    );
+    let ct = ComputedTorque::new(perturbed, PidGains::pid_from_response_time(0.25));
     let mut j = 0usize;
     c.benchmark_group(group("ct", cpu)).bench_function(
-        "one ComputedTorque::step: PID on the error, perturbed model at the measured state, τ = M̄u + F̄, integral update",
+        "one ComputedTorque::evaluate: PID on the error, perturbed model at the measured state, τ = M̄u + F̄",
         |b| {
             b.iter(|| {
                 j = (j + 1) & (STATES - 1);
                 let (th, thd, _) = states[j];
                 black_box(
-                    ct.step(black_box(&refs[j]), black_box(th), black_box(thd), 1e-3)
+                    ct.evaluate(black_box(&refs[j]), black_box(th), black_box(thd), 0.0)
                         .unwrap(),
                 )
             });

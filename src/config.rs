@@ -63,17 +63,7 @@ pub enum CtLaw {
     Pd,
 }
 
-/// What to do with the PID integral when the torque saturates.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum AntiWindup {
-    /// Integrate always.
-    None,
-    /// Conditional integration: stop integrating while the torque is saturated and the error
-    /// would drive it further into saturation.
-    #[default]
-    Conditional,
-}
+pub use fourbar_core::AntiWindup;
 
 /// The computed-torque controller.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -705,16 +695,7 @@ pub const MAX_SUBSTEPS: u32 = 10_000;
 /// # Errors
 /// A reason string when the cycle is not a whole number of periods (to 1e-9 relative).
 pub fn samples_per_cycle(cycle_s: f64, period_s: f64) -> Result<usize, String> {
-    let n = cycle_s / period_s;
-    let rounded = n.round();
-    if !(n.is_finite() && rounded >= 2.0 && (n - rounded).abs() <= 1e-9 * rounded) {
-        return Err(format!(
-            "the cycle of {cycle_s} s is not a whole number (>= 2) of control periods of {period_s} s ({n} periods)"
-        ));
-    }
-    // `rounded` is finite, >= 2 and far below usize::MAX for any real experiment.
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-    Ok(rounded as usize)
+    fourbar_core::controller::samples_per_cycle(cycle_s, period_s).map_err(|e| e.to_string())
 }
 
 /// The dotted config field an `ilc` crate error is about.

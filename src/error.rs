@@ -169,6 +169,12 @@ pub fn read_text(path: &std::path::Path) -> Result<String, Error> {
     })
 }
 
+impl From<fourbar_core::ControlError> for Error {
+    fn from(e: fourbar_core::ControlError) -> Self {
+        crate::controller::control_error(&e)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -21,7 +21,6 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use fourbar_core::integrate::Integrator;
 use fourbar_core::params::RobotParams;
 use fourbar_core::{FourBarModel, Model, ModelError, Plant};
 use rand::SeedableRng;
@@ -29,7 +28,7 @@ use rand_distr::{Distribution, Normal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::config::{Config, Operation, Timing};
-use crate::controller::{Controller, CycleSummary, ScaledModel, StepOutput};
+use crate::controller::{CycleSummary, ScaledModel, StepOutput};
 use crate::error::Error;
 
 /// How to run (what the configuration does not say).
@@ -523,13 +522,7 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
     let substeps = sim.substeps.max(1) as usize;
     #[allow(clippy::cast_precision_loss)]
     let h = period_s / substeps as f64;
-    // RK4 stages fall on half steps; other methods read the trajectory directly off-grid.
-    let points_per_sample = match (sim.timing, sim.integrator) {
-        (Timing::Sampled, _) => 1,
-        (Timing::Continuous, Integrator::Rk4) => 2 * substeps,
-        (Timing::Continuous, _) => 1,
-    };
-    let mut ctrl = Controller::new(controller_model, cfg, points_per_sample)?;
+    let mut ctrl = crate::controller::build(controller_model, cfg)?;
     let n = ctrl.samples_per_cycle();
     let iterations = sim.iterations as usize;
     let theta0 = ctrl.desired(0).pos_rad;
@@ -657,7 +650,7 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
                                         .tau_link_nm
                                         .clamp(-motor_limit_link_nm, motor_limit_link_nm);
                                     let acc = model.forward_dynamics(y[0], y[1], tau)?;
-                                    Ok([y[1], acc, ctrl_ref.integral_rate(&o, ym)])
+                                    Ok([y[1], acc, o.integral_rate_rad])
                                 },
                                 t0,
                                 &x,

@@ -20,13 +20,12 @@
 // Small dense matrix algebra reads most plainly with row/column indices.
 #![allow(clippy::needless_range_loop)]
 
-use fourbar_core::control::{CtOptions, PidGains};
 use fourbar_core::trajectory::{Setpoint, Trajectory};
-use fourbar_core::{ComputedTorque, Model, ModelError};
+use fourbar_core::{Model, ModelError};
 use ilc::{Complex, Edge, Injection};
 
-use crate::config::{AntiWindup, Config, Timing, samples_per_cycle};
-use crate::controller::gains_of;
+use crate::config::{Config, Timing};
+use crate::controller::Controller;
 use crate::error::Error;
 
 /// Dimension of the linearised state.
@@ -104,14 +103,12 @@ fn fd_step(x: f64) -> f64 {
     1e-6 * x.abs().max(1.0)
 }
 
-/// What the linearisation needs of the loop: the plant, the controller and the limits.
+/// What the linearisation needs of the loop: the plant, the controller the runner runs, and
+/// the plant's motor limit.
 struct Loop<P, C: Model> {
     plant: P,
-    ct: ComputedTorque<C>,
-    gains: PidGains,
-    ctrl_limit_nm: f64,
+    ctrl: Box<Controller<C>>,
     motor_limit_nm: f64,
-    anti_windup: AntiWindup,
 }
 
 /// Controller output at one measured state, with its partials.
@@ -130,8 +127,9 @@ struct CtLin {
 }
 
 impl<P: Model, C: Model> Loop<P, C> {
-    /// The controller at a measured state with a parallel feedforward `ff_nm` (added before
-    /// the clamps, as the runner's controller does).
+    /// The controller's command ([`Controller::command`], the step's own law, limit and
+    /// anti-windup) at a measured state with a parallel feedforward `ff_nm`, then the motor's
+    /// limit, with its partials.
     fn ct(
         &self,
         reference: &Setpoint,
@@ -140,15 +138,12 @@ impl<P: Model, C: Model> Loop<P, C> {
         z: f64,
         ff_nm: f64,
     ) -> Result<CtLin, ModelError> {
-        let terms = self.ct.evaluate(reference, theta, theta_d, z)?;
-        let unsat = terms.tau_link_unsat_nm + ff_nm;
-        let tau_c = unsat.clamp(-self.ctrl_limit_nm, self.ctrl_limit_nm);
-        let tau = tau_c.clamp(-self.motor_limit_nm, self.motor_limit_nm);
+        let c = self.ctrl.command(reference, ff_nm, theta, theta_d, z)?;
+        let unsat = c.terms.tau_link_unsat_nm + ff_nm;
+        let tau = c.tau_link_nm.clamp(-self.motor_limit_nm, self.motor_limit_nm);
         let saturated = tau != unsat;
-        let e = reference.pos_rad - theta;
-        // The runner's conditional anti-windup looks at the controller's clamp only.
-        let hold_integral =
-            self.anti_windup == AntiWindup::Conditional && tau_c != unsat && e * tau_c > 0.0;
+        // Anti-windup looks at the controller's limit only (the motor's is the plant's).
+        let hold_integral = c.integral_held;
         if saturated {
             return Ok(CtLin {
                 tau_nm: tau,
@@ -160,10 +155,14 @@ impl<P: Model, C: Model> Loop<P, C> {
                 hold_integral,
             });
         }
-        let m = terms.mass_kgm2;
-        let g = &self.gains;
+        let m = c.terms.mass_kgm2;
+        let g = self.ctrl.gains();
         let eval = |th: f64, thd: f64| -> Result<f64, ModelError> {
-            Ok(self.ct.evaluate(reference, th, thd, z)?.tau_link_unsat_nm)
+            Ok(self
+                .ctrl
+                .command(reference, ff_nm, th, thd, z)?
+                .terms
+                .tau_link_unsat_nm)
         };
         let (h1, h2) = (fd_step(theta), fd_step(theta_d));
         let d_theta = (eval(theta + h1, theta_d)? - eval(theta - h1, theta_d)?) / (2.0 * h1);
@@ -206,28 +205,17 @@ impl LinearCycle {
         cfg.validate()?;
         let (plant, ctrl) = crate::models::plant_and_controller(cfg)?;
         let ratio = plant.transmission_ratio();
-        let gains = gains_of(cfg);
+        let ctrl = crate::controller::build(ctrl, cfg)?;
         let sim = &cfg.simulation;
         let ts = sim.period_s;
-        let n = samples_per_cycle(cfg.trajectory.period_s(), ts)
-            .map_err(|reason| Error::field("simulation.period_s", reason))?;
+        let n = ctrl.samples_per_cycle();
         let lp = Loop {
-            ct: ComputedTorque::new(
-                ctrl,
-                gains,
-                CtOptions {
-                    torque_limit_link_nm: None,
-                    ..CtOptions::default()
-                },
-            ),
+            ctrl,
             plant,
-            gains,
-            ctrl_limit_nm: cfg.controller.torque_limit_link_nm.unwrap_or(f64::INFINITY),
             motor_limit_nm: sim
                 .plant
                 .motor_torque_limit_nm
                 .map_or(f64::INFINITY, |l| l * ratio),
-            anti_windup: cfg.controller.anti_windup,
         };
         let delay = sim.plant.one_sample_delay && sim.timing == Timing::Sampled;
         let kc = if cfg.ilc.law == crate::config::LawKind::None {

@@ -380,11 +380,11 @@ impl fmt::Display for RtSummary {
 /// The controller of `cfg` (its model with the configured model error), sampled timing.
 ///
 /// # Errors
-/// [`Error::Config`] as [`Controller::new`].
+/// [`Error::Config`] as [`crate::controller::build`].
 pub fn controller_for(
     cfg: &Config,
-) -> Result<Controller<ScaledModel<crate::models::AnyModel>>, Error> {
-    Controller::new(crate::models::controller_model(cfg)?, cfg, 1)
+) -> Result<Box<Controller<ScaledModel<crate::models::AnyModel>>>, Error> {
+    crate::controller::build(crate::models::controller_model(cfg)?, cfg)
 }
 
 fn watchdog_event(s: &crate::controller::CycleSummary) -> WatchdogEvent {
@@ -405,7 +405,7 @@ fn watchdog_event(s: &crate::controller::CycleSummary) -> WatchdogEvent {
 #[allow(clippy::too_many_lines)]
 pub fn run_loop<M: fourbar_core::Model, D: Drive>(
     cfg: &Config,
-    mut ctrl: Controller<M>,
+    mut ctrl: Box<Controller<M>>,
     drive: &mut D,
     opts: &RtOptions,
     mut log: Option<&mut LogSender>,
@@ -544,7 +544,7 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
         let summary = match ctrl.end_cycle() {
             Ok(s) => s,
             Err(e) => {
-                model_failure = Some(e);
+                model_failure = Some(e.into());
                 break 'outer;
             }
         };

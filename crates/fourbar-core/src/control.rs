@@ -57,31 +57,6 @@ impl PidGains {
     }
 }
 
-/// What the sampled controller does with the error integral while the torque saturates.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(rename_all = "lowercase"))]
-pub enum AntiWindup {
-    /// Always integrate.
-    #[default]
-    None,
-    /// Conditional integration: do not integrate on a step whose torque saturated, so the
-    /// integral cannot wind up while the actuator is at its limit.
-    Clamp,
-}
-
-/// Options of the computed-torque law.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
-pub struct CtOptions {
-    /// Symmetric link-side torque limit, N·m: the output is clamped to ±|limit|. `None`: no
-    /// limit.
-    pub torque_limit_link_nm: Option<f64>,
-    /// Integral handling under saturation (sampled [`ComputedTorque::step`] only).
-    pub anti_windup: AntiWindup,
-}
-
 /// Every term of one computed-torque evaluation.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -102,42 +77,28 @@ pub struct CtTerms {
     pub bias_nm: f64,
     /// Model friction compensation at the measured θ̇1, N·m.
     pub friction_nm: f64,
-    /// τ = M̄ u + F̄ + τ_f before saturation (eq 2.76), N·m, link side.
+    /// τ = M̄ u + F̄ + τ_f (eq 2.76), N·m, link side, before any feedforward or torque limit
+    /// ([`crate::controller::Saturation`] applies the limit).
     pub tau_link_unsat_nm: f64,
-    /// τ after saturation, N·m, link side: the command to apply.
-    pub tau_link_nm: f64,
-    /// True if the limit clipped the torque.
-    pub saturated: bool,
 }
 
-/// The computed-torque controller over any [`Model`] (exact or perturbed).
-///
-/// [`ComputedTorque::evaluate`] is a pure function of the state and the error integral, for
-/// "continuous" use inside an integrator, where ∫e is an extra ODE state. [`ComputedTorque::step`]
-/// is the sampled controller: it evaluates with the stored integral, then advances it by
-/// e·dt (forward Euler, as a sampled PID does), subject to the anti-windup rule.
+/// The computed-torque law over any [`Model`] (exact or perturbed): a pure function of the
+/// reference, the measured state and the error integral. The integral, the torque limit and
+/// the learned correction belong to [`crate::controller::Controller`].
 #[derive(Clone, Copy, Debug)]
 pub struct ComputedTorque<M: Model> {
     model: M,
     gains: PidGains,
-    options: CtOptions,
-    integral_rad_s: f64,
 }
 
 impl<M: Model> ComputedTorque<M> {
-    /// A controller with a zero error integral.
-    pub fn new(model: M, gains: PidGains, options: CtOptions) -> Self {
-        Self {
-            model,
-            gains,
-            options,
-            integral_rad_s: 0.0,
-        }
+    /// The law with these gains over `model`.
+    pub const fn new(model: M, gains: PidGains) -> Self {
+        Self { model, gains }
     }
 
     /// The law at one state: `reference` is (θd, θ̇d, θ̈d), `theta1_rad`/`theta1d_rad_s` the
-    /// measurement, `integral_rad_s` = ∫(θd − θ1)dt (rad·s). Does not touch the stored
-    /// integral.
+    /// measurement, `integral_rad_s` = ∫(θd − θ1)dt (rad·s).
     ///
     /// # Errors
     /// [`ModelError::NonFinite`] for a non-finite reference or integral; any error of the model
@@ -167,20 +128,6 @@ impl<M: Model> ComputedTorque<M> {
         let u_rad_s2 = acc_ff_rad_s2 + p_rad_s2 + i_rad_s2 + d_rad_s2;
         let r = self.model.reduced(theta1_rad, theta1d_rad_s)?;
         // eq 2.76 with the model friction compensated as well.
-        let tau_link_unsat_nm = r.torque_nm(u_rad_s2);
-        let (tau_link_nm, saturated) = match self.options.torque_limit_link_nm {
-            Some(limit) => {
-                let limit = limit.abs();
-                if tau_link_unsat_nm > limit {
-                    (limit, true)
-                } else if tau_link_unsat_nm < -limit {
-                    (-limit, true)
-                } else {
-                    (tau_link_unsat_nm, false)
-                }
-            }
-            None => (tau_link_unsat_nm, false),
-        };
         Ok(CtTerms {
             acc_ff_rad_s2,
             p_rad_s2,
@@ -190,66 +137,18 @@ impl<M: Model> ComputedTorque<M> {
             mass_kgm2: r.mass_kgm2,
             bias_nm: r.bias_nm,
             friction_nm: r.friction_nm,
-            tau_link_unsat_nm,
-            tau_link_nm,
-            saturated,
+            tau_link_unsat_nm: r.torque_nm(u_rad_s2),
         })
     }
 
-    /// One sampled step: evaluate with the stored integral, then integrate the error over
-    /// `dt_s` unless [`AntiWindup::Clamp`] is set and this step saturated. On error the
-    /// stored integral is left unchanged.
-    ///
-    /// # Errors
-    /// As [`ComputedTorque::evaluate`]; [`ModelError::NonFinite`] for a non-finite `dt_s`.
-    pub fn step(
-        &mut self,
-        reference: &Setpoint,
-        theta1_rad: f64,
-        theta1d_rad_s: f64,
-        dt_s: f64,
-    ) -> Result<CtTerms, ModelError> {
-        if !dt_s.is_finite() {
-            return Err(ModelError::NonFinite);
-        }
-        let terms = self.evaluate(reference, theta1_rad, theta1d_rad_s, self.integral_rad_s)?;
-        let hold = terms.saturated && self.options.anti_windup == AntiWindup::Clamp;
-        if !hold {
-            self.integral_rad_s += (reference.pos_rad - theta1_rad) * dt_s;
-        }
-        Ok(terms)
-    }
-
-    /// Zeroes the error integral.
-    pub fn reset(&mut self) {
-        self.integral_rad_s = 0.0;
-    }
-
-    /// The stored error integral ∫(θd − θ1)dt, rad·s.
-    #[must_use]
-    pub fn integral_rad_s(&self) -> f64 {
-        self.integral_rad_s
-    }
-
-    /// Sets the stored error integral, rad·s.
-    pub fn set_integral(&mut self, integral_rad_s: f64) {
-        self.integral_rad_s = integral_rad_s;
-    }
-
     /// The controller's model.
-    pub fn model(&self) -> &M {
+    pub const fn model(&self) -> &M {
         &self.model
     }
 
     /// The gains.
     #[must_use]
-    pub fn gains(&self) -> &PidGains {
+    pub const fn gains(&self) -> &PidGains {
         &self.gains
-    }
-
-    /// The options.
-    #[must_use]
-    pub fn options(&self) -> &CtOptions {
-        &self.options
     }
 }

@@ -9,7 +9,10 @@
 //!   Lagrange–d'Alembert projection (thesis eq 2.42–2.64, corrected), implementing [`Model`].
 //! - [`trajectory`]: the seventh-degree rest-to-rest move ([`Poly7`]) and the ILC cycle
 //!   ([`IlcCycle`]).
-//! - [`control`]: PD/PID computed torque ([`ComputedTorque`]) returning every term.
+//! - [`control`]: the PD/PID computed-torque law ([`ComputedTorque`]) returning every term.
+//! - [`controller`]: the controller that runs ([`Controller`]): reference table, learned
+//!   correction (the `ilc` crate), computed torque, saturation with anti-windup, the
+//!   between-cycle update — in fixed storage, constructible in place.
 //! - [`integrate`]: fixed-step RK4 and eighth-order Runge–Kutta ([`Integrator`]).
 //! - [`plant`]: the simulated robot ([`Plant`]).
 //!
@@ -19,8 +22,8 @@
 //!
 //! ```
 //! use fourbar_core::{
-//!     ComputedTorque, CtOptions, FourBarModel, Integrator, Model, PidGains, Plant, Poly7,
-//!     RobotParams, Trajectory,
+//!     ComputedTorque, FourBarModel, Integrator, Model, PidGains, Plant, Poly7, RobotParams,
+//!     Trajectory,
 //! };
 //!
 //! // Thesis 5.1.2: Tr = 0.25 s gives λ = 25.08, Kp = 3λ², Ki = λ³, Kd = 3λ.
@@ -46,13 +49,13 @@
 //! assert!((pos.theta3_rad - libm::acos(cos_theta3)).abs() < 1e-14);
 //!
 //! // Computed torque with the exact model holds the plant on the reference.
-//! let ct = ComputedTorque::new(model, gains, CtOptions::default());
+//! let ct = ComputedTorque::new(model, gains);
 //! let mut plant = Plant::new(model, 0.0, Integrator::Rk8);
 //! let dt = 1e-3;
 //! for k in 0..500 {
 //!     let r = mv.sample(k as f64 * dt);
 //!     let terms = ct.evaluate(&r, plant.theta1_rad, plant.theta1d_rad_s, 0.0)?;
-//!     plant.step(terms.tau_link_nm, dt)?;
+//!     plant.step(terms.tau_link_unsat_nm, dt)?;
 //! }
 //! assert!((plant.theta1_rad - core::f64::consts::PI).abs() < 1e-3);
 //! assert_eq!(model.motor_torque_nm(0.04), 0.01); // 1:4 pulley
@@ -61,7 +64,11 @@
 #![no_std]
 #![warn(missing_docs)]
 
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
 pub mod control;
+pub mod controller;
 pub mod dynamics;
 pub mod error;
 pub mod integrate;
@@ -71,7 +78,11 @@ pub mod params;
 pub mod plant;
 pub mod trajectory;
 
-pub use control::{AntiWindup, ComputedTorque, CtOptions, CtTerms, PidGains};
+pub use control::{ComputedTorque, CtTerms, PidGains};
+pub use controller::{
+    AntiWindup, Command, ControlError, Controller, ControllerSettings, CycleSummary, Saturation,
+    StepOutput,
+};
 pub use dynamics::FourBarModel;
 pub use error::ModelError;
 pub use integrate::Integrator;

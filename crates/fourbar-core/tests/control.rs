@@ -1,10 +1,11 @@
-//! Computed torque: gains of thesis 5.1.2, the terms it reports, saturation and anti-windup,
-//! and closed-loop tracking on the simulated plant.
+//! The computed-torque law: gains of thesis 5.1.2, the terms it reports, and closed-loop
+//! tracking on the simulated plant. The sampled controller around it (integral, saturation,
+//! learning) is tested in `controller.rs`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use fourbar_core::{
-    AntiWindup, ComputedTorque, CtOptions, FourBarModel, IlcCycle, Integrator, Model, ModelError,
-    PidGains, Plant, RobotParams, Setpoint, Trajectory,
+    ComputedTorque, FourBarModel, IlcCycle, Integrator, Model, ModelError, PidGains, Plant,
+    RobotParams, Setpoint, Trajectory,
 };
 
 #[test]
@@ -26,11 +27,7 @@ fn gains_match_the_thesis_numbers() {
 fn continuous_tracking_error(controller_model: FourBarModel) -> f64 {
     let plant = FourBarModel::thesis();
     let cycle = IlcCycle::default();
-    let ct = ComputedTorque::new(
-        controller_model,
-        PidGains::pid_from_response_time(0.25),
-        CtOptions::default(),
-    );
+    let ct = ComputedTorque::new(controller_model, PidGains::pid_from_response_time(0.25));
     let h = 1e-3;
     let mut x = [0.0, 0.0, 0.0];
     let mut max_err = 0.0f64;
@@ -41,7 +38,7 @@ fn continuous_tracking_error(controller_model: FourBarModel) -> f64 {
                 |t, x: &[f64; 3]| -> Result<[f64; 3], ModelError> {
                     let r = cycle.sample(t);
                     let terms = ct.evaluate(&r, x[0], x[1], x[2])?;
-                    let acc = plant.forward_dynamics(x[0], x[1], terms.tau_link_nm)?;
+                    let acc = plant.forward_dynamics(x[0], x[1], terms.tau_link_unsat_nm)?;
                     Ok([x[1], acc, r.pos_rad - x[0]])
                 },
                 t,
@@ -74,35 +71,6 @@ fn perturbed_model_leaves_a_visible_error() {
     assert!(err > 1e-5 && err < 0.1, "{err:e}");
 }
 
-/// The sampled controller at 1 kHz with the torque held over each period, on the Rk8 plant.
-#[test]
-fn sampled_loop_on_the_plant_tracks_closely() {
-    let model = FourBarModel::thesis();
-    let cycle = IlcCycle::default();
-    let mut ct = ComputedTorque::new(
-        model,
-        PidGains::pid_from_response_time(0.25),
-        CtOptions::default(),
-    );
-    let mut plant = Plant::new(model, 0.0, Integrator::Rk8);
-    let dt = 1e-3;
-    let mut max_err = 0.0f64;
-    for k in 0..3000 {
-        let r = cycle.sample(k as f64 * dt);
-        max_err = max_err.max((r.pos_rad - plant.theta1_rad).abs());
-        let terms = ct
-            .step(&r, plant.theta1_rad, plant.theta1d_rad_s, dt)
-            .unwrap();
-        plant.step(terms.tau_link_nm, dt).unwrap();
-    }
-    println!("sampled 1 kHz, exact model: max |e| = {max_err:e} rad");
-    assert!((plant.t_s - 3.0).abs() < 1e-12);
-    // The held torque lags the reference acceleration by about half a sample: an acceleration
-    // deficit of jerk·dt/2 ≈ 1 rad/s² at the jerk peaks, i.e. an error of order 1/Kp ≈ 5e-4
-    // rad. A small error, but not round-off.
-    assert!(max_err > 1e-6 && max_err < 2e-3, "{max_err:e}");
-}
-
 #[test]
 fn terms_add_up_and_use_the_model() {
     let model = FourBarModel::thesis();
@@ -111,7 +79,7 @@ fn terms_add_up_and_use_the_model() {
         ki: 10.0,
         kd: 5.0,
     };
-    let ct = ComputedTorque::new(model, g, CtOptions::default());
+    let ct = ComputedTorque::new(model, g);
     let r = Setpoint {
         pos_rad: 1.0,
         vel_rad_s: 2.0,
@@ -131,91 +99,19 @@ fn terms_add_up_and_use_the_model() {
         t.tau_link_unsat_nm,
         red.mass_kgm2 * t.u_rad_s2 + red.bias_nm + red.friction_nm
     );
-    assert_eq!(t.tau_link_nm, t.tau_link_unsat_nm);
-    assert!(!t.saturated);
 }
 
 #[test]
-fn saturation_and_anti_windup() {
-    let model = FourBarModel::thesis();
-    let g = PidGains::pid_from_response_time(0.25);
-    let r = Setpoint::rest(0.5); // large error from θ1 = 0: saturates
-    for (aw, expect_integral) in [
-        (AntiWindup::None, 10.0 * 0.5 * 1e-3),
-        (AntiWindup::Clamp, 0.0),
-    ] {
-        let mut ct = ComputedTorque::new(
-            model,
-            g,
-            CtOptions {
-                torque_limit_link_nm: Some(0.01),
-                anti_windup: aw,
-            },
-        );
-        for _ in 0..10 {
-            let t = ct.step(&r, 0.0, 0.0, 1e-3).unwrap();
-            assert!(t.saturated);
-            assert_eq!(t.tau_link_nm, 0.01);
-            assert!(t.tau_link_unsat_nm > 0.01);
-        }
-        assert!(
-            (ct.integral_rad_s() - expect_integral).abs() < 1e-15,
-            "{aw:?}"
-        );
-    }
-    // Negative side, and the limit is symmetric even if given negative.
-    let ct = ComputedTorque::new(
-        model,
-        g,
-        CtOptions {
-            torque_limit_link_nm: Some(-0.02),
-            anti_windup: AntiWindup::Clamp,
-        },
-    );
-    let t = ct.evaluate(&Setpoint::rest(-0.5), 0.0, 0.0, 0.0).unwrap();
-    assert!(t.saturated && t.tau_link_nm == -0.02);
-    // Unsaturated: Clamp integrates like None.
-    let mut ct = ComputedTorque::new(
-        model,
-        g,
-        CtOptions {
-            torque_limit_link_nm: Some(10.0),
-            anti_windup: AntiWindup::Clamp,
-        },
-    );
-    let t = ct.step(&Setpoint::rest(1e-3), 0.0, 0.0, 1e-3).unwrap();
-    assert!(!t.saturated);
-    assert_eq!(t.i_rad_s2, 0.0); // evaluated with the integral before the update
-    assert!((ct.integral_rad_s() - 1e-6).abs() < 1e-21);
-    let t2 = ct.step(&Setpoint::rest(1e-3), 0.0, 0.0, 1e-3).unwrap();
-    assert!((t2.i_rad_s2 - g.ki * 1e-6).abs() < 1e-15);
-    ct.set_integral(0.5);
-    assert_eq!(ct.integral_rad_s(), 0.5);
-    ct.reset();
-    assert_eq!(ct.integral_rad_s(), 0.0);
-}
-
-#[test]
-fn bad_inputs_are_errors_and_leave_the_integral() {
-    let mut ct = ComputedTorque::new(
-        FourBarModel::thesis(),
-        PidGains::pid_from_response_time(0.25),
-        CtOptions::default(),
-    );
-    ct.set_integral(0.1);
+fn bad_inputs_are_errors() {
+    let ct = ComputedTorque::new(FourBarModel::thesis(), PidGains::pid_from_response_time(0.25));
     assert_eq!(
-        ct.step(&Setpoint::rest(f64::NAN), 0.0, 0.0, 1e-3),
+        ct.evaluate(&Setpoint::rest(f64::NAN), 0.0, 0.0, 0.0),
         Err(ModelError::NonFinite)
     );
     assert_eq!(
-        ct.step(&Setpoint::rest(0.0), 0.0, f64::NAN, 1e-3),
+        ct.evaluate(&Setpoint::rest(0.0), 0.0, 0.0, f64::INFINITY),
         Err(ModelError::NonFinite)
     );
-    assert_eq!(
-        ct.step(&Setpoint::rest(0.0), 0.0, 0.0, f64::INFINITY),
-        Err(ModelError::NonFinite)
-    );
-    assert_eq!(ct.integral_rad_s(), 0.1);
     // The plant refuses a NaN torque and keeps its state.
     let mut plant = Plant::new(FourBarModel::thesis(), 0.2, Integrator::Rk4);
     assert_eq!(plant.step(f64::NAN, 1e-3), Err(ModelError::NonFinite));

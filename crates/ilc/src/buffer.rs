@@ -22,6 +22,16 @@ impl<const N: usize> CycleBuffer<N> {
         Self { data: [0.0; N] }
     }
 
+    /// Zeroes the buffer at `p` in place (no `N`-sized temporary on the stack).
+    ///
+    /// # Safety
+    /// `p` must be valid for writes of `Self` and properly aligned; it may point to
+    /// uninitialised memory (all-zero bytes are the valid value: N samples of 0.0).
+    pub unsafe fn zero_in_place(p: *mut Self) {
+        // SAFETY: the caller guarantees `p` is valid and aligned for one `Self`.
+        unsafe { p.write_bytes(0, 1) };
+    }
+
     /// Capacity `N`.
     pub const fn capacity(&self) -> usize {
         N

@@ -1,5 +1,8 @@
 //! The learner: buffers for one cycle, the per-sample path and the between-cycle update.
 
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
+
 use crate::IlcError;
 use crate::analysis::{self, FrequencyPoint};
 use crate::buffer::CycleBuffer;
@@ -172,6 +175,39 @@ impl<const N: usize> Learner<N> {
             iteration: 0,
             state: LearningState::Learning,
             history: History::new(),
+        }
+    }
+
+    /// Writes an unconfigured learner ([`Learner::empty`]) into `slot` without building it on
+    /// the stack first: the cycle buffers are zeroed where they lie. For large `N` (a
+    /// 16 384-sample learner is 0.9 MB), in a `static` or a heap allocation the caller made.
+    pub fn init_in_place(slot: &mut MaybeUninit<Self>) -> &mut Self {
+        let p = slot.as_mut_ptr();
+        // SAFETY: every field is written exactly once through a raw pointer into `slot`
+        // (no reference to uninitialised memory is formed); the cycle buffers are plain `f64`
+        // arrays, for which all-zero bytes are the valid value 0.0. Afterwards every field is
+        // initialised, so `assume_init_mut` is sound.
+        unsafe {
+            addr_of_mut!((*p).config).write(IlcConfig::DEFAULT);
+            addr_of_mut!((*p).filter).write(ZeroPhaseFilter::IDENTITY);
+            addr_of_mut!((*p).n).write(0);
+            for b in [
+                addr_of_mut!((*p).correction),
+                addr_of_mut!((*p).correction_rate),
+                addr_of_mut!((*p).correction_accel),
+                addr_of_mut!((*p).error),
+                addr_of_mut!((*p).error_rate),
+                addr_of_mut!((*p).best),
+                addr_of_mut!((*p).scratch),
+            ] {
+                CycleBuffer::zero_in_place(b);
+            }
+            addr_of_mut!((*p).last_error).write(0.0);
+            addr_of_mut!((*p).rejected).write(0);
+            addr_of_mut!((*p).iteration).write(0);
+            addr_of_mut!((*p).state).write(LearningState::Learning);
+            addr_of_mut!((*p).history).write(History::new());
+            slot.assume_init_mut()
         }
     }
 
