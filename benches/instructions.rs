@@ -89,7 +89,8 @@ fn main() -> ExitCode {
         }
         "controller" => {
             let cfg = Config::default();
-            let mut ctrl = fourbar::controller::build(controller_model(&cfg).unwrap(), &cfg).unwrap();
+            let mut ctrl =
+                fourbar::controller::build(controller_model(&cfg).unwrap(), &cfg).unwrap();
             let samples = ctrl.samples_per_cycle();
             let mut i = 0usize;
             repeat(n, |k| {

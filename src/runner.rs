@@ -28,7 +28,7 @@ use rand_distr::{Distribution, Normal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::config::{Config, Operation, Timing};
-use crate::controller::{CycleSummary, ScaledModel, StepOutput};
+use crate::controller::{Controller, CycleSummary, ScaledModel, StepOutput};
 use crate::error::Error;
 
 /// How to run (what the configuration does not say).
@@ -486,6 +486,17 @@ impl Recorder {
         Self { series }
     }
 
+    /// Drops the samples of a cycle in progress (a cancelled run keeps whole cycles only).
+    fn drop_partial_cycle(&mut self) {
+        let keep = self.series.iterations * self.series.samples;
+        for v in self.series.matrices() {
+            v.truncate(keep);
+        }
+        if keep == 0 {
+            self.series.desired_rad.clear();
+        }
+    }
+
     #[inline]
     fn push(&mut self, r: &SampleRecord, tau_motor_nm: f64) {
         let s = &mut self.series;
@@ -502,6 +513,137 @@ impl Recorder {
     }
 }
 
+/// How the controller and the plant meet within one control period: chosen once per run, so
+/// the per-sample loop is monomorphised for it.
+trait Period<P: Model, C: Model> {
+    /// The measurement at the sample instant and the controller's step on it (recording the
+    /// error for the learner).
+    fn control(
+        &mut self,
+        ctrl: &mut Controller<C>,
+        sensor: &mut Sensor,
+        plant: &Plant<P>,
+        i: usize,
+    ) -> Result<(StepOutput, f64, f64), ModelError>;
+
+    /// The plant over the period, from the applied torque `tau` (sampled) or with the
+    /// controller evaluated at every integrator stage (continuous).
+    fn advance(
+        &mut self,
+        ctrl: &Controller<C>,
+        sensor: &Sensor,
+        plant: &mut Plant<P>,
+        i: usize,
+        tau: f64,
+    ) -> Result<(), ModelError>;
+
+    /// Back to a zero PID integral (operation with a reset between cycles).
+    fn restart(&mut self) {}
+}
+
+/// Sampled timing: the torque is computed at the sample instant and held over the period
+/// (zero-order hold, as a real controller does); the integral advances by forward Euler.
+struct Sampled {
+    substeps: u32,
+    h_s: f64,
+}
+
+impl<P: Model, C: Model> Period<P, C> for Sampled {
+    #[inline(always)]
+    fn control(
+        &mut self,
+        ctrl: &mut Controller<C>,
+        sensor: &mut Sensor,
+        plant: &Plant<P>,
+        i: usize,
+    ) -> Result<(StepOutput, f64, f64), ModelError> {
+        let (tm, tdm) = sensor.sample(plant.theta1_rad, plant.theta1d_rad_s);
+        Ok((ctrl.step(i, tm, tdm)?, tm, tdm))
+    }
+
+    #[inline(always)]
+    fn advance(
+        &mut self,
+        _ctrl: &Controller<C>,
+        _sensor: &Sensor,
+        plant: &mut Plant<P>,
+        _i: usize,
+        tau: f64,
+    ) -> Result<(), ModelError> {
+        for _ in 0..self.substeps {
+            plant.step(tau, self.h_s)?;
+        }
+        Ok(())
+    }
+}
+
+/// Continuous timing: the controller is evaluated at every integrator stage (the thesis's
+/// Simulink setup), the PID integral is a third ODE state, this period's noise is held.
+struct Continuous {
+    substeps: u32,
+    h_s: f64,
+    period_s: f64,
+    integrator: fourbar_core::Integrator,
+    motor_limit_link_nm: f64,
+    integral_rad_s: f64,
+}
+
+impl<P: Model, C: Model> Period<P, C> for Continuous {
+    #[inline(always)]
+    fn control(
+        &mut self,
+        ctrl: &mut Controller<C>,
+        sensor: &mut Sensor,
+        plant: &Plant<P>,
+        i: usize,
+    ) -> Result<(StepOutput, f64, f64), ModelError> {
+        sensor.draw();
+        let (tm, tdm) = sensor.stage(plant.theta1_rad, plant.theta1d_rad_s);
+        ctrl.set_integral(self.integral_rad_s);
+        Ok((ctrl.observe(i, tm, tdm)?, tm, tdm))
+    }
+
+    #[inline(always)]
+    fn advance(
+        &mut self,
+        ctrl: &Controller<C>,
+        sensor: &Sensor,
+        plant: &mut Plant<P>,
+        i: usize,
+        _tau: f64,
+    ) -> Result<(), ModelError> {
+        let lim = self.motor_limit_link_nm;
+        let model = &plant.model;
+        let mut x = [plant.theta1_rad, plant.theta1d_rad_s, self.integral_rad_s];
+        for s in 0..self.substeps {
+            x = self.integrator.step(
+                |t, y: &[f64; 3]| -> Result<[f64; 3], ModelError> {
+                    let (ym, ydm) = sensor.stage(y[0], y[1]);
+                    let o = ctrl.evaluate(i, t, ym, ydm, y[2])?;
+                    let acc = model.forward_dynamics(y[0], y[1], o.tau_link_nm.clamp(-lim, lim))?;
+                    Ok([y[1], acc, o.integral_rate_rad])
+                },
+                f64::from(s) * self.h_s,
+                &x,
+                self.h_s,
+            )?;
+        }
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(ModelError::NonFinite);
+        }
+        // As Plant::step: no subnormal state when the plant comes to rest.
+        plant.theta1_rad = fourbar_core::plant::flush_tiny(x[0]);
+        plant.theta1d_rad_s = fourbar_core::plant::flush_tiny(x[1]);
+        plant.t_s += self.period_s;
+        self.integral_rad_s = x[2];
+        Ok(())
+    }
+
+    fn restart(&mut self) {
+        self.integral_rad_s = 0.0;
+    }
+}
+
 /// Runs the experiment of `cfg` with explicit plant and controller models (a model built from a
 /// mechanism file, say). The configuration's `robot` section is then not used (the encoder's
 /// resolution follows the plant model's transmission ratio); validation of `cfg` is the
@@ -509,7 +651,6 @@ impl Recorder {
 ///
 /// # Errors
 /// As [`run`].
-#[allow(clippy::too_many_lines)]
 pub fn run_with_models<P: Model, C: Model, S: RunSink>(
     cfg: &Config,
     plant_model: P,
@@ -518,21 +659,61 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
     sink: &mut S,
 ) -> Result<RunResult, Error> {
     let sim = &cfg.simulation;
+    let substeps = sim.substeps.max(1);
+    let h_s = sim.period_s / f64::from(substeps);
+    let motor_limit_link_nm = sim
+        .plant
+        .motor_torque_limit_nm
+        .map_or(f64::INFINITY, |l| l * plant_model.transmission_ratio());
+    let ctrl = crate::controller::build(controller_model, cfg)?;
+    match sim.timing {
+        Timing::Sampled => run_loop(
+            cfg,
+            plant_model,
+            ctrl,
+            Sampled { substeps, h_s },
+            options,
+            sink,
+        ),
+        Timing::Continuous => run_loop(
+            cfg,
+            plant_model,
+            ctrl,
+            Continuous {
+                substeps,
+                h_s,
+                period_s: sim.period_s,
+                integrator: sim.integrator,
+                motor_limit_link_nm,
+                integral_rad_s: 0.0,
+            },
+            options,
+            sink,
+        ),
+    }
+}
+
+/// The loop over cycles and samples: controller, plant and sink, with the timing `period`.
+fn run_loop<P: Model, C: Model, T: Period<P, C>, S: RunSink>(
+    cfg: &Config,
+    plant_model: P,
+    mut ctrl: Box<Controller<C>>,
+    mut period: T,
+    options: &RunOptions<'_>,
+    sink: &mut S,
+) -> Result<RunResult, Error> {
+    let sim = &cfg.simulation;
     let period_s = sim.period_s;
-    let substeps = sim.substeps.max(1) as usize;
-    #[allow(clippy::cast_precision_loss)]
-    let h = period_s / substeps as f64;
-    let mut ctrl = crate::controller::build(controller_model, cfg)?;
     let n = ctrl.samples_per_cycle();
     let iterations = sim.iterations as usize;
     let theta0 = ctrl.desired(0).pos_rad;
     let mut plant = Plant::new(plant_model, theta0, sim.integrator);
-    let mut sensor = Sensor::new(cfg, theta0, plant.model.transmission_ratio());
+    let ratio = plant.model.transmission_ratio();
+    let mut sensor = Sensor::new(cfg, theta0, ratio);
     let motor_limit_link_nm = sim
         .plant
         .motor_torque_limit_nm
-        .map_or(f64::INFINITY, |l| l * plant.model.transmission_ratio());
-    let ratio = plant.model.transmission_ratio();
+        .map_or(f64::INFINITY, |l| l * ratio);
 
     check_kept_memory(options, iterations, n)?;
     let wants_samples = sink.wants_samples();
@@ -554,14 +735,13 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
         sample,
         source,
     };
-    let mut integral_state = 0.0;
     let cancelled = || options.cancel.is_some_and(|c| c.load(Ordering::Relaxed));
     'cycles: for k in 1..=iterations {
         if k > 1 && sim.operation == Operation::Reset {
             plant.theta1_rad = theta0;
             plant.theta1d_rad_s = 0.0;
             ctrl.restart();
-            integral_state = 0.0;
+            period.restart();
             sensor.restart(theta0);
         }
         let mut stats = Stats::default();
@@ -574,32 +754,15 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
             if cancelled() {
                 result.cancelled = true;
                 if let Some(r) = recorder.as_mut() {
-                    let keep = r.series.iterations * n;
-                    for v in r.series.matrices() {
-                        v.truncate(keep);
-                    }
-                    if keep == 0 {
-                        r.series.desired_rad.clear();
-                    }
+                    r.drop_partial_cycle();
                 }
                 break 'cycles;
             }
-            let (theta, theta_d) = (plant.theta1_rad, plant.theta1d_rad_s);
-            let (tm, tdm) = match sim.timing {
-                Timing::Sampled => sensor.sample(theta, theta_d),
-                Timing::Continuous => {
-                    sensor.draw();
-                    sensor.stage(theta, theta_d)
-                }
-            };
-            let out = match sim.timing {
-                Timing::Sampled => ctrl.step(i, tm, tdm),
-                Timing::Continuous => {
-                    ctrl.set_integral(integral_state);
-                    ctrl.observe(i, tm, tdm)
-                }
-            }
-            .map_err(|e| sim_error(k, i, e))?;
+            let theta = plant.theta1_rad;
+            let theta_d = plant.theta1d_rad_s;
+            let (out, tm, tdm) = period
+                .control(&mut ctrl, &mut sensor, &plant, i)
+                .map_err(|e| sim_error(k, i, e))?;
             let tau = out
                 .tau_link_nm
                 .clamp(-motor_limit_link_nm, motor_limit_link_nm);
@@ -628,71 +791,41 @@ pub fn run_with_models<P: Model, C: Model, S: RunSink>(
                     r.push(&record, tau / ratio);
                 }
             }
-            match sim.timing {
-                Timing::Sampled => {
-                    for _ in 0..substeps {
-                        plant.step(tau, h).map_err(|e| sim_error(k, i, e))?;
-                    }
-                }
-                Timing::Continuous => {
-                    let mut x = [plant.theta1_rad, plant.theta1d_rad_s, integral_state];
-                    for s in 0..substeps {
-                        #[allow(clippy::cast_precision_loss)]
-                        let t0 = s as f64 * h;
-                        let (ctrl_ref, sensor_ref, model) = (&ctrl, &sensor, &plant.model);
-                        x = sim
-                            .integrator
-                            .step(
-                                |t, y: &[f64; 3]| -> Result<[f64; 3], ModelError> {
-                                    let (ym, ydm) = sensor_ref.stage(y[0], y[1]);
-                                    let o = ctrl_ref.evaluate(i, t, ym, ydm, y[2])?;
-                                    let tau = o
-                                        .tau_link_nm
-                                        .clamp(-motor_limit_link_nm, motor_limit_link_nm);
-                                    let acc = model.forward_dynamics(y[0], y[1], tau)?;
-                                    Ok([y[1], acc, o.integral_rate_rad])
-                                },
-                                t0,
-                                &x,
-                                h,
-                            )
-                            .map_err(|e| sim_error(k, i, e))?;
-                    }
-                    if !x.iter().all(|v| v.is_finite()) {
-                        return Err(sim_error(k, i, ModelError::NonFinite));
-                    }
-                    // As Plant::step: no subnormal state when the plant comes to rest.
-                    plant.theta1_rad = fourbar_core::plant::flush_tiny(x[0]);
-                    plant.theta1d_rad_s = fourbar_core::plant::flush_tiny(x[1]);
-                    plant.t_s += period_s;
-                    integral_state = x[2];
-                }
-            }
+            period
+                .advance(&ctrl, &sensor, &mut plant, i, tau)
+                .map_err(|e| sim_error(k, i, e))?;
         }
         let summary = ctrl.end_cycle()?;
         let metrics = stats.metrics(&summary);
         if let Some(r) = recorder.as_mut() {
             r.series.iterations = k;
         }
-        if let Some(e) = metrics.watchdog {
-            result.watchdog_events.push(e);
-        }
-        if result.first.is_none() {
-            result.first = Some(metrics);
-        }
-        if result.best.is_none_or(|b| metrics.rms_rad < b.rms_rad) {
-            result.best = Some(metrics);
-        }
-        result.last = Some(metrics);
-        result.completed_iterations = k;
-        if !options.drop_metrics {
-            result.metrics.push(metrics);
-        }
+        result.record(metrics, options);
         sink.on_iteration(&metrics);
     }
     result.series = recorder.map(|r| r.series);
     sink.on_finish(&result);
     Ok(result)
+}
+
+impl RunResult {
+    /// Adds a finished iteration.
+    fn record(&mut self, metrics: IterationMetrics, options: &RunOptions<'_>) {
+        if let Some(e) = metrics.watchdog {
+            self.watchdog_events.push(e);
+        }
+        if self.first.is_none() {
+            self.first = Some(metrics);
+        }
+        if self.best.is_none_or(|b| metrics.rms_rad < b.rms_rad) {
+            self.best = Some(metrics);
+        }
+        self.last = Some(metrics);
+        self.completed_iterations = metrics.iteration;
+        if !options.drop_metrics {
+            self.metrics.push(metrics);
+        }
+    }
 }
 
 #[cfg(test)]

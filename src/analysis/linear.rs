@@ -140,7 +140,9 @@ impl<P: Model, C: Model> Loop<P, C> {
     ) -> Result<CtLin, ModelError> {
         let c = self.ctrl.command(reference, ff_nm, theta, theta_d, z)?;
         let unsat = c.terms.tau_link_unsat_nm + ff_nm;
-        let tau = c.tau_link_nm.clamp(-self.motor_limit_nm, self.motor_limit_nm);
+        let tau = c
+            .tau_link_nm
+            .clamp(-self.motor_limit_nm, self.motor_limit_nm);
         let saturated = tau != unsat;
         // Anti-windup looks at the controller's limit only (the motor's is the plant's).
         let hold_integral = c.integral_held;

@@ -539,8 +539,9 @@ impl<M: Model, const N: usize> Controller<M, N> {
             measured_theta_d_rad_s,
             integral_rad_s,
         )?;
-        let (tau_link_nm, saturated) =
-            self.saturation.clip(terms.tau_link_unsat_nm + feedforward_nm);
+        let (tau_link_nm, saturated) = self
+            .saturation
+            .clip(terms.tau_link_unsat_nm + feedforward_nm);
         let e = reference.pos_rad - measured_theta_rad;
         let integral_held = self.saturation.holds_integral(e, tau_link_nm, saturated);
         Ok(Command {

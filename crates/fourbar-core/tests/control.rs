@@ -103,7 +103,10 @@ fn terms_add_up_and_use_the_model() {
 
 #[test]
 fn bad_inputs_are_errors() {
-    let ct = ComputedTorque::new(FourBarModel::thesis(), PidGains::pid_from_response_time(0.25));
+    let ct = ComputedTorque::new(
+        FourBarModel::thesis(),
+        PidGains::pid_from_response_time(0.25),
+    );
     assert_eq!(
         ct.evaluate(&Setpoint::rest(f64::NAN), 0.0, 0.0, 0.0),
         Err(ModelError::NonFinite)

@@ -177,7 +177,13 @@ fn learning_lowers_the_error_from_cycle_to_cycle() {
 fn reference_is_the_trajectory_on_and_off_the_sample_grid() {
     let c = controller(&ControllerSettings::thesis());
     let cycle = IlcCycle::THESIS;
-    for (i, off) in [(600, 0.0), (600, 0.5e-3), (700, 1e-3), (701, 0.3e-3), (2999, 1e-3)] {
+    for (i, off) in [
+        (600, 0.0),
+        (600, 0.5e-3),
+        (700, 1e-3),
+        (701, 0.3e-3),
+        (2999, 1e-3),
+    ] {
         let a = c.evaluate(i, off, 0.0, 0.0, 0.0).unwrap().desired;
         let b = cycle.sample(i as f64 * 1e-3 + off);
         assert!((a.pos_rad - b.pos_rad).abs() < 1e-12, "{i} {off}");
@@ -188,9 +194,11 @@ fn reference_is_the_trajectory_on_and_off_the_sample_grid() {
 
 #[test]
 fn a_cycle_that_does_not_fit_or_is_not_whole_is_refused_with_its_numbers() {
-    let slot = Box::leak(Box::new(MaybeUninit::<Controller<FourBarModel, 1000>>::uninit()));
-    let e = Controller::init(slot, FourBarModel::thesis(), &ControllerSettings::thesis())
-        .unwrap_err();
+    let slot = Box::leak(Box::new(
+        MaybeUninit::<Controller<FourBarModel, 1000>>::uninit(),
+    ));
+    let e =
+        Controller::init(slot, FourBarModel::thesis(), &ControllerSettings::thesis()).unwrap_err();
     assert_eq!(
         e,
         ControlError::CycleTooLong {
@@ -203,12 +211,16 @@ fn a_cycle_that_does_not_fit_or_is_not_whole_is_refused_with_its_numbers() {
     assert!(e.to_string().contains("hold at most 1000"), "{e}");
     let mut s = ControllerSettings::thesis();
     s.period_s = 0.7e-3;
-    let slot = Box::leak(Box::new(MaybeUninit::<Controller<FourBarModel, N>>::uninit()));
+    let slot = Box::leak(Box::new(
+        MaybeUninit::<Controller<FourBarModel, N>>::uninit(),
+    ));
     let e = Controller::init(slot, FourBarModel::thesis(), &s).unwrap_err();
     assert!(matches!(e, ControlError::CycleNotWhole { .. }), "{e:?}");
     s = ControllerSettings::thesis();
     s.saturation.limit_nm = 0.0;
-    let slot = Box::leak(Box::new(MaybeUninit::<Controller<FourBarModel, N>>::uninit()));
+    let slot = Box::leak(Box::new(
+        MaybeUninit::<Controller<FourBarModel, N>>::uninit(),
+    ));
     let e = Controller::init(slot, FourBarModel::thesis(), &s).unwrap_err();
     assert_eq!(
         e,
