@@ -1,6 +1,6 @@
 //! EtherCAT timings: packing and unpacking the CST images exchanged every cycle
 //! (crates/ethercat-drive/src/pdo.rs), and the virtual servo drive processing one cyclic
-//! frame (crates/ethercat-drive/src/slave).
+//! frame (crates/virtual-drive).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 mod common;
@@ -11,10 +11,10 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use ethercat_drive::cia402::PowerState;
 use ethercat_drive::cia402::{Controlword, ModeOfOperation, Statusword};
 use ethercat_drive::pdo::{CstInputs, CstOutputs};
-use ethercat_drive::slave::testing::{bring_to_op_cst, cst_cycle_frame, working_counter};
-use ethercat_drive::slave::{DriveConfig, FrameOutcome, PlantClock, VirtualDrive, four_bar_plant};
 use fourbar::core::Integrator;
 use fourbar::core::params::RobotParams;
+use virtual_drive::testing::{bring_to_op_cst, cst_cycle_frame, working_counter};
+use virtual_drive::{DriveConfig, FrameOutcome, PlantClock, VirtualDrive, four_bar_plant};
 
 fn pdo(c: &mut Criterion) {
     let out = CstOutputs {

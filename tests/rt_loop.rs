@@ -5,7 +5,6 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use ethercat_drive::master::MasterConfig;
-use ethercat_drive::slave::{DriveHandle, Fault};
 use fourbar::config::Config;
 use fourbar::log::{Logger, RunInfo, read};
 use fourbar::rt::cli::start_virtual;
@@ -14,6 +13,7 @@ use fourbar::rt::{
     run_loop,
 };
 use fourbar::runner::{self, RunOptions};
+use virtual_drive::{DriveHandle, Fault};
 
 /// Runs `f` on a thread with a large stack: the controller's learning buffers are built on
 /// the stack before being boxed, more than a test thread's 2 MiB in debug builds.

@@ -7,16 +7,16 @@
 //! otherwise the tests print why they are skipped.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-#[path = "../crates/ethercat-drive/tests/slave_common/net.rs"]
+#[path = "../crates/virtual-drive/tests/slave_common/net.rs"]
 mod net;
-#[path = "../crates/ethercat-drive/tests/slave_common/relay.rs"]
+#[path = "../crates/virtual-drive/tests/slave_common/relay.rs"]
 mod relay;
 
 use ethercat_drive::master::{Master, MasterConfig, Transport};
-use ethercat_drive::slave::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 use fourbar::config::Config;
 use fourbar::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
 use fourbar_core::Plant;
+use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
 #[test]
 fn ilc_run_over_veth_matches_the_simulation() {
@@ -171,7 +171,7 @@ struct CliRun {
     rc: i32,
     stdout: String,
     stderr: String,
-    injected: ethercat_drive::slave::inprocess::Injected,
+    injected: virtual_drive::inprocess::Injected,
     rms: Vec<f64>,
     log: std::path::PathBuf,
 }
@@ -210,7 +210,7 @@ const CLI_CONFIG: &str = "[trajectory]\ndwell_s = 0.1\nmove_s = 0.35\n";
 /// `cut_after`: take the relay's master-side link down that long after the run started.
 fn cli_through_relay(
     tag: &str,
-    faults: ethercat_drive::slave::inprocess::Faults,
+    faults: virtual_drive::inprocess::Faults,
     ethercat_toml: Option<&str>,
     cut_after: Option<std::time::Duration>,
 ) -> Option<CliRun> {
@@ -219,7 +219,7 @@ fn cli_through_relay(
 
 fn cli_run(
     tag: &str,
-    faults: ethercat_drive::slave::inprocess::Faults,
+    faults: virtual_drive::inprocess::Faults,
     ethercat_toml: Option<&str>,
     cut_after: Option<std::time::Duration>,
     iterations: u32,
@@ -348,8 +348,8 @@ fn assert_completed_and_learned(r: &CliRun) {
     let _ = std::fs::remove_dir_all(r.log.parent().unwrap());
 }
 
-fn faults() -> ethercat_drive::slave::inprocess::Faults {
-    ethercat_drive::slave::inprocess::Faults {
+fn faults() -> virtual_drive::inprocess::Faults {
+    virtual_drive::inprocess::Faults {
         seed: 11,
         ..Default::default()
     }
@@ -359,7 +359,7 @@ fn faults() -> ethercat_drive::slave::inprocess::Faults {
 fn relay_loss_1_percent() {
     let Some(r) = cli_through_relay(
         "l",
-        ethercat_drive::slave::inprocess::Faults {
+        virtual_drive::inprocess::Faults {
             loss: 0.01,
             ..faults()
         },
@@ -382,7 +382,7 @@ fn relay_loss_1_percent() {
 fn relay_delay_3_ms_jitter_2_ms() {
     let Some(r) = cli_through_relay(
         "d",
-        ethercat_drive::slave::inprocess::Faults {
+        virtual_drive::inprocess::Faults {
             delay_s: 0.003,
             jitter_s: 0.002,
             ..faults()
@@ -405,7 +405,7 @@ fn relay_delay_3_ms_jitter_2_ms() {
 fn relay_duplicate_1_percent() {
     let Some(r) = cli_through_relay(
         "u",
-        ethercat_drive::slave::inprocess::Faults {
+        virtual_drive::inprocess::Faults {
             duplicate: 0.01,
             ..faults()
         },
@@ -423,7 +423,7 @@ fn relay_duplicate_1_percent() {
 fn relay_reorder() {
     let Some(r) = cli_through_relay(
         "o",
-        ethercat_drive::slave::inprocess::Faults {
+        virtual_drive::inprocess::Faults {
             reorder: 0.02,
             ..faults()
         },
@@ -443,7 +443,7 @@ fn relay_reorder() {
 fn relay_corrupt_half_percent() {
     let Some(r) = cli_through_relay(
         "c",
-        ethercat_drive::slave::inprocess::Faults {
+        virtual_drive::inprocess::Faults {
             corrupt: 0.005,
             ..faults()
         },
@@ -472,7 +472,7 @@ fn relay_corrupt_half_percent() {
 /// default tolerance it ends in the stop sequence, which the drive confirms, rc 1.
 #[test]
 fn relay_blackout_50_ms() {
-    let blackout = ethercat_drive::slave::inprocess::Faults {
+    let blackout = virtual_drive::inprocess::Faults {
         from_frame: 1000,
         blackout: Some((0, 50)),
         ..faults()
@@ -537,7 +537,7 @@ fn soak_through_relay() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(200);
-    let faults = ethercat_drive::slave::inprocess::Faults {
+    let faults = virtual_drive::inprocess::Faults {
         loss: 0.001,
         delay_s: 0.001,
         jitter_s: 0.001,

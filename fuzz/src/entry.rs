@@ -6,10 +6,10 @@
 
 use ethercat_drive::master::MasterConfig;
 use ethercat_drive::pdo::{CstInputs, CstOutputs};
-use ethercat_drive::slave::testing::{InertiaPlant, bring_to_op_cst};
-use ethercat_drive::slave::{DriveConfig, PlantClock, VirtualDrive};
 use ethercat_drive::units::DriveUnits;
 use std::path::Path;
+use virtual_drive::testing::{InertiaPlant, bring_to_op_cst};
+use virtual_drive::{DriveConfig, PlantClock, VirtualDrive};
 
 /// Ethernet header every fuzzed EtherCAT payload is sent behind: broadcast destination,
 /// ethercrab's source address, EtherType 0x88A4 (the drive ignores any other EtherType).

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use ethercat_drive::slave::{DriveConfig, PlantClock, SlaveError, VirtualDrive, run_virtual_drive};
 use fourbar_core::Plant;
+use virtual_drive::{DriveConfig, PlantClock, SlaveError, VirtualDrive, run_virtual_drive};
 
 use crate::error::{ConfigError, Error};
 

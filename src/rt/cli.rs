@@ -7,8 +7,8 @@ use std::sync::atomic::AtomicBool;
 
 use clap::{Args, ValueEnum};
 use ethercat_drive::master::{Master, MasterConfig, Transport};
-use ethercat_drive::slave::{DriveConfig, DriveHandle, PlantClock, VirtualDrive, inprocess};
 use fourbar_core::Plant;
+use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive, inprocess};
 
 use super::{EthercatDrive, RtOptions, RtSummary, SimDrive, controller_for, run_loop};
 use crate::config::Config;

@@ -2,9 +2,13 @@
 //!
 //! - [`cia402`], [`pdo`], [`units`], [`error`]: `no_std`, no alloc — the CiA 402 power state
 //!   machine, the Elmo CST process-data layout with its packing, and the unit conversions
-//!   between SI link-side quantities and drive integers. Shared by the master and the virtual
-//!   drive, and usable on a microcontroller.
+//!   between SI link-side quantities and drive integers. Shared by the master and the
+//!   `virtual-drive` crate (the emulated servo drive), and usable on a microcontroller.
 //! - `master` (feature `std`): the EtherCAT master on `ethercrab`.
+//! - `packet` (feature `std`): the AF_PACKET socket for EtherCAT frames on a Linux interface,
+//!   used by the master's TX/RX loop and by the virtual drive.
+//!
+//! The crate knows nothing of the robot: torques and angles cross it as SI values.
 //!
 //! ```
 //! use ethercat_drive::cia402::{Cia402Master, PowerState, Statusword, Target};
@@ -21,10 +25,8 @@ pub mod error;
 #[cfg(feature = "std")]
 pub mod master;
 #[cfg(feature = "std")]
-mod packet;
+pub mod packet;
 pub mod pdo;
-#[cfg(feature = "std")]
-pub mod slave;
 pub mod units;
 
 pub use error::Error;

@@ -5,11 +5,11 @@
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 
 /// EtherCAT EtherType.
-pub(crate) const ETHERTYPE_ETHERCAT: u16 = 0x88A4;
+pub const ETHERTYPE_ETHERCAT: u16 = 0x88A4;
 
 /// Why [`PacketSocket::open`] failed.
 #[derive(Debug)]
-pub(crate) enum OpenError {
+pub enum OpenError {
     /// No interface of this name (or a name with a NUL byte).
     NoSuchInterface,
     /// socket(2) failed (without CAP_NET_RAW: EPERM).
@@ -20,7 +20,7 @@ pub(crate) enum OpenError {
 
 /// What one receive got.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Received {
+pub enum Received {
     /// Nothing waiting (non-blocking) or interrupted by a signal.
     Nothing,
     /// A frame this host sent itself, seen on the way out.
@@ -31,14 +31,14 @@ pub(crate) enum Received {
 
 /// An AF_PACKET socket bound to one interface for EtherCAT frames.
 #[derive(Debug)]
-pub(crate) struct PacketSocket {
+pub struct PacketSocket {
     fd: OwnedFd,
     ifindex: i32,
 }
 
 impl PacketSocket {
     /// Opens a socket bound to `interface`, non-blocking if asked.
-    pub(crate) fn open(interface: &str, nonblocking: bool) -> Result<Self, OpenError> {
+    pub fn open(interface: &str, nonblocking: bool) -> Result<Self, OpenError> {
         let name = std::ffi::CString::new(interface).map_err(|_| OpenError::NoSuchInterface)?;
         // SAFETY: `name` is a valid NUL-terminated string for the duration of the call.
         let ifindex = unsafe { libc::if_nametoindex(name.as_ptr()) };
@@ -77,13 +77,13 @@ impl PacketSocket {
     }
 
     /// The descriptor, for poll(2).
-    pub(crate) fn raw_fd(&self) -> RawFd {
+    pub fn raw_fd(&self) -> RawFd {
         self.fd.as_raw_fd()
     }
 
     /// Receives one frame into `buf` without waiting beyond what the socket's mode says
     /// (`MSG_DONTWAIT` when `dont_wait`).
-    pub(crate) fn recv(&self, buf: &mut [u8], dont_wait: bool) -> std::io::Result<Received> {
+    pub fn recv(&self, buf: &mut [u8], dont_wait: bool) -> std::io::Result<Received> {
         // SAFETY: zeroed sockaddr_ll is valid; recvfrom writes at most `len` bytes.
         let mut from: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
         let mut len = std::mem::size_of::<libc::sockaddr_ll>() as libc::socklen_t;
@@ -115,7 +115,7 @@ impl PacketSocket {
     }
 
     /// Sends one complete Ethernet frame to the destination MAC its first six bytes name.
-    pub(crate) fn send(&self, frame: &[u8], dont_wait: bool) -> std::io::Result<()> {
+    pub fn send(&self, frame: &[u8], dont_wait: bool) -> std::io::Result<()> {
         // SAFETY: zeroed sockaddr_ll is valid; fields set below.
         let mut to: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
         to.sll_family = libc::AF_PACKET as u16;

@@ -6,8 +6,6 @@
 //! Usage: make_seeds OUT_DIR (scripts/fuzz runs it; it writes OUT_DIR/<target>/<name>).
 
 use ethercat_drive::master::MasterConfig;
-use ethercat_drive::slave::testing::InertiaPlant;
-use ethercat_drive::slave::{DriveConfig, FrameOutcome, VirtualDrive};
 use ethercrab::std::ethercat_now;
 use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, Timeouts};
 use fourbar_fuzz::entry::{ETHERNET_HEADER, encode_frames, mode};
@@ -16,6 +14,8 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use virtual_drive::testing::InertiaPlant;
+use virtual_drive::{DriveConfig, FrameOutcome, VirtualDrive};
 
 static STORAGE: PduStorage<16, { PduStorage::element_size(1100) }> = PduStorage::new();
 

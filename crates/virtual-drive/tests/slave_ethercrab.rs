@@ -4,12 +4,12 @@
 //! enable and torque in CST.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use ethercat_drive::slave::testing::InertiaPlant;
-use ethercat_drive::slave::{DriveConfig, DriveHandle, Fault, Identity, VirtualDrive, inprocess};
 use ethercrab::std::ethercat_now;
 use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, Timeouts};
 use futures_lite::future::block_on;
 use std::time::Duration;
+use virtual_drive::testing::InertiaPlant;
+use virtual_drive::{DriveConfig, DriveHandle, Fault, Identity, VirtualDrive, inprocess};
 
 const MAX_FRAMES: usize = 16;
 const MAX_PDU_DATA: usize = PduStorage::element_size(1100);

@@ -6,10 +6,10 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod slave_common;
-use ethercat_drive::slave::testing::InertiaPlant;
-use ethercat_drive::slave::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 use slave_common::net::{Veth, serve_in_namespace, sh, veth_skip_reason};
 use std::process::Command;
+use virtual_drive::testing::InertiaPlant;
+use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
 /// Why the test cannot run here, if it cannot.
 fn skip_reason() -> Option<&'static str> {

@@ -6,11 +6,11 @@
 use ethercat_drive::cia402::{ModeOfOperation, PowerState};
 use ethercat_drive::error::{AlState, Error};
 use ethercat_drive::master::{Master, MasterConfig, Transport};
-use ethercat_drive::slave::inprocess::{Faults, Injected};
-use ethercat_drive::slave::testing::InertiaPlant;
-use ethercat_drive::slave::{DriveConfig, DriveHandle, Fault, VirtualDrive, inprocess};
 use std::sync::mpsc;
 use std::time::Duration;
+use virtual_drive::inprocess::{Faults, Injected};
+use virtual_drive::testing::InertiaPlant;
+use virtual_drive::{DriveConfig, DriveHandle, Fault, VirtualDrive, inprocess};
 
 const J_KGM2: f64 = 1e-3;
 

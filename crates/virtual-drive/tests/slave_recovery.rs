@@ -7,17 +7,15 @@
 
 mod slave_common;
 use ethercat_drive::error::AlState;
-use ethercat_drive::slave::testing::{
-    InertiaPlant, bring_to_op_cst, build_frame, physical, working_counter,
-};
-use ethercat_drive::slave::{
-    CommandCode, DriveConfig, DriveHandle, PlantClock, VirtualDrive, inprocess,
-};
 use ethercrab::std::ethercat_now;
 use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, Timeouts};
 use futures_lite::future::block_on;
 use slave_common::net::{Veth, serve_in_namespace, sh, veth_skip_reason};
 use std::time::Duration;
+use virtual_drive::testing::{
+    InertiaPlant, bring_to_op_cst, build_frame, physical, working_counter,
+};
+use virtual_drive::{CommandCode, DriveConfig, DriveHandle, PlantClock, VirtualDrive, inprocess};
 
 const MAX_FRAMES: usize = 16;
 const MAX_PDU_DATA: usize = PduStorage::element_size(1100);

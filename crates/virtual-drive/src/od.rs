@@ -4,7 +4,7 @@
 //! commands from the dictionary and writes its feedback back after each cycle, so an SDO
 //! upload and a PDO always see the same value.
 
-use super::sii::Identity;
+use crate::sii::Identity;
 
 /// SDO abort codes (ETG.1000.6 Table 41).
 pub mod abort {

@@ -2,8 +2,8 @@
 //! `PduTx`/`PduRx` pair, with no socket and no privileges.
 //!
 //! ```no_run
-//! use ethercat_drive::slave::{DriveConfig, DriveHandle, VirtualDrive, inprocess};
-//! use ethercat_drive::slave::testing::InertiaPlant;
+//! use virtual_drive::{DriveConfig, DriveHandle, VirtualDrive, inprocess};
+//! use virtual_drive::testing::InertiaPlant;
 //! use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, Timeouts};
 //!
 //! static PDU_STORAGE: PduStorage<16, { PduStorage::element_size(1100) }> = PduStorage::new();
@@ -18,13 +18,13 @@
 //! ```
 //!
 //! [`run_replies`] is the same loop for a master's
-//! [`Transport::custom`](crate::master::Transport::custom), with a [`Faults`] plan that drops, delays, duplicates,
+//! [`Transport::custom`](ethercat_drive::master::Transport::custom), with a [`Faults`] plan that drops, delays, duplicates,
 //! reorders and corrupts replies as a bad network would: every reply that comes back, in time
 //! or not, goes to [`Replies::deliver`], which counts what no frame in flight awaits — a late
 //! reply is never dropped silently.
 
-use super::{DriveHandle, FrameOutcome, SlaveError};
-use crate::master::Replies;
+use crate::{DriveHandle, FrameOutcome, SlaveError};
+use ethercat_drive::master::Replies;
 use ethercrab::{PduRx, PduTx};
 use std::sync::Arc;
 use std::task::{Wake, Waker};
@@ -262,7 +262,7 @@ pub fn run<'sto>(
     Ok((tx, replies.release()))
 }
 
-/// [`run`] for a master's [`crate::master::Transport::custom`]: replies go through
+/// [`run`] for a master's [`ethercat_drive::master::Transport::custom`]: replies go through
 /// `faults`, then to [`Replies::deliver`] (which counts late, duplicated, foreign and
 /// malformed ones). Also ends when [`Replies::exit_requested`]. Returns what the plan did.
 ///

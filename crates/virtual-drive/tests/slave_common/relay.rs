@@ -6,12 +6,12 @@
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use super::net::sh;
-use ethercat_drive::slave::inprocess::{Faults, Injected, Injector};
-use ethercat_drive::slave::raw::RawSocket;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+use virtual_drive::inprocess::{Faults, Injected, Injector};
+use virtual_drive::raw::RawSocket;
 
 /// Three namespaces joined by two veth pairs: `master_if` (in `ns_master`) ↔ `relay_m`,
 /// `relay_d` (both in `ns_relay`) ↔ `drive_if` (in `ns_drive`).

@@ -1,6 +1,12 @@
-//! A virtual EtherCAT servo drive: an EtherCAT slave (SubDevice) emulator that real masters
-//! (ethercrab, SOEM) bring to OP, with a CiA 402 drive in cyclic synchronous torque mode and
-//! the simulated four-bar behind it.
+//! virtual-drive: a virtual EtherCAT servo drive — an EtherCAT slave (SubDevice) emulator
+//! that real masters (ethercrab, SOEM, KickCAT) bring to OP, with a CiA 402 drive in cyclic
+//! synchronous torque mode and the simulated four-bar (`fourbar_core::Plant`) behind it, so
+//! the master and the real-time loop run with no hardware. `fourbar virtual-drive --iface IF`
+//! serves it on a network interface ([`run_virtual_drive`]).
+//!
+//! It is a crate of its own so that the EtherCAT master (`ethercat-drive`) does not depend
+//! on the robot model: this crate builds on the master crate's CiA 402, error and packet
+//! modules, not the other way round.
 //!
 //! Layers, bottom up:
 //! - ESC model: 64 KiB ESC memory, datagram engine (APxx/FPxx/Bxx/Lxx/ARMW/FRMW,
@@ -12,7 +18,7 @@
 //! - CoE SDO server (expedited, normal, segmented, complete access, aborts) and SDO
 //!   Information (OD list, object and entry descriptions) over the object dictionary
 //!   (0x1000, 0x1008, 0x1018, 0x1C00, 0x1C12/0x1C13, PDO mappings, CiA 402 objects);
-//! - the CiA 402 drive ([`crate::cia402`] state machine) with a [`PlantModel`].
+//! - the CiA 402 drive ([`ethercat_drive::cia402`] state machine) with a [`PlantModel`].
 //!
 //! Transports: [`inprocess`] (ethercrab's `PduTx`/`PduRx`, no privileges) and [`raw`]
 //! (AF_PACKET socket on an interface, needs CAP_NET_RAW). Both share the drive through a
@@ -35,8 +41,8 @@
 //! - No CoE emergency messages are sent (ethercrab 0.7 asserts on one in an SDO reply).
 //!
 //! ```
-//! use ethercat_drive::slave::{DriveConfig, FrameOutcome, VirtualDrive};
-//! use ethercat_drive::slave::testing::InertiaPlant;
+//! use virtual_drive::{DriveConfig, FrameOutcome, VirtualDrive};
+//! use virtual_drive::testing::InertiaPlant;
 //!
 //! let mut drive = VirtualDrive::new(DriveConfig::default(), Box::new(InertiaPlant::new(1e-3, 4.0)))
 //!     .unwrap();
@@ -73,11 +79,11 @@ pub use esc::CommandCode;
 pub use od::abort as sdo_abort;
 pub use sii::Identity;
 
-use crate::cia402::PowerState;
-use crate::error::{AlState, AlStatusCode};
 use core::fmt;
 use drive::{Drive, DriveParams};
 use esc::{Esc, reg};
+use ethercat_drive::cia402::PowerState;
+use ethercat_drive::error::{AlState, AlStatusCode};
 use od::{Od, OdInit};
 use sii::SmLayout;
 use std::collections::VecDeque;

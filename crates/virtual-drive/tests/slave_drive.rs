@@ -6,12 +6,10 @@
 mod slave_common;
 use ethercat_drive::cia402::PowerState;
 use ethercat_drive::error::AlState;
-use ethercat_drive::slave::{
-    DriveConfig, Fault, FrameOutcome, TorqueBasis, VirtualDrive, four_bar_plant,
-};
 use fourbar_core::{Integrator, RobotParams};
 use slave_common::*;
 use std::f64::consts::TAU;
+use virtual_drive::{DriveConfig, Fault, FrameOutcome, TorqueBasis, VirtualDrive, four_bar_plant};
 
 #[test]
 fn torque_chain_and_torque_limit() {

@@ -4,8 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod slave_common;
-use ethercat_drive::slave::{DriveConfig, FrameOutcome, Identity};
 use slave_common::*;
+use virtual_drive::{DriveConfig, FrameOutcome, Identity};
 
 #[test]
 fn golden_reply_of_a_three_datagram_frame() {

@@ -8,7 +8,7 @@
 //! in fragments, each with "incomplete" set but the last, that the master reads one after
 //! the other without asking again.
 
-use super::od::{Access, DataType, Entry, Mappable, Od, abort};
+use crate::od::{Access, DataType, Entry, Mappable, Od, abort};
 
 /// CoE service number of SDO Information (ETG.1000.6 Table 29).
 pub(crate) const SERVICE_SDO_INFO: u16 = 8;
@@ -261,7 +261,7 @@ pub(crate) fn handle(od: &Od, info: &[u8], mbx_len: usize) -> Vec<Vec<u8>> {
     match respond(od, op, data) {
         Ok((resp, out)) => {
             // Room per fragment; even, so an OD list never splits an index.
-            let room = (mbx_len.saturating_sub(super::coe::MBX_HEADER + HEADERS) & !1).max(2);
+            let room = (mbx_len.saturating_sub(crate::coe::MBX_HEADER + HEADERS) & !1).max(2);
             let chunks: Vec<&[u8]> = out.chunks(room).collect();
             let n = chunks.len();
             chunks

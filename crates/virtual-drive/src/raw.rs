@@ -3,8 +3,8 @@
 //! bridge. Needs CAP_NET_RAW (root); without it [`RawSocket::open`] returns
 //! [`SlaveError::NotPermitted`] so callers can skip with a clear message.
 
-use super::{DriveHandle, FrameOutcome, SlaveError};
-use crate::packet::{OpenError, PacketSocket, Received};
+use crate::{DriveHandle, FrameOutcome, SlaveError};
+use ethercat_drive::packet::{OpenError, PacketSocket, Received};
 
 /// How long one receive waits before the drive is ticked (watchdog, real-time plant), ms.
 const POLL_MS: i32 = 1;

@@ -4,8 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod slave_common;
-use ethercat_drive::slave::{DriveConfig, sdo_abort};
 use slave_common::*;
+use virtual_drive::{DriveConfig, sdo_abort};
 
 const NAME: &str = "fourbar virtual servo"; // 21 bytes
 

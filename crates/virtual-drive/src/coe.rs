@@ -1,9 +1,9 @@
 //! CoE (CANopen over EtherCAT) SDO server on the mailbox (ETG.1000.6 §5.6.2): expedited,
 //! normal and segmented upload and download, complete access, SDO abort; SDO Information
-//! is in [`super::sdo_info`].
+//! is in [`crate::sdo_info`].
 
-use super::od::{Od, abort};
-use super::sdo_info;
+use crate::od::{Od, abort};
+use crate::sdo_info;
 
 /// The SDO Information part of a well-formed CoE mailbox message of service 8 (after the
 /// CoE header), or `None` for anything else.

@@ -1,7 +1,7 @@
 //! The Slave Information Interface: the EEPROM image a master reads through registers
 //! 0x0500–0x050F (ETG.1000.4 §6.4, ETG.2010 for the layout and categories).
 
-use super::esc::{Esc, reg};
+use crate::esc::{Esc, reg};
 
 /// Identity of the device: SII words 0x08–0x0F and object 0x1018.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

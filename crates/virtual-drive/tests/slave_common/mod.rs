@@ -4,8 +4,8 @@
 
 pub mod net;
 
-use ethercat_drive::slave::testing::InertiaPlant;
-use ethercat_drive::slave::{DriveConfig, FrameOutcome, VirtualDrive};
+use virtual_drive::testing::InertiaPlant;
+use virtual_drive::{DriveConfig, FrameOutcome, VirtualDrive};
 
 /// Command codes, ETG.1000.4 Table 22.
 pub const APRD: u8 = 1;

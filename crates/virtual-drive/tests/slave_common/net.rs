@@ -2,8 +2,8 @@
 //! served on that end from a thread that joined the namespace.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use ethercat_drive::slave::{DriveHandle, raw};
 use std::process::Command;
+use virtual_drive::{DriveHandle, raw};
 
 /// Runs a command, true on success.
 pub fn sh(args: &[&str]) -> bool {

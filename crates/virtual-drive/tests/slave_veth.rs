@@ -5,13 +5,13 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod slave_common;
-use ethercat_drive::slave::testing::InertiaPlant;
-use ethercat_drive::slave::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 use ethercrab::std::ethercat_now;
 use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, Timeouts};
 use futures_lite::future::block_on;
 use slave_common::net::{Veth, serve_in_namespace, veth_skip_reason};
 use std::time::{Duration, Instant};
+use virtual_drive::testing::InertiaPlant;
+use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
 static PDU_STORAGE: PduStorage<16, { PduStorage::element_size(1100) }> = PduStorage::new();
 

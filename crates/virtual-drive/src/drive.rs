@@ -1,10 +1,12 @@
-//! The drive behind the ESC: the CiA 402 power state machine (using [`crate::cia402`]),
+//! The drive behind the ESC: the CiA 402 power state machine (using [`ethercat_drive::cia402`]),
 //! cyclic synchronous torque (mode 10), quick stop, fault reaction and fault reset, and the
 //! simulated four-bar driven through motor torque, pulley and encoder.
 
-use super::od::{Od, idx};
-use crate::cia402::{Controlword, ModeOfOperation, PowerState, Statusword, drive_transition};
+use crate::od::{Od, idx};
 use core::f64::consts::TAU;
+use ethercat_drive::cia402::{
+    Controlword, ModeOfOperation, PowerState, Statusword, drive_transition,
+};
 use fourbar_core::{Model, ModelError, Plant};
 
 /// Error code 0x603F set when the SM watchdog fires in OP (CiA 301: life guard / heartbeat).

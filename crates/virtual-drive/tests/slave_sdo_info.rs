@@ -4,8 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod slave_common;
-use ethercat_drive::slave::DriveConfig;
 use slave_common::*;
+use virtual_drive::DriveConfig;
 
 /// A mailbox message: header (CoE, counter 1), CoE header service 8, SDO Information header
 /// with `opcode`, then `data`.

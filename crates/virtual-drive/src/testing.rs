@@ -2,8 +2,8 @@
 //! and a bring-up to OP through frames alone.
 //!
 //! ```
-//! use ethercat_drive::slave::testing::{InertiaPlant, bring_to_op_cst, cst_cycle_frame, working_counter};
-//! use ethercat_drive::slave::{DriveConfig, FrameOutcome, VirtualDrive};
+//! use virtual_drive::testing::{InertiaPlant, bring_to_op_cst, cst_cycle_frame, working_counter};
+//! use virtual_drive::{DriveConfig, FrameOutcome, VirtualDrive};
 //!
 //! let mut drive = VirtualDrive::new(DriveConfig::default(), Box::new(InertiaPlant::new(2e-3, 4.0))).unwrap();
 //! bring_to_op_cst(&mut drive, 0).unwrap();
@@ -15,7 +15,7 @@
 //! assert_eq!(frame[58], 0x08);
 //! ```
 
-use super::{CommandCode, PlantModel, SlaveError, VirtualDrive};
+use crate::{CommandCode, PlantModel, SlaveError, VirtualDrive};
 use fourbar_core::ModelError;
 
 /// A rigid inertia on the link side with exact integration: J·θ̈ = τ. With constant torque
@@ -174,7 +174,7 @@ pub fn bring_to_op_cst(drive: &mut VirtualDrive, now_ns: u64) -> Result<(), Slav
     )?;
     let mbx = m.read(0x0018 * 2 + 2, 2, "SII mailbox size")?;
     let mbx = u16::from_le_bytes([mbx[0], mbx[1]]);
-    let layout = super::sii::SmLayout::new(mbx);
+    let layout = crate::sii::SmLayout::new(mbx);
     m.sm(0, layout.mbx_out, mbx, 0x26, "SM0")?;
     m.sm(1, layout.mbx_in, mbx, 0x22, "SM1")?;
     m.state(0x02, "PRE-OP")?;
@@ -201,7 +201,7 @@ impl Master<'_> {
     fn one(&mut self, cmd: CommandCode, address: [u8; 4], data: &[u8]) -> Option<(Vec<u8>, u16)> {
         let mut f = build_frame(&[(cmd, address, data)]);
         self.now_ns += 10_000;
-        if self.drive.process_frame(&mut f, self.now_ns) != super::FrameOutcome::Reply {
+        if self.drive.process_frame(&mut f, self.now_ns) != crate::FrameOutcome::Reply {
             return None;
         }
         let n = data.len();
@@ -298,7 +298,7 @@ impl Master<'_> {
     /// Expedited SDO download through the mailbox; fails on an abort.
     fn sdo(
         &mut self,
-        layout: &super::sii::SmLayout,
+        layout: &crate::sii::SmLayout,
         index: u16,
         sub: u8,
         data: &[u8],
