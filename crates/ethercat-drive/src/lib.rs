@@ -6,9 +6,10 @@
 //!   `virtual-drive` crate (the emulated servo drive), and usable on a microcontroller.
 //! - `master` (feature `std`): the EtherCAT master on `ethercrab`.
 //! - `packet` (feature `std`): the AF_PACKET socket for EtherCAT frames on a Linux interface,
-//!   used by the master's TX/RX loop and by the virtual drive.
+//!   used by the master's TX/RX loop and by `virtual-drive`.
 //!
-//! The crate knows nothing of the robot: torques and angles cross it as SI values.
+//! The crate does not depend on the robot model: link-side torques and angles cross it as SI
+//! values, and the virtual drive with its simulated plant builds on it, not in it.
 //!
 //! ```
 //! use ethercat_drive::cia402::{Cia402Master, PowerState, Statusword, Target};

@@ -25,7 +25,7 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 /// A TX/RX loop supplied by the caller (e.g. the virtual drive's in-process bus,
-/// `slave::inprocess::run_replies`). It must return once `PduTx::should_exit` or
+/// `virtual_drive::inprocess::run_replies`). It must return once `PduTx::should_exit` or
 /// [`Replies::exit_requested`] is true, and hand every frame that comes back to
 /// [`Replies::deliver`].
 pub type TxRxFn = Box<dyn FnOnce(PduTx<'static>, Replies<'static>) -> Result<(), String> + Send>;
