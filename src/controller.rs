@@ -6,7 +6,7 @@
 //! ```
 //! use fourbar::config::Config;
 //! use fourbar::controller;
-//! use fourbar::fourbar_core::FourBarModel;
+//! use fourbar_core::FourBarModel;
 //!
 //! let cfg = Config::default();
 //! let model = FourBarModel::new(cfg.robot).unwrap();

@@ -402,7 +402,9 @@ fn watchdog_event(s: &crate::controller::CycleSummary) -> WatchdogEvent {
 /// # Errors
 /// [`Error::Simulation`] when the controller's model fails at a measured state (the drive is
 /// stopped first). A drive stop is not an error here: it is in [`RtSummary::stop_reason`].
-#[allow(clippy::too_many_lines)]
+// The loop takes the controller over (it runs it until the drive stops); boxed because it is
+// 1.3 MB, which must not be moved through the stack.
+#[allow(clippy::too_many_lines, clippy::boxed_local)]
 pub fn run_loop<M: fourbar_core::Model, D: Drive>(
     cfg: &Config,
     mut ctrl: Box<Controller<M>>,
