@@ -13,8 +13,8 @@ use criterion::measurement::Measurement;
 use criterion::{Criterion, criterion_group, criterion_main};
 use fourbar::config::Config;
 use fourbar::controller::Controller;
-use fourbar::core::{Integrator, Plant};
 use fourbar::runner::{RunOptions, controller_model, plant_model, run};
+use fourbar_core::{Integrator, Plant};
 
 fn controller_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     let cfg = Config::default();

@@ -13,8 +13,8 @@ use ethercat_drive::cia402::{Controlword, ModeOfOperation, Statusword};
 use ethercat_drive::pdo::{CstInputs, CstOutputs};
 use ethercat_drive::slave::testing::{bring_to_op_cst, cst_cycle_frame, working_counter};
 use ethercat_drive::slave::{DriveConfig, FrameOutcome, PlantClock, VirtualDrive, four_bar_plant};
-use fourbar::core::Integrator;
-use fourbar::core::params::RobotParams;
+use fourbar_core::Integrator;
+use fourbar_core::params::RobotParams;
 
 fn pdo(c: &mut Criterion) {
     let out = CstOutputs {

@@ -18,11 +18,11 @@ use std::process::ExitCode;
 use common::{STATES, cycle_states};
 use fourbar::config::Config;
 use fourbar::controller::Controller;
-use fourbar::core::control::{ComputedTorque, CtOptions, PidGains};
-use fourbar::core::params::RobotParams;
-use fourbar::core::trajectory::{IlcCycle, Trajectory};
-use fourbar::core::{FourBarModel, Model};
 use fourbar::runner::{RunOptions, controller_model};
+use fourbar_core::control::{ComputedTorque, CtOptions, PidGains};
+use fourbar_core::params::RobotParams;
+use fourbar_core::trajectory::{IlcCycle, Trajectory};
+use fourbar_core::{FourBarModel, Model};
 
 const USAGE: &str = "usage: instructions {model|imported|ct|controller|scenario} N  \
                      (run under callgrind by scripts/bench)";

@@ -13,10 +13,10 @@ use std::hint::black_box;
 use common::{STATES, cycle_states, group};
 use criterion::measurement::Measurement;
 use criterion::{Criterion, criterion_group, criterion_main};
-use fourbar::core::control::{ComputedTorque, CtOptions, PidGains};
-use fourbar::core::params::RobotParams;
-use fourbar::core::trajectory::{IlcCycle, Setpoint, Trajectory};
-use fourbar::core::{FourBarModel, Integrator, Model, Plant};
+use fourbar_core::control::{ComputedTorque, CtOptions, PidGains};
+use fourbar_core::params::RobotParams;
+use fourbar_core::trajectory::{IlcCycle, Setpoint, Trajectory};
+use fourbar_core::{FourBarModel, Integrator, Model, Plant};
 
 fn model<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     let states = cycle_states();

@@ -9,7 +9,7 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     // `print!` panics when stdout cannot be written (`> /dev/full`); the commands write through
-    // `fourbar::cli::out`, and this turns any write left elsewhere into the same one-line error.
+    // `fourbar_cli::cli::out`, and this turns any write left elsewhere into the same one-line error.
     let default_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
         let msg = info
@@ -24,7 +24,7 @@ fn main() -> ExitCode {
         }
         default_hook(info);
     }));
-    let cli = match fourbar::cli::Cli::try_parse() {
+    let cli = match fourbar_cli::cli::Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
             // --help and --version go to stdout: a failed write there is a failure too.
@@ -37,13 +37,14 @@ fn main() -> ExitCode {
             return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2));
         }
     };
-    let outcome = fourbar::cli::run(cli).and_then(|()| {
-        std::io::stdout()
-            .flush()
-            .map_err(|e| fourbar::error::Error::Write {
+    let outcome = fourbar_cli::cli::run(cli).and_then(|()| {
+        std::io::stdout().flush().map_err(|e| {
+            fourbar::error::Error::Write {
                 path: "stdout".to_owned(),
                 reason: e.to_string(),
-            })
+            }
+            .into()
+        })
     });
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

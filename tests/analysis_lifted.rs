@@ -266,7 +266,7 @@ fn lifted_plant_matches_finite_differences_of_the_runner() {
     check_against_runner("sampled parallel torque", c, 0.2, 5e-3);
     let mut c = base.clone();
     c.simulation.timing = fourbar::config::Timing::Continuous;
-    c.simulation.integrator = fourbar::core::Integrator::Rk8;
+    c.simulation.integrator = fourbar_core::Integrator::Rk8;
     check_against_runner("continuous rk8 serial position", c, 0.01, 2e-3);
     let mut c = base.clone();
     c.simulation.plant.one_sample_delay = true;

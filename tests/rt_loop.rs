@@ -8,12 +8,12 @@ use ethercat_drive::master::MasterConfig;
 use ethercat_drive::slave::{DriveHandle, Fault};
 use fourbar::config::Config;
 use fourbar::log::{Logger, RunInfo, read};
-use fourbar::rt::cli::start_virtual;
-use fourbar::rt::{
+use fourbar::runner::{self, RunOptions};
+use fourbar_cli::rt::cli::start_virtual;
+use fourbar_cli::rt::{
     Drive, DriveError, EthercatDrive, Measurement, RtOptions, RtSummary, SimDrive, controller_for,
     run_loop,
 };
-use fourbar::runner::{self, RunOptions};
 
 /// Runs `f` on a thread with a large stack: the controller's learning buffers are built on
 /// the stack before being boxed, more than a test thread's 2 MiB in debug builds.

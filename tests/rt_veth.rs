@@ -15,7 +15,7 @@ mod relay;
 use ethercat_drive::master::{Master, MasterConfig, Transport};
 use ethercat_drive::slave::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 use fourbar::config::Config;
-use fourbar::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
+use fourbar_cli::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
 use fourbar_core::Plant;
 
 #[test]

@@ -1,14 +1,15 @@
-//! `validate-model` through its library entry point (`prototype::cli::run`): passes on the
-//! thesis files, fails loudly (exit code 1, clear message) on a model that differs, exit code 2
-//! on a bad file or option.
+//! `validate-model` through its entry point (`fourbar_cli::cli::validate_model_cmd::run`):
+//! passes on the thesis files, fails loudly (exit code 1, clear message) on a model that
+//! differs, exit code 2 on a bad file or option.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
-
-mod common;
 
 use std::path::PathBuf;
 
-use common::example;
-use prototype::cli::{CliError, ValidateModelArgs, run};
+use fourbar_cli::cli::validate_model_cmd::{CliError, ValidateModelArgs, run};
+
+fn example(name: &str) -> String {
+    format!("{}/examples/{name}", env!("CARGO_MANIFEST_DIR"))
+}
 
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("prototype-validate-{}", std::process::id()));

@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use criterion::Criterion;
-use fourbar::core::trajectory::{IlcCycle, Trajectory};
+use fourbar_core::trajectory::{IlcCycle, Trajectory};
 
 /// States visited per bench: a power of two so the index wraps with a mask.
 pub const STATES: usize = 1024;

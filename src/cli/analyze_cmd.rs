@@ -3,9 +3,9 @@
 
 use clap::Args;
 
-use super::{AnalysisOptions, analyze_cancellable};
 use crate::cli::simulate::{SimulateArgs, effective_config};
-use crate::error::Error;
+use fourbar::analysis::{AnalysisOptions, analyze_cancellable};
+use fourbar::error::Error;
 
 /// Arguments of `fourbar analyze`.
 #[derive(Debug, Default, Args)]
@@ -41,7 +41,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<(), Error> {
         radius_iterations: args.radius_iterations,
         predict_iterations: None,
     };
-    let cancel = crate::log::install_sigint_flag().ok();
+    let cancel = crate::signal::install_sigint_flag().ok();
     let report = analyze_cancellable(&cfg, &options, cancel.as_deref())?;
     if args.json {
         crate::cli::out(format_args!("{}\n", report.json()?))

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::error::Error;
+use fourbar::error::Error;
 
 /// Arguments of `fourbar config`.
 #[derive(Debug, Default, Args)]

@@ -10,9 +10,9 @@ use prototype::PlanarModel;
 use prototype::description::JointKind;
 
 use super::Output;
-use crate::config::{Config, samples_per_cycle};
-use crate::error::{ConfigError, Error};
-use crate::models::AnyModel;
+use fourbar::config::{Config, samples_per_cycle};
+use fourbar::error::{ConfigError, Error};
+use fourbar::models::AnyModel;
 
 /// Arguments of `fourbar inverse-dynamics`.
 #[derive(Debug, Default, Args)]
@@ -78,7 +78,7 @@ pub fn inverse_dynamics(cfg: &Config, period_s: f64) -> Result<Vec<InverseDynami
         return Err(bad(format!("the period must be > 0 s, got {period_s}")));
     }
     // The bound of a simulated cycle applies: a tiny period would allocate without bound.
-    let max = crate::controller::MAX_CYCLE_SAMPLES;
+    let max = fourbar::controller::MAX_CYCLE_SAMPLES;
     #[allow(clippy::cast_precision_loss)]
     if cfg.trajectory.period_s() / period_s > max as f64 {
         return Err(bad(format!(
@@ -88,7 +88,7 @@ pub fn inverse_dynamics(cfg: &Config, period_s: f64) -> Result<Vec<InverseDynami
         )));
     }
     let n = samples_per_cycle(cfg.trajectory.period_s(), period_s).map_err(bad)?;
-    let model = crate::models::nominal_model(cfg)?;
+    let model = fourbar::models::nominal_model(cfg)?;
     let columns = match &model {
         AnyModel::Planar(m) => Some(AngleColumns::of(cfg, m)?),
         AnyModel::FourBar(_) => None,
@@ -154,8 +154,8 @@ impl AngleColumns {
             .file
             .as_deref()
             .unwrap_or_else(|| std::path::Path::new(""));
-        let import = |e| Error::Model(prototype::cli::CliError::Import(e));
-        let text = crate::error::read_text(path)?;
+        let import = Error::Model;
+        let text = fourbar::error::read_text(path)?;
         let (_, desc) = prototype::parse_str(&text, &path.display().to_string()).map_err(import)?;
         let prismatic = |i: usize| {
             m.joint_name(i).is_some_and(|name| {
@@ -227,7 +227,7 @@ pub fn to_csv(rows: &[InverseDynamicsRow]) -> String {
 /// Configuration, model or write errors.
 pub fn run(args: &InverseDynamicsArgs) -> Result<(), Error> {
     let mut cfg = super::load_config(args.config.as_deref())?;
-    crate::models::apply_flag(&mut cfg, args.model.as_deref());
+    fourbar::models::apply_flag(&mut cfg, args.model.as_deref());
     let period_s = args.period_s.unwrap_or(cfg.simulation.period_s);
     if let Some(Output::File(path)) = &args.output {
         super::check_output(path)?;

@@ -6,8 +6,8 @@ use std::time::Duration;
 
 use clap::Args;
 
-use super::{LogError, LoggerOptions, report, selftest};
-use crate::error::Error;
+use fourbar::error::Error;
+use fourbar::log::{LogError, LoggerOptions, report, selftest};
 
 /// Arguments of `fourbar report`.
 #[derive(Debug, Clone, Args)]
@@ -119,7 +119,8 @@ pub fn run_selftest(args: &SelftestArgs) -> Result<(), Error> {
         options.flush_period = Duration::from_millis(ms);
     }
     options.slow_writes = args.slow_writes_us.map(Duration::from_micros);
-    selftest::run_with(&args.path, args.seconds, options, &mut out)
+    let stop = crate::signal::install_sigint_flag().map_err(|e| to_error(&e, false))?;
+    selftest::run_with(&args.path, args.seconds, options, &stop, &mut out)
         .map_err(|e| to_error(&e, false))?;
     Ok(())
 }

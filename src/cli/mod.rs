@@ -7,13 +7,16 @@ use std::path::{Path, PathBuf};
 use clap::{Parser, Subcommand};
 use serde::de::DeserializeOwned;
 
-use crate::config::Config;
-use crate::error::Error;
+use fourbar::config::Config;
+use fourbar::error::Error;
 
+pub mod analyze_cmd;
 pub mod config_cmd;
 pub mod inverse_dynamics;
+pub mod log_cmd;
 pub mod reproduce_cmd;
 pub mod simulate;
+pub mod validate_model_cmd;
 pub mod virtual_drive_cmd;
 
 /// Model-based and learning control of a four-bar parallel robot.
@@ -37,7 +40,7 @@ pub enum Command {
     /// Print the configuration as commented TOML (the defaults, or a file's effective values).
     Config(config_cmd::ConfigArgs),
     /// Predict convergence of a learning law from the closed loop linearised along the cycle.
-    Analyze(crate::analysis::cli::AnalyzeArgs),
+    Analyze(analyze_cmd::AnalyzeArgs),
     /// Run the thesis's cases (chapter 5) and print a markdown table.
     Reproduce(reproduce_cmd::ReproduceArgs),
     /// Run the ILC cycles in real time: simulated plant, EtherCAT drive, or virtual drive.
@@ -45,33 +48,76 @@ pub enum Command {
     /// Serve the virtual EtherCAT servo drive on a network interface (needs CAP_NET_RAW).
     VirtualDrive(virtual_drive_cmd::VirtualDriveArgs),
     /// Print the per-iteration summary, stored configuration and drop count of a run log.
-    Report(crate::log::cli::ReportArgs),
+    Report(log_cmd::ReportArgs),
     /// Compare a model built from a URDF/MJCF file with the hand-derived four-bar along the
     /// thesis cycle (thesis 2.6, Fig 2.11–2.12); fails (exit code 1) beyond the tolerance.
-    ValidateModel(prototype::cli::ValidateModelArgs),
+    ValidateModel(validate_model_cmd::ValidateModelArgs),
     /// Log a paced test load (crash-safety tests, throughput runs).
     #[command(name = "__log-selftest", hide = true)]
-    LogSelftest(crate::log::cli::SelftestArgs),
+    LogSelftest(log_cmd::SelftestArgs),
+}
+
+/// Why a command failed: the application's error, or a `validate-model` that did not pass.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CommandError {
+    /// Configuration, input, simulation, drive or write errors.
+    App(Error),
+    /// `validate-model`: a bad file or option, or models that disagree.
+    ValidateModel(validate_model_cmd::CliError),
+}
+
+impl CommandError {
+    /// The process exit code: [`Error::exit_code`], or [`validate_model_cmd::CliError::exit_code`].
+    #[must_use]
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Self::App(e) => e.exit_code(),
+            Self::ValidateModel(e) => i32::from(e.exit_code()),
+        }
+    }
+}
+
+impl std::fmt::Display for CommandError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::App(e) => write!(f, "{e}"),
+            Self::ValidateModel(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for CommandError {}
+
+impl From<Error> for CommandError {
+    fn from(e: Error) -> Self {
+        Self::App(e)
+    }
 }
 
 /// Runs a parsed command line.
 ///
 /// # Errors
-/// Whatever the subcommand fails with; [`Error::exit_code`] maps it to the process status.
-pub fn run(cli: Cli) -> Result<(), Error> {
-    match cli.command {
+/// Whatever the subcommand fails with; [`CommandError::exit_code`] maps it to the process
+/// status.
+pub fn run(cli: Cli) -> Result<(), CommandError> {
+    let outcome = match cli.command {
         None => simulate::run(&simulate::SimulateArgs::default()),
         Some(Command::Simulate(a)) => simulate::run(&a),
         Some(Command::InverseDynamics(a)) => inverse_dynamics::run(&a),
         Some(Command::Config(a)) => config_cmd::run(&a),
-        Some(Command::Analyze(a)) => crate::analysis::cli::run(&a),
+        Some(Command::Analyze(a)) => analyze_cmd::run(&a),
         Some(Command::Reproduce(a)) => reproduce_cmd::run(&a),
         Some(Command::Run(a)) => crate::rt::cli::run(&a),
         Some(Command::VirtualDrive(a)) => virtual_drive_cmd::run(&a),
-        Some(Command::Report(a)) => crate::log::cli::run_report(&a),
-        Some(Command::LogSelftest(a)) => crate::log::cli::run_selftest(&a),
-        Some(Command::ValidateModel(a)) => prototype::cli::run(&a).map(drop).map_err(Error::Model),
-    }
+        Some(Command::Report(a)) => log_cmd::run_report(&a),
+        Some(Command::LogSelftest(a)) => log_cmd::run_selftest(&a),
+        Some(Command::ValidateModel(a)) => {
+            return validate_model_cmd::run(&a)
+                .map(drop)
+                .map_err(CommandError::ValidateModel);
+        }
+    };
+    outcome.map_err(CommandError::App)
 }
 
 /// The configuration of `--config FILE`, or the defaults.

@@ -6,9 +6,9 @@ use clap::Args;
 use fourbar_core::Integrator;
 
 use super::parse_enum;
-use crate::config::{Derivative, Injection, Operation, Timing};
-use crate::error::Error;
-use crate::reproduce::{Choices, markdown, run_all};
+use fourbar::config::{Derivative, Injection, Operation, Timing};
+use fourbar::error::Error;
+use fourbar::reproduce::{Choices, markdown, run_all};
 
 /// Arguments of `fourbar reproduce`. The defaults are the stated choices; the flags exist to
 /// show how each unstated choice changes the verdicts, not to tune them.

@@ -8,15 +8,18 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::parse_enum;
-use crate::config::{
+use fourbar::config::describe;
+use fourbar::config::{
     Config, CtLaw, Derivative, Edge, Injection, LawKind, Operation, QFilter, Timing, WatchdogAction,
 };
-use crate::error::Error;
-use crate::log::{
+use fourbar::error::Error;
+use fourbar::log::{
     IterationRecord, LogSender, Logger, RunInfo as LogRunInfo, SampleRecord as LogSample,
     WatchdogEvent as LogWatchdog,
 };
-use crate::runner::{IterationMetrics, RunOptions, RunResult, RunSink, SampleRecord};
+use fourbar::runner::{
+    IterationMetrics, RunOptions, RunResult, RunSink, SampleRecord, TABLE_ITERATIONS,
+};
 use fourbar_core::{Integrator, Model};
 
 /// Arguments of `fourbar simulate`: every field of the configuration that an experiment varies,
@@ -169,7 +172,7 @@ pub struct SimulateArgs {
 impl SimulateArgs {
     /// Applies the flags to `cfg`.
     pub fn apply(&self, cfg: &mut Config) {
-        crate::models::apply_flag(cfg, self.model.as_deref());
+        fourbar::models::apply_flag(cfg, self.model.as_deref());
         let s = &mut cfg.simulation;
         set(&mut s.iterations, self.iterations);
         set(&mut s.period_s, self.period_s);
@@ -452,9 +455,6 @@ impl RunSink for Progress {
     }
 }
 
-/// The iterations the summary table shows.
-pub const TABLE_ITERATIONS: [usize; 8] = [1, 2, 5, 10, 20, 50, 100, 200];
-
 /// The summary table: iterations 1, 2, 5, 10, 20, 50, 100, 200 (those run, plus the last),
 /// RMS and max |e| in rad and their ratios to iteration 1. `metrics` holds at least those
 /// iterations, in order, starting with iteration 1 (every iteration, or only those shown).
@@ -540,41 +540,6 @@ pub fn metrics_csv_row(m: &IterationMetrics, r1: f64, m1: f64) -> String {
     s
 }
 
-/// One line describing the experiment's choices.
-#[must_use]
-pub fn describe(cfg: &Config) -> String {
-    let l = &cfg.ilc;
-    let q = match l.q_filter {
-        QFilter::None => "no Q filter".to_owned(),
-        QFilter::Butterworth { cutoff_hz, order } => {
-            format!("zero-phase Butterworth Q (order {order}, {cutoff_hz} Hz)")
-        }
-        QFilter::Gaussian { cutoff_hz } => format!("zero-phase Gaussian Q ({cutoff_hz} Hz)"),
-    };
-    format!(
-        "law {} (kp {}, kd {}, ki {}, lead {}), {:?} injection, {q}, {:?} derivative; \
-         {:?} timing, {:?} at {} s x {} substeps, {:?} operation; controller model: I1 {:+} kg·m², \
-         inertia x{}",
-        l.law.as_str(),
-        l.kp,
-        l.kd,
-        l.ki,
-        l.lead_samples,
-        l.injection,
-        l.derivative,
-        cfg.simulation.timing,
-        cfg.simulation.integrator,
-        cfg.simulation.period_s,
-        cfg.simulation.substeps,
-        cfg.simulation.operation,
-        cfg.controller.model_error.link1_inertia_offset_kgm2,
-        cfg.controller.model_error.inertia_scale,
-    ) + &match &cfg.model.file {
-        Some(f) => format!("; model imported from {}", f.display()),
-        None => String::new(),
-    }
-}
-
 /// Runs `fourbar simulate`.
 ///
 /// # Errors
@@ -584,7 +549,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
     let cfg = effective_config(args)?;
     // Import the mechanism file (if any) before anything is written: a bad file is refused
     // with its line and reason, and no empty log is left behind.
-    let (plant_model, controller_model) = crate::models::plant_and_controller(&cfg)?;
+    let (plant_model, controller_model) = fourbar::models::plant_and_controller(&cfg)?;
     let iterations = u64::from(cfg.simulation.iterations);
     let bar = if args.quiet {
         ProgressBar::hidden()
@@ -596,7 +561,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         );
         b
     };
-    let cancel = crate::log::install_sigint_flag().ok();
+    let cancel = crate::signal::install_sigint_flag().ok();
     let options = RunOptions {
         cancel: cancel.as_deref(),
         // The table and the CSV take the metrics as they come: memory stays flat in K.
@@ -614,12 +579,12 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         create_log_dir(&cfg.log.directory)?;
         let config_toml = toml::to_string(&cfg).unwrap_or_default();
         let info = LogRunInfo::new("simulate").with("summary", describe(&cfg));
-        let scene = crate::log::scene::source_for(&plant_model, &cfg);
+        let scene = fourbar::log::scene::source_for(&plant_model, &cfg);
         let (logger, tx) = Logger::create_with_scene(
             &path,
             &config_toml,
             &info,
-            crate::log::LoggerOptions::default(),
+            fourbar::log::LoggerOptions::default(),
             Some(scene),
         )
         .map_err(|e| Error::Write {
@@ -646,7 +611,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         plot_rms: Vec::new(),
     };
     eprintln!("{}", prototype::error::readable(&describe(&cfg)));
-    let outcome = crate::runner::run_with_models(
+    let outcome = fourbar::runner::run_with_models(
         &cfg,
         plant_model,
         controller_model,
@@ -755,7 +720,7 @@ fn report(table: &[IterationMetrics], rms: &[f64], result: &RunResult) -> Result
         && std::env::var("TERM").is_ok_and(|t| t != "dumb")
         && rms.len() < PLOT_ITERATIONS
     {
-        text.push_str(&crate::log::report::rms_plot(rms, 60, 8));
+        text.push_str(&fourbar::log::report::rms_plot(rms, 60, 8));
     }
     for e in &result.watchdog_events {
         let _ = writeln!(

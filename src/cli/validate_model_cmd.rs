@@ -1,5 +1,4 @@
-//! `fourbar validate-model FILE`: the command-line side of [`crate::validate`], ready for the
-//! application's clap `Subcommand` enum (`ValidateModel(prototype::cli::ValidateModelArgs)`).
+//! `fourbar validate-model FILE`: the command-line side of [`prototype::validate`].
 
 use std::fmt;
 use std::path::PathBuf;
@@ -7,8 +6,8 @@ use std::path::PathBuf;
 use clap::Args;
 use fourbar_core::Model;
 
-use crate::error::ImportError;
-use crate::validate::{SampleError, ValidateOptions, ValidationReport, against_thesis_robot};
+use prototype::ImportError;
+use prototype::validate::{SampleError, ValidateOptions, ValidationReport, against_thesis_robot};
 
 /// Arguments of `fourbar validate-model`.
 #[derive(Clone, Debug, Args)]
@@ -103,7 +102,7 @@ impl From<ImportError> for CliError {
 
 /// The summary printed by `validate-model`.
 #[must_use]
-pub fn summary(file: &str, model: &crate::PlanarModel, report: &ValidationReport) -> String {
+pub fn summary(file: &str, model: &prototype::PlanarModel, report: &ValidationReport) -> String {
     let input = model.joint_name(model.input_joint()).unwrap_or("?");
     format!(
         "imported model: {file} ({} movable joints, input \"{input}\", transmission ratio {})\n\
@@ -162,18 +161,18 @@ pub fn run(args: &ValidateModelArgs) -> Result<ValidationReport, CliError> {
     };
     let samples = options.cycle.period_s() / args.period_s;
     #[allow(clippy::cast_precision_loss)]
-    if samples > crate::validate::MAX_SAMPLES as f64 {
+    if samples > prototype::validate::MAX_SAMPLES as f64 {
         return Err(CliError::BadOption {
             flag: "period-s",
             reason: format!(
                 "{} s gives {samples:.3e} samples along the {} s cycle; at most {}",
                 args.period_s,
                 options.cycle.period_s(),
-                crate::validate::MAX_SAMPLES
+                prototype::validate::MAX_SAMPLES
             ),
         });
     }
-    let model = crate::load(&args.file).map_err(CliError::Import)?;
+    let model = prototype::load(&args.file).map_err(CliError::Import)?;
     let report = against_thesis_robot(&model, &options).map_err(CliError::Sample)?;
     let text = summary(&args.file.display().to_string(), &model, &report);
     match &args.csv {

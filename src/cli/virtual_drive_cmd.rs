@@ -9,7 +9,7 @@ use std::time::Duration;
 use ethercat_drive::slave::{DriveConfig, PlantClock, SlaveError, VirtualDrive, run_virtual_drive};
 use fourbar_core::Plant;
 
-use crate::error::{ConfigError, Error};
+use fourbar::error::{ConfigError, Error};
 
 /// Arguments of `fourbar virtual-drive`.
 #[derive(Debug, clap::Args)]
@@ -64,8 +64,8 @@ fn slave_error(e: &SlaveError) -> Error {
 /// socket cannot be opened (e.g. without CAP_NET_RAW) or fails.
 pub fn run(args: &VirtualDriveArgs) -> Result<(), Error> {
     let mut cfg = crate::cli::load_config(args.config.as_deref())?;
-    crate::models::apply_flag(&mut cfg, args.model.as_deref());
-    let model = crate::models::plant_model(&cfg)?;
+    fourbar::models::apply_flag(&mut cfg, args.model.as_deref());
+    let model = fourbar::models::plant_model(&cfg)?;
     let plant = Plant::new(model, cfg.trajectory.theta0_rad, cfg.simulation.integrator);
     let drive_cfg = DriveConfig {
         counts_per_motor_turn: args.counts_per_turn,
@@ -78,7 +78,7 @@ pub fn run(args: &VirtualDriveArgs) -> Result<(), Error> {
         ..DriveConfig::default()
     };
     let drive = VirtualDrive::new(drive_cfg, Box::new(plant)).map_err(|e| slave_error(&e))?;
-    let cancel = crate::log::install_sigint_flag().ok();
+    let cancel = crate::signal::install_sigint_flag().ok();
     let status = run_virtual_drive(&args.iface, drive, |handle| {
         eprintln!(
             "virtual drive on {}: waiting for a master (Ctrl-C to stop)",

@@ -11,9 +11,9 @@ use ethercat_drive::slave::{DriveConfig, DriveHandle, PlantClock, VirtualDrive, 
 use fourbar_core::Plant;
 
 use super::{EthercatDrive, RtOptions, RtSummary, SimDrive, controller_for, run_loop};
-use crate::config::Config;
-use crate::error::{ConfigError, Error};
-use crate::log::{LogSender, Logger, RunInfo};
+use fourbar::config::Config;
+use fourbar::error::{ConfigError, Error};
+use fourbar::log::{LogSender, Logger, RunInfo};
 
 /// Which drive executes the torque.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
@@ -171,9 +171,9 @@ fn load_master_config(path: Option<&PathBuf>) -> Result<MasterConfig, Error> {
     let Some(p) = path else {
         return Ok(MasterConfig::default());
     };
-    let text = crate::error::read_text(p)?;
+    let text = fourbar::error::read_text(p)?;
     toml::from_str(&text)
-        .map_err(|e| crate::config::toml_error(&text, &p.display().to_string(), &e))
+        .map_err(|e| fourbar::config::toml_error(&text, &p.display().to_string(), &e))
 }
 
 /// Starts the in-process virtual drive with the four-bar plant of `cfg` and a master on it.
@@ -187,7 +187,7 @@ pub fn start_virtual(
     fifo_priority: Option<i32>,
     clock_drift_ppm: f64,
 ) -> Result<(Master, DriveHandle), Error> {
-    let model = crate::models::plant_model(cfg)?;
+    let model = fourbar::models::plant_model(cfg)?;
     let plant = Plant::new(model, cfg.trajectory.theta0_rad, cfg.simulation.integrator);
     let u = master_cfg.units;
     let drive_cfg = DriveConfig {
@@ -227,7 +227,7 @@ pub fn start_virtual(
 pub fn run(args: &RunArgs) -> Result<(), Error> {
     check_flags(args)?;
     let mut cfg = crate::cli::load_config(args.config.as_deref())?;
-    crate::models::apply_flag(&mut cfg, args.model.as_deref());
+    fourbar::models::apply_flag(&mut cfg, args.model.as_deref());
     if let Some(k) = args.iterations {
         cfg.simulation.iterations = k;
     }
@@ -285,10 +285,10 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
         Some(path) => {
             // The 3D scene from the configured mechanism's kinematics (none if it does not load;
             // the run itself reports that).
-            let scene = crate::models::plant_model(&cfg)
+            let scene = fourbar::models::plant_model(&cfg)
                 .ok()
-                .map(|m| crate::log::scene::source_for(&m, &cfg));
-            let options = crate::log::LoggerOptions::default();
+                .map(|m| fourbar::log::scene::source_for(&m, &cfg));
+            let options = fourbar::log::LoggerOptions::default();
             let (l, s) = Logger::create_with_scene(path, &config_text, &info, options, scene)
                 .map_err(|e| Error::Write {
                     path: path.display().to_string(),
@@ -298,7 +298,7 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
         }
         None => (None, None),
     };
-    let cancel = crate::log::install_sigint_flag().ok();
+    let cancel = crate::signal::install_sigint_flag().ok();
     let drive = args.drive;
     let iface = args.iface.clone();
     let quantise = args.quantise;
@@ -370,7 +370,7 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
             Some(l)
         }
     }) {
-        l.add_metadata(crate::log::records::METADATA_STOP, stop_metadata(&result));
+        l.add_metadata(fourbar::log::records::METADATA_STOP, stop_metadata(&result));
         let path = l.path().display().to_string();
         match l.finish() {
             Ok(stats) => eprintln!(
@@ -406,7 +406,7 @@ fn default_log_path(dir: &str) -> PathBuf {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| i64::try_from(d.as_secs()).unwrap_or(0));
-    let stamp: String = crate::log::report::utc_stamp(secs)
+    let stamp: String = fourbar::log::report::utc_stamp(secs)
         .chars()
         .filter(|c| !matches!(c, '-' | ':'))
         .collect();

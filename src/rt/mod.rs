@@ -1,4 +1,4 @@
-//! The real-time loop: the same controller step (computed torque + ILC, [`crate::controller`])
+//! The real-time loop: the same controller step (computed torque + ILC, [`fourbar::controller`])
 //! as the offline simulation, run against a [`Drive`] at absolute-deadline periodic wake-ups.
 //!
 //! One cycle: sleep until the deadline → [`Drive::exchange`] (send the torque computed in the
@@ -43,10 +43,10 @@ use ethercat_drive::master::{DcCycle, Master, StopReport};
 use ethercat_drive::units::DriveUnits;
 use fourbar_core::{ModelError, Plant};
 
-use crate::config::Config;
-use crate::controller::{Controller, ScaledModel};
-use crate::error::Error;
-use crate::log::{
+use fourbar::config::Config;
+use fourbar::controller::{Controller, ScaledModel};
+use fourbar::error::Error;
+use fourbar::log::{
     IterationRecord, JitterHistogram, LogSender, SampleRecord, TimingRecord, WatchdogEvent,
 };
 use timing::{LatencyStats, LatencySummary, RtSetup, now_ns, setup_realtime, sleep_until, us};
@@ -106,7 +106,7 @@ pub trait Drive {
 /// With `units`, it quantises like the virtual servo drive: the angle to encoder counts, the
 /// velocity to counts/s and the torque to per mille of the torque basis.
 pub struct SimDrive {
-    plant: Plant<crate::models::AnyModel>,
+    plant: Plant<fourbar::models::AnyModel>,
     dt_s: f64,
     substeps: u32,
     units: Option<DriveUnits>,
@@ -118,7 +118,7 @@ impl SimDrive {
     /// # Errors
     /// [`Error::Config`] when the plant parameters are not a valid robot.
     pub fn new(cfg: &Config, units: Option<DriveUnits>) -> Result<Self, Error> {
-        let model = crate::models::plant_model(cfg)?;
+        let model = fourbar::models::plant_model(cfg)?;
         let theta0 = cfg.trajectory.theta0_rad;
         Ok(Self {
             plant: Plant::new(model, theta0, cfg.simulation.integrator),
@@ -383,11 +383,11 @@ impl fmt::Display for RtSummary {
 /// [`Error::Config`] as [`Controller::new`].
 pub fn controller_for(
     cfg: &Config,
-) -> Result<Controller<ScaledModel<crate::models::AnyModel>>, Error> {
-    Controller::new(crate::models::controller_model(cfg)?, cfg, 1)
+) -> Result<Controller<ScaledModel<fourbar::models::AnyModel>>, Error> {
+    Controller::new(fourbar::models::controller_model(cfg)?, cfg, 1)
 }
 
-fn watchdog_event(s: &crate::controller::CycleSummary) -> WatchdogEvent {
+fn watchdog_event(s: &fourbar::controller::CycleSummary) -> WatchdogEvent {
     match s.report.event.map(|e| e.action) {
         None => WatchdogEvent::None,
         Some(ilc::WatchdogAction::Freeze) => WatchdogEvent::Frozen,

@@ -1,7 +1,7 @@
 """Run logs read by the Python ``mcap`` library (the reader users and Foxglove-side tools use).
 
 Drives the ``fourbar`` binary's hidden ``__log-selftest`` subcommand, which logs a paced 1 kHz
-load whose values follow simple formulas (``src/log/selftest.rs``), then:
+load whose values follow simple formulas (``crates/fourbar/src/log/selftest.rs``), then:
 
 * kills it with SIGKILL and checks that the file opens with ``mcap.reader.make_reader`` and holds
   every sample up to about one second before the kill, exactly;
@@ -56,7 +56,7 @@ def _binary_or_skip() -> Path:
         pytest.skip(f"FOURBAR_BIN={os.environ['FOURBAR_BIN']} is not a file")
     if binary is None:
         pytest.skip(
-            "fourbar binary not built (cargo build -p fourbar), or set FOURBAR_BIN; "
+            "fourbar binary not built (cargo build --bin fourbar), or set FOURBAR_BIN; "
             f"looked in $CARGO_TARGET_DIR and {ROOT / 'target'}"
         )
     probe = subprocess.run(
@@ -98,7 +98,7 @@ def _messages(path: Path) -> Iterator[tuple[Any, Any, Any]]:
         yield from reader.iter_messages()
 
 
-# Fields of the protobuf sample record, in field-number order (src/log/records.rs).
+# Fields of the protobuf sample record, in field-number order (crates/fourbar/src/log/records.rs).
 SAMPLE_FIELDS = [
     "t_s", "iteration", "sample", "desired_rad", "desired_vel_rad_s", "reference_rad",
     "measured_rad", "measured_vel_rad_s", "error_rad", "tau_link_nm", "tau_motor_nm",

@@ -1186,6 +1186,41 @@ fn write_table(out: &mut String, prefix: &str, table: &toml::Table) {
     }
 }
 
+/// One line describing the experiment's choices.
+#[must_use]
+pub fn describe(cfg: &Config) -> String {
+    let l = &cfg.ilc;
+    let q = match l.q_filter {
+        QFilter::None => "no Q filter".to_owned(),
+        QFilter::Butterworth { cutoff_hz, order } => {
+            format!("zero-phase Butterworth Q (order {order}, {cutoff_hz} Hz)")
+        }
+        QFilter::Gaussian { cutoff_hz } => format!("zero-phase Gaussian Q ({cutoff_hz} Hz)"),
+    };
+    format!(
+        "law {} (kp {}, kd {}, ki {}, lead {}), {:?} injection, {q}, {:?} derivative; \
+         {:?} timing, {:?} at {} s x {} substeps, {:?} operation; controller model: I1 {:+} kg·m², \
+         inertia x{}",
+        l.law.as_str(),
+        l.kp,
+        l.kd,
+        l.ki,
+        l.lead_samples,
+        l.injection,
+        l.derivative,
+        cfg.simulation.timing,
+        cfg.simulation.integrator,
+        cfg.simulation.period_s,
+        cfg.simulation.substeps,
+        cfg.simulation.operation,
+        cfg.controller.model_error.link1_inertia_offset_kgm2,
+        cfg.controller.model_error.inertia_scale,
+    ) + &match &cfg.model.file {
+        Some(f) => format!("; model imported from {}", f.display()),
+        None => String::new(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]

@@ -10,7 +10,7 @@
 //! ```
 //! use fourbar::config::Config;
 //! use fourbar::controller::Controller;
-//! use fourbar::core::dynamics::FourBarModel;
+//! use fourbar::fourbar_core::dynamics::FourBarModel;
 //!
 //! let cfg = Config::default();
 //! let model = FourBarModel::new(cfg.robot).unwrap();

@@ -72,9 +72,8 @@ pub enum Error {
         /// The reason and the drive's account of its stop.
         reason: String,
     },
-    /// A mechanism file was refused, or an imported model failed `validate-model`
-    /// (exit code from [`prototype::cli::CliError::exit_code`]: 2 bad file, 1 failed validation).
-    Model(prototype::cli::CliError),
+    /// A mechanism file was refused (exit code 2: bad input).
+    Model(prototype::ImportError),
     /// The run was cancelled (SIGINT) before it finished.
     Cancelled {
         /// Iterations completed.
@@ -96,9 +95,8 @@ impl Error {
     #[must_use]
     pub fn exit_code(&self) -> i32 {
         match self {
-            Self::Config(_) | Self::Io { .. } => 2,
+            Self::Config(_) | Self::Io { .. } | Self::Model(_) => 2,
             Self::Write { .. } | Self::Simulation { .. } | Self::Drive { .. } => 1,
-            Self::Model(e) => i32::from(e.exit_code()),
             Self::Cancelled { .. } => {
                 match cancel_signal().load(std::sync::atomic::Ordering::Relaxed) {
                     0 => 130,

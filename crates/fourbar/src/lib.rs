@@ -1,17 +1,16 @@
-//! fourbar: the application library — configuration, experiment runner, logging, the real-time
-//! loop — shared by the `fourbar` binary, the tests, the benches and the Python bindings.
+//! fourbar: the application library — configuration, experiment runner, analysis, logging —
+//! shared by the `fourbar` command line (package `fourbar-cli`), the tests, the benches and the
+//! Python bindings. It links no command-line or EtherCAT crate.
 
-pub use fourbar_core as core;
+pub use fourbar_core;
 pub use ilc;
 
 pub mod analysis;
-pub mod cli;
 pub mod config;
 pub mod controller;
 pub mod error;
 pub mod models;
 pub mod reproduce;
-pub mod rt;
 pub mod runner;
 
 pub use config::Config;

@@ -11,7 +11,7 @@
 //! use fourbar::models::{AnyModel, plant_and_controller};
 //!
 //! let mut cfg = Config::default();
-//! cfg.model.file = Some(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/fourbar.urdf").into());
+//! cfg.model.file = Some(concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/fourbar.urdf").into());
 //! let (plant, ctrl) = plant_and_controller(&cfg).unwrap();
 //! assert!(matches!(plant, AnyModel::Planar(_)));
 //! assert!(matches!(ctrl.inner, AnyModel::Planar(_)));
@@ -94,7 +94,7 @@ pub fn load_model_file(cfg: &Config) -> Result<Option<PlanarModel>, Error> {
     cfg.model
         .file
         .as_deref()
-        .map(|p| prototype::load(p).map_err(|e| Error::Model(prototype::cli::CliError::Import(e))))
+        .map(|p| prototype::load(p).map_err(Error::Model))
         .transpose()
 }
 
@@ -231,7 +231,7 @@ mod tests {
         let mut cfg = Config::default();
         cfg.model.file = Some(
             PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-                .join("examples")
+                .join("../../examples")
                 .join(name),
         );
         cfg

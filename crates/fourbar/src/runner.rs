@@ -44,6 +44,9 @@ pub struct RunOptions<'a> {
     pub cancel: Option<&'a AtomicBool>,
 }
 
+/// The iterations the summary table shows.
+pub const TABLE_ITERATIONS: [usize; 8] = [1, 2, 5, 10, 20, 50, 100, 200];
+
 /// The metrics of one iteration (cycle).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IterationMetrics {

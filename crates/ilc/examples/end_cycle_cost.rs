@@ -1,7 +1,7 @@
 //! Cost driver for [`ilc::Learner::end_cycle`] under the project's default law (the thesis
-//! scenario of `src/config.rs`: P-type kp = 0.65, serial full injection, zero-phase
-//! Butterworth Q 20 Hz order 2, periodic edges, watchdog floor 1e-10), N = 8192 capacity,
-//! 3000-sample cycles.
+//! scenario of `crates/fourbar/src/config.rs`: P-type kp = 0.65, serial full injection,
+//! zero-phase Butterworth Q 20 Hz order 2, periodic edges, watchdog floor 1e-10), N = 8192
+//! capacity, 3000-sample cycles.
 //!
 //! Count instructions with callgrind; the difference of two cycle counts cancels set-up:
 //!

@@ -255,8 +255,9 @@ fn config(law: LawConfig, q_filter: QFilter, edge: Edge) -> IlcConfig {
     }
 }
 
-/// The project's default law (src/config.rs `IlcSection::default` through `to_ilc`) on the
-/// thesis cycle: P-type kp = 0.65, Butterworth order 2 at 20 Hz, periodic, 3000 samples.
+/// The project's default law (crates/fourbar/src/config.rs `IlcSection::default` through
+/// `to_ilc`) on the thesis cycle: P-type kp = 0.65, Butterworth order 2 at 20 Hz, periodic,
+/// 3000 samples.
 #[test]
 fn default_law_matches_the_reference() {
     let q = QFilter::Butterworth {

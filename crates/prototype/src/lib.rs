@@ -1,6 +1,5 @@
 #![doc = include_str!("../README.md")]
 
-pub mod cli;
 pub mod description;
 pub mod error;
 pub mod input;

@@ -42,7 +42,6 @@
 //! println!("{}", report.text());
 //! ```
 
-pub mod cli;
 pub mod lifted;
 pub mod linear;
 
@@ -562,7 +561,7 @@ pub fn analyze_cancellable(
 
     let verdict = verdict(learning, &frequency, &lifted, &prediction);
     Ok(Analysis {
-        description: crate::cli::simulate::describe(cfg),
+        description: crate::config::describe(cfg),
         samples: n,
         period_s: ts,
         learning,
@@ -989,9 +988,7 @@ impl Analysis {
         let first = p.iterations.first().map_or(1.0, |x| x.rms_rad);
         let last = p.iterations.len();
         for it in &p.iterations {
-            if crate::cli::simulate::TABLE_ITERATIONS.contains(&it.iteration)
-                || it.iteration == last
-            {
+            if crate::runner::TABLE_ITERATIONS.contains(&it.iteration) || it.iteration == last {
                 let _ = writeln!(
                     s,
                     "  {:>9}  {:>12.4e}  {:>10.3e}  {:>12.4e}",

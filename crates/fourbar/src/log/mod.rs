@@ -69,7 +69,6 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
-pub mod cli;
 pub mod read;
 pub mod records;
 pub mod report;
@@ -258,10 +257,10 @@ impl fmt::Display for LogError {
 }
 impl std::error::Error for LogError {}
 
-/// The flag of [`install_sigint_flag`], once installed.
+/// The flag of [`install_stop_flag`], once installed.
 static STOP_FLAG: Mutex<Option<Arc<AtomicBool>>> = Mutex::new(None);
 
-/// Raises the flag of [`install_sigint_flag`] (if a run installed it), as a signal would: the
+/// Raises the flag of [`install_stop_flag`] (if a run installed it), as a signal would: the
 /// log writer calls it when a write fails, so that the run stops at a clean point and reports
 /// the failure instead of running on without its log.
 pub(crate) fn request_stop() {
@@ -273,12 +272,18 @@ pub(crate) fn request_stop() {
     }
 }
 
-/// Returns a flag that becomes `true` on SIGINT (Ctrl-C) or SIGTERM, for the run loop to poll
-/// so that it can stop at a clean point and [`Logger::finish`] writes a complete file.
+/// Returns the process's stop flag, for the run loop to poll so that it can stop at a clean
+/// point and [`Logger::finish`] writes a complete file. A failed log write raises it too.
 ///
-/// A second signal while the flag is already set ends the process at once (exit code 128 + the
-/// signal: 130, 143), so a stuck shutdown can still be interrupted. Calling this again returns the same flag.
-pub fn install_sigint_flag() -> Result<Arc<AtomicBool>, LogError> {
+/// The first call creates the flag and hands it to `install`, which registers what else raises
+/// it (the command line's SIGINT/SIGTERM handlers); its error is returned and nothing is kept.
+/// Later calls return the same flag without calling `install`.
+///
+/// # Errors
+/// What `install` returns.
+pub fn install_stop_flag(
+    install: impl FnOnce(&Arc<AtomicBool>) -> Result<(), LogError>,
+) -> Result<Arc<AtomicBool>, LogError> {
     // A poisoned lock only means another caller panicked between the check and the store;
     // the Option is still either empty or a registered flag.
     let mut slot = STOP_FLAG
@@ -288,24 +293,7 @@ pub fn install_sigint_flag() -> Result<Arc<AtomicBool>, LogError> {
         return Ok(Arc::clone(flag));
     }
     let flag = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        // Order matters: the conditional shutdown sees the flag as it was before this signal,
-        // so only a second signal terminates.
-        signal_hook::flag::register_conditional_shutdown(signal, 128 + signal, Arc::clone(&flag))
-            .and_then(|_| {
-                #[allow(clippy::cast_sign_loss)]
-                let number = signal as usize;
-                signal_hook::flag::register_usize(
-                    signal,
-                    Arc::clone(crate::error::cancel_signal()),
-                    number,
-                )
-            })
-            .and_then(|_| signal_hook::flag::register(signal, Arc::clone(&flag)))
-            .map_err(|e| LogError::Signal {
-                message: e.to_string(),
-            })?;
-    }
+    install(&flag)?;
     *slot = Some(Arc::clone(&flag));
     Ok(flag)
 }

@@ -1,17 +1,18 @@
 //! A paced logging load for crash-safety tests (`fourbar __log-selftest`) and throughput runs.
 //!
 //! [`run`] logs one [`SampleRecord`] and one [`TimingRecord`] per millisecond of wall time, and
-//! an [`IterationRecord`] every 1000 samples, until the time is up or SIGINT/SIGTERM arrives.
+//! an [`IterationRecord`] every 1000 samples, until the time is up or its stop flag is raised
+//! (the command line raises it on SIGINT/SIGTERM).
 //! The values follow [`sample`] and [`iteration`], simple formulas a test can recompute.
 
 use std::io::Write;
 use std::path::Path;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use super::{
     IterationRecord, LogError, LogStats, Logger, LoggerOptions, RunInfo, SampleRecord,
-    TimingRecord, WatchdogEvent, install_sigint_flag,
+    TimingRecord, WatchdogEvent,
 };
 
 /// Samples per selftest iteration (and per second: the load runs at 1 kHz).
@@ -60,10 +61,15 @@ pub fn iteration(n: u32) -> IterationRecord {
     }
 }
 
-/// Logs the paced load into `path` for `seconds` (or until SIGINT/SIGTERM), printing
+/// Logs the paced load into `path` for `seconds` (or until `stop` is raised), printing
 /// `logging to PATH` once the file exists, then the counts.
-pub fn run(path: &Path, seconds: f64, out: &mut impl Write) -> Result<LogStats, LogError> {
-    run_with(path, seconds, LoggerOptions::default(), out)
+pub fn run(
+    path: &Path,
+    seconds: f64,
+    stop: &AtomicBool,
+    out: &mut impl Write,
+) -> Result<LogStats, LogError> {
+    run_with(path, seconds, LoggerOptions::default(), stop, out)
 }
 
 /// [`run`] with explicit logger options (crash tests flush more often and write slowly).
@@ -71,9 +77,9 @@ pub fn run_with(
     path: &Path,
     seconds: f64,
     options: LoggerOptions,
+    stop: &AtomicBool,
     out: &mut impl Write,
 ) -> Result<LogStats, LogError> {
-    let stop = install_sigint_flag()?;
     let (logger, mut tx) = Logger::create_with(
         path,
         CONFIG_TOML,
