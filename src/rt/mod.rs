@@ -19,10 +19,10 @@
 //!
 //! ```
 //! use fourbar::config::Config;
-//! use fourbar::rt::{RtOptions, SimDrive, run_loop};
+//! use fourbar_cli::rt::{RtOptions, SimDrive, run_loop};
 //! let mut cfg = Config::default();
 //! cfg.simulation.iterations = 2;
-//! let ctrl = fourbar::rt::controller_for(&cfg).unwrap();
+//! let ctrl = fourbar_cli::rt::controller_for(&cfg).unwrap();
 //! let mut drive = SimDrive::new(&cfg, None).unwrap();
 //! let opts = RtOptions { realtime: false, ..RtOptions::default() };
 //! let s = run_loop(&cfg, ctrl, &mut drive, &opts, None, None).unwrap();
