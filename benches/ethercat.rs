@@ -11,8 +11,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use ethercat_drive::cia402::PowerState;
 use ethercat_drive::cia402::{Controlword, ModeOfOperation, Statusword};
 use ethercat_drive::pdo::{CstInputs, CstOutputs};
-use fourbar::core::Integrator;
-use fourbar::core::params::RobotParams;
+use fourbar_core::Integrator;
+use fourbar_core::params::RobotParams;
 use virtual_drive::testing::{bring_to_op_cst, cst_cycle_frame, working_counter};
 use virtual_drive::{DriveConfig, FrameOutcome, PlantClock, VirtualDrive, four_bar_plant};
 

@@ -17,11 +17,11 @@ use std::process::ExitCode;
 
 use common::{STATES, cycle_states};
 use fourbar::config::Config;
-use fourbar::core::control::{ComputedTorque, PidGains};
-use fourbar::core::params::RobotParams;
-use fourbar::core::trajectory::{IlcCycle, Trajectory};
-use fourbar::core::{FourBarModel, Model};
 use fourbar::runner::{RunOptions, controller_model};
+use fourbar_core::control::{ComputedTorque, PidGains};
+use fourbar_core::params::RobotParams;
+use fourbar_core::trajectory::{IlcCycle, Trajectory};
+use fourbar_core::{FourBarModel, Model};
 
 const USAGE: &str = "usage: instructions {model|imported|ct|controller|scenario} N  \
                      (run under callgrind by scripts/bench)";

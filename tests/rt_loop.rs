@@ -7,20 +7,20 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use ethercat_drive::master::MasterConfig;
 use fourbar::config::Config;
 use fourbar::log::{Logger, RunInfo, read};
-use fourbar::rt::cli::start_virtual;
-use fourbar::rt::{
+use fourbar::runner::{self, RunOptions};
+use fourbar_cli::rt::cli::start_virtual;
+use fourbar_cli::rt::{
     Drive, DriveError, EthercatDrive, Measurement, RtOptions, RtSummary, SimDrive, controller_for,
     run_loop,
 };
-use fourbar::runner::{self, RunOptions};
 use virtual_drive::{DriveHandle, Fault};
 
-/// Runs `f` on a thread with a large stack: the controller's learning buffers are built on
-/// the stack before being boxed, more than a test thread's 2 MiB in debug builds.
-fn big_stack<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+/// Runs `f` on a thread whose 1 MiB stack is smaller than the 1.3-MB controller: a build or
+/// a run that moved the controller through the stack would overflow it.
+fn small_stack<T: Send>(f: impl FnOnce() -> T + Send) -> T {
     std::thread::scope(|s| {
         std::thread::Builder::new()
-            .stack_size(64 << 20)
+            .stack_size(1 << 20)
             .spawn_scoped(s, f)
             .unwrap()
             .join()
@@ -68,7 +68,7 @@ fn sim_loop(cfg: &Config) -> RtSummary {
 /// delay, computed by a different code path: same measured-error metrics to round-off.
 #[test]
 fn sim_loop_matches_the_offline_runner_with_one_sample_delay() {
-    big_stack(|| {
+    small_stack(|| {
         let cfg = thesis(3);
         let ours = sim_loop(&cfg);
         let mut off = cfg.clone();
@@ -96,7 +96,7 @@ fn sim_loop_matches_the_offline_runner_with_one_sample_delay() {
 /// the peak within one count plus the peak error a one-per-mille torque error can cause.
 #[test]
 fn ethercat_in_process_matches_the_pure_simulation_within_quantisation() {
-    big_stack(|| {
+    small_stack(|| {
         let cfg = thesis(3);
         let pure = sim_loop(&cfg);
         let (master, handle) = start_virtual(&cfg, lockstep_master(), None, 0.0).unwrap();
@@ -209,7 +209,7 @@ fn faulty_run(
 
 #[test]
 fn drive_fault_mid_cycle_stops_in_order_with_a_complete_log() {
-    big_stack(|| {
+    small_stack(|| {
         let (s, log) = faulty_run(Some(Fault::Drive { error_code: 0x7305 }), None, "fault");
         let reason = s.stop_reason.clone().unwrap();
         assert!(
@@ -233,7 +233,7 @@ fn drive_fault_mid_cycle_stops_in_order_with_a_complete_log() {
 
 #[test]
 fn ctrl_c_is_an_orderly_stop() {
-    big_stack(|| {
+    small_stack(|| {
         let flag = AtomicBool::new(false);
         let (s, log) = faulty_run(None, Some(&flag), "sigint");
         assert!(s.interrupted);
@@ -248,7 +248,7 @@ fn ctrl_c_is_an_orderly_stop() {
 /// `fourbar run` end to end: the binary, the virtual drive over in-process EtherCAT, a log.
 #[test]
 fn cli_run_virtual_drive_writes_a_log() {
-    big_stack(|| {
+    small_stack(|| {
         let path = std::env::temp_dir().join(format!("fourbar-rt-cli-{}.mcap", std::process::id()));
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_fourbar"))
             .args([
@@ -280,7 +280,7 @@ fn cli_run_virtual_drive_writes_a_log() {
 /// are consistent (no timing claims: the machine is shared).
 #[test]
 fn realtime_sim_run_reports_jitter() {
-    big_stack(|| {
+    small_stack(|| {
         let mut cfg = thesis(1);
         // 0.6 s of the cycle is enough to exercise the timing path.
         cfg.trajectory.dwell_s = 0.1;
@@ -351,7 +351,7 @@ fn median(mut v: Vec<u64>) -> u64 {
 /// between the two windows compared here.
 #[test]
 fn dc_loop_follows_a_drifting_drive_clock() {
-    big_stack(|| {
+    small_stack(|| {
         let mut cfg = thesis(1);
         // A 0.8-s cycle: 800 cycles at 1 kHz.
         cfg.trajectory.dwell_s = 0.1;

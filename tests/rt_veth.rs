@@ -14,7 +14,7 @@ mod relay;
 
 use ethercat_drive::master::{Master, MasterConfig, Transport};
 use fourbar::config::Config;
-use fourbar::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
+use fourbar_cli::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
 use fourbar_core::Plant;
 use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
@@ -37,7 +37,7 @@ fn on_veth(dc: bool) {
     }
     std::thread::scope(|s| {
         std::thread::Builder::new()
-            .stack_size(64 << 20)
+            .stack_size(1 << 20)
             .spawn_scoped(s, move || run(dc))
             .unwrap()
             .join()

@@ -251,9 +251,7 @@ pub fn run_all(base: &Config, choices: &Choices) -> Result<Vec<CaseResult>, Erro
         let handles: Vec<_> = CASES
             .iter()
             .map(|case| {
-                std::thread::Builder::new()
-                    .stack_size(16 << 20)
-                    .spawn_scoped(s, move || run_case(base, case, choices))
+                std::thread::Builder::new().spawn_scoped(s, move || run_case(base, case, choices))
             })
             .collect();
         handles
