@@ -57,8 +57,22 @@ pub enum IlcError {
         /// The margin asked for.
         margin: f64,
     },
-    /// The learner was built with [`crate::Learner::empty`] and never configured.
+    /// The learner was built with [`crate::Learner::empty`] (or
+    /// [`crate::NormOptimal::empty`]) and never configured.
     NotConfigured,
+    /// The caller's [`crate::LtvSystem`] returned no model at this sample; the norm-optimal
+    /// update changed nothing.
+    ModelUnavailable {
+        /// Sample index within the cycle.
+        sample: usize,
+    },
+    /// The norm-optimal update met a non-finite value at this sample (in the error, the
+    /// correction, the model, or the computed step, or a Riccati pivot that is not positive);
+    /// the correction was left unchanged.
+    NonFiniteUpdate {
+        /// Sample index within the cycle.
+        sample: usize,
+    },
 }
 
 impl fmt::Display for IlcError {
@@ -102,6 +116,15 @@ impl fmt::Display for IlcError {
                  {learnable_hz} Hz; lower kp or check T"
             ),
             Self::NotConfigured => write!(f, "ILC learner used before configure()"),
+            Self::ModelUnavailable { sample } => write!(
+                f,
+                "the closed-loop model is not available at sample {sample}; correction unchanged"
+            ),
+            Self::NonFiniteUpdate { sample } => write!(
+                f,
+                "norm-optimal update: non-finite error, correction or model at sample {sample}; \
+                 correction unchanged"
+            ),
         }
     }
 }

@@ -9,6 +9,7 @@ mod filter;
 mod law;
 mod learner;
 mod metrics;
+mod norm_optimal;
 mod watchdog;
 
 pub use buffer::CycleBuffer;
@@ -21,6 +22,7 @@ pub use filter::{
 pub use law::{Derivative, LawConfig};
 pub use learner::{CorrectionTerms, CycleReport, IlcConfig, Injection, Learner};
 pub use metrics::{CycleMetrics, rms_and_peak};
+pub use norm_optimal::{LtvSample, LtvSystem, NormOptimal, NormOptimalConfig, NormOptimalReport};
 pub use watchdog::{
     LearningState, MAX_WATCHDOG_WINDOW, Measure, Trigger, WatchdogAction, WatchdogConfig,
     WatchdogEvent, Watched,
