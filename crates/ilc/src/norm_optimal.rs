@@ -380,14 +380,18 @@ impl<const N: usize, const NX: usize> NormOptimal<N, NX> {
                 .sample(t)
                 .ok_or(IlcError::ModelUnavailable { sample: t })?;
             let optimal = self.feedforward[t] - dot(&self.gain[t], &z);
+            // Unclipped samples keep Δ as computed, so they get exactly u_k + Δ as without a
+            // limit; clipped ones store the step to the bound.
             let applied = match limit {
                 Some(l) => {
                     let target = correction[t] + optimal;
                     let projected = target.clamp(-l, l);
-                    if projected != target {
+                    if projected == target {
+                        optimal
+                    } else {
                         clipped_samples += 1;
+                        projected - correction[t]
                     }
-                    projected - correction[t]
                 }
                 None => optimal,
             };
