@@ -1,8 +1,10 @@
-//! Timing of the learner's two paths at the thesis's cycle (3 s at 1 kHz, N = 3000).
+//! Timing of the learner's two paths and of one norm-optimal update at the thesis's cycle
+//! (3 s at 1 kHz, N = 3000).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
+use core::f64::consts::PI;
 use criterion::{Criterion, criterion_group, criterion_main};
-use ilc::{IlcConfig, LawConfig, Learner, QFilter};
+use ilc::{IlcConfig, LawConfig, Learner, LtvSample, NormOptimal, NormOptimalConfig, QFilter};
 use std::hint::black_box;
 
 const N: usize = 3000;
@@ -56,5 +58,61 @@ fn benches(c: &mut Criterion) {
     }
 }
 
-criterion_group!(ilc_benches, benches);
+/// A computed-torque-like closed loop (θ, θ̇, ∫e; PID at 10 Hz, ζ = 0.7, Euler at 1 ms) whose
+/// inertia ratio varies ±30 % along the cycle: one stored sample per time step.
+fn ltv_loop() -> Vec<LtvSample<3>> {
+    let (ts, wn) = (1e-3, 2.0 * PI * 10.0);
+    let (kp, kd, ki) = (wn * wn, 1.4 * wn, 0.1 * wn * wn * wn);
+    (0..N)
+        .map(|t| {
+            let gamma = 1.0 + 0.3 * (2.0 * PI * t as f64 / N as f64).sin();
+            LtvSample {
+                a: [
+                    [1.0, ts, 0.0],
+                    [-ts * gamma * kp, 1.0 - ts * gamma * kd, ts * gamma * ki],
+                    [-ts, 0.0, 1.0],
+                ],
+                b: [0.0, ts * gamma * kp, ts],
+                c: [1.0, 0.0, 0.0],
+                d: 0.0,
+            }
+        })
+        .collect()
+}
+
+fn norm_optimal_benches(c: &mut Criterion) {
+    let mut slot = Box::<NormOptimal<N, 3>>::new_uninit();
+    NormOptimal::init_in_place(&mut slot);
+    // SAFETY: init_in_place initialised every field.
+    let mut learner: Box<NormOptimal<N, 3>> = unsafe { slot.assume_init() };
+    let model = ltv_loop();
+    let error: Vec<f64> = (0..N).map(|i| (i as f64 * 0.01).sin() * 1e-3).collect();
+    for (name, config) in [
+        (
+            "norm-optimal update N=3000, n=3: backward Riccati/costate + forward pass, stored LTV model",
+            NormOptimalConfig::DEFAULT,
+        ),
+        (
+            "norm-optimal update N=3000, n=3, stored LTV model, projected onto ±1e-4",
+            NormOptimalConfig {
+                correction_limit: Some(1e-4),
+                ..NormOptimalConfig::DEFAULT
+            },
+        ),
+    ] {
+        learner.configure(config, N).unwrap();
+        let mut correction = vec![0.0; N];
+        c.bench_function(name, |b| {
+            // The same measured error every call; the correction keeps learning from it,
+            // which does not change the work done.
+            b.iter(|| {
+                learner
+                    .update(model.as_slice(), black_box(&error), &mut correction, None)
+                    .unwrap()
+            })
+        });
+    }
+}
+
+criterion_group!(ilc_benches, benches, norm_optimal_benches);
 criterion_main!(ilc_benches);
