@@ -504,10 +504,10 @@ impl<const N: usize, const NX: usize> NormOptimal<N, NX> {
     }
 
     /// Current-cycle form of the optimal change at sample `t`: `v_t − k_t·z` with
-    /// `state_change` = z = x_{k+1}[t] − x_k[t], the model state now minus the state at the
+    /// `state_change` = `z = x_{k+1}[t] − x_k[t]`, the model state now minus the state at the
     /// same sample of the cycle the gains were computed from. On the exact model with no
     /// disturbance this equals the feedforward update's change; with a disturbance it feeds
-    /// the state difference back within the cycle. The caller adds it to u_k[t], applies its
+    /// the state difference back within the cycle. The caller adds it to `u_k[t]`, applies its
     /// own limit and keeps what it applied as the next u_k. `None` past the cycle.
     pub fn feedback_change(&self, t: usize, state_change: &[f64; NX]) -> Option<f64> {
         Some(self.feedforward(t)? - dot(self.gain(t)?, state_change))

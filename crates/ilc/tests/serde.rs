@@ -46,3 +46,26 @@ fn config_from_toml_with_defaults_for_missing_fields() {
     let gauss: IlcConfig = toml::from_str("q_filter = { gaussian = { cutoff_hz = 5.0 } }").unwrap();
     assert_eq!(gauss.q_filter, QFilter::Gaussian { cutoff_hz: 5.0 });
 }
+
+#[test]
+fn norm_optimal_config_from_toml() {
+    use ilc::NormOptimalConfig;
+    let cfg: NormOptimalConfig =
+        toml::from_str("change_weight = 0.1\ncorrection_limit = 0.002").unwrap();
+    assert_eq!(
+        cfg,
+        NormOptimalConfig {
+            change_weight: 0.1,
+            correction_limit: Some(0.002),
+            ..NormOptimalConfig::DEFAULT
+        }
+    );
+    let back: NormOptimalConfig = toml::from_str(&toml::to_string(&cfg).unwrap()).unwrap();
+    assert_eq!(back, cfg);
+    // Empty document = defaults (no limit); typos are errors.
+    assert_eq!(
+        toml::from_str::<NormOptimalConfig>("").unwrap(),
+        NormOptimalConfig::DEFAULT
+    );
+    assert!(toml::from_str::<NormOptimalConfig>("change_wieght = 1.0").is_err());
+}
