@@ -60,9 +60,15 @@
 //! (well-excited directions) converge fast, and r/q sets the speed. With a model error
 //! `G_true = α G` the factor becomes `1 − α σ²/(σ² + r/q)`: monotone for any r when
 //! 0 < α ≤ 2; for α > 2 it needs `r/q ≥ σ_max² (α/2 − 1)`. Raising r slows learning and buys
-//! robustness to model error and to iteration-varying noise (the gain from e_k to Δ is at most
-//! `q σ / (q σ² + r)` ≤ ½√(q/r) per direction). s > 0 keeps the correction small and leaves a
-//! nonzero converged error.
+//! robustness to model error and to iteration-varying noise. s > 0 keeps the correction small
+//! and leaves a nonzero converged error.
+//!
+//! Noise that changes from cycle to cycle (white, variance σ_n² per sample, s = 0, exact
+//! model): the gain from e_k to Δ along a direction is `q σ / (q σ² + r)` ≤ ½√(q/r). With
+//! `a = q σ²/(q σ² + r)` ∈ [0, 1), the learned output settles to a random walk around the
+//! converged value and the error variance along that direction to `σ_n² · 2/(2 − a)`: at most
+//! twice the noise variance (small r), close to it for large r (a → 0). The correction's own
+//! noise has variance `σ_n² a/((2 − a) σ²)` ≤ `σ_n² q/r` per direction: r bounds it.
 //!
 //! # Correction limit
 //!

@@ -323,6 +323,74 @@ proptest! {
     }
 }
 
+/// Iteration-varying noise on the exact model (no repeating error, so all that remains is
+/// noise): the error's mean square settles at σ_n²/N · Σ_i 2/(2 − a_i) with
+/// a_i = qσ_i²/(qσ_i² + r) — between 1× and 2× the noise variance, lower for larger r — and
+/// the correction's mean square at σ_n²/N · Σ_i a_i/((2 − a_i)σ_i²).
+#[test]
+fn iteration_varying_noise_settles_at_the_predicted_variance() {
+    let n = 100;
+    let sys = random_system(31, n, true);
+    let g = lifted(&sys);
+    let sigma = g.singular_values();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(32);
+    let half_width = 1e-3;
+    let noise_var = half_width * half_width / 3.0; // uniform on ±half_width
+    let mut previous = 0.0;
+    for rho in [1e-3, 1e-1, 10.0] {
+        let a: Vec<f64> = sigma.iter().map(|s| s * s / (s * s + rho)).collect();
+        let predicted_e = noise_var / n as f64 * a.iter().map(|a| 2.0 / (2.0 - a)).sum::<f64>();
+        let predicted_u = noise_var / n as f64
+            * a.iter()
+                .zip(sigma.iter())
+                .filter(|(_, s)| **s > 1e-9)
+                .map(|(a, s)| a / ((2.0 - a) * s * s))
+                .sum::<f64>();
+        let mut learner = boxed();
+        learner.configure(config(1.0, rho, 0.0), n).unwrap();
+        let mut u = vec![0.0; n];
+        let (mut sum_e, mut sum_u, mut count) = (0.0, 0.0, 0);
+        for k in 0..600 {
+            let clean = plant_error(&g, &vec![0.0; n], &u);
+            let e: Vec<f64> = clean
+                .iter()
+                .map(|v| v + rng.random_range(-half_width..half_width))
+                .collect();
+            // Large r settles slowly (factor 1 − a per iteration); skip the transient.
+            if k >= 200 {
+                sum_e += norm(&e).powi(2) / n as f64;
+                sum_u += norm(&u).powi(2) / n as f64;
+                count += 1;
+            }
+            learner.update(sys.as_slice(), &e, &mut u, None).unwrap();
+        }
+        let measured_e = sum_e / count as f64;
+        let measured_u = sum_u / count as f64;
+        assert!(
+            (measured_e / predicted_e - 1.0).abs() < 0.05,
+            "r/q {rho}: error mean square {measured_e:e} vs predicted {predicted_e:e}"
+        );
+        // Measured 0.87–0.95 of the prediction: directions with a ≪ 1 carry most of the
+        // correction's spread and mix over ~1/(2a) iterations, longer than the window.
+        assert!(
+            (measured_u / predicted_u - 1.0).abs() < 0.15,
+            "r/q {rho}: correction mean square {measured_u:e} vs predicted {predicted_u:e}"
+        );
+        assert!(
+            measured_u <= noise_var / rho,
+            "r/q {rho}: r bounds the correction noise"
+        );
+        assert!(measured_e > noise_var * 0.95 && measured_e < 2.0 * noise_var);
+        if previous > 0.0 {
+            assert!(
+                measured_e < previous,
+                "r/q {rho}: larger r should pass less noise"
+            );
+        }
+        previous = measured_e;
+    }
+}
+
 // (c) ------------------------------------------------------------------------------------
 
 fn is_monotone(norms: &[f64]) -> bool {
