@@ -9,7 +9,7 @@ mod filter;
 mod law;
 mod learner;
 mod metrics;
-mod norm_optimal;
+pub mod norm_optimal;
 mod watchdog;
 
 pub use buffer::CycleBuffer;

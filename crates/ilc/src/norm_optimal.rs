@@ -22,6 +22,11 @@
 //! the error by minus its effect on the output: `e_{k+1} = e_k − G (u_{k+1} − u_k)`. (If the
 //! caller's model outputs the error itself, negate `b_t` and `d_t`.)
 //!
+//! `y_t` must be the output where the caller samples `e_k[t]`. A sampled controller that
+//! applies `u[t]` over [t, t+1) and records `e[t]` before the plant step has `d_t = 0` (the
+//! first sample is then out of reach); one that records `e[t]` after that step sees
+//! `c_{t+1}·x_{t+1}`, i.e. output row `c_{t+1} A_t` and feedthrough `c_{t+1}·b_t`.
+//!
 //! # Update
 //!
 //! `u_{k+1}` minimises `q‖e_{k+1}‖² + r‖u_{k+1} − u_k‖² + s‖u_{k+1}‖²` (scalar weights), i.e.
@@ -65,8 +70,9 @@
 //!
 //! Noise that changes from cycle to cycle (white, variance σ_n² per sample, s = 0, exact
 //! model): the gain from e_k to Δ along a direction is `q σ / (q σ² + r)` ≤ ½√(q/r). With
-//! `a = q σ²/(q σ² + r)` ∈ [0, 1), the learned output settles to a random walk around the
-//! converged value and the error variance along that direction to `σ_n² · 2/(2 − a)`: at most
+//! `a = q σ²/(q σ² + r)` ∈ [0, 1), the learned output fluctuates around its converged value
+//! (first order, factor 1 − a per iteration) and the error variance along that direction
+//! settles at `σ_n² · 2/(2 − a)`: at most
 //! twice the noise variance (small r), close to it for large r (a → 0). The correction's own
 //! noise has variance `σ_n² a/((2 − a) σ²)` ≤ `σ_n² q/r` per direction: r bounds it.
 //!
