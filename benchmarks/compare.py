@@ -4,7 +4,7 @@
 Run it with ``scripts/compare`` (creates a venv under target/, installs the peers from PyPI
 and the fourbar binding from crates/py, then runs this file); see benchmarks/README.md.
 
-The scenario every tool runs (thesis 5.1, shared/MODEL.md conventions):
+The scenario every tool runs (thesis 5.1, docs/model.md conventions):
 
 * robot: Table 2.1 in SI, "up" assembly, horizontal plane (gravity along the joint axes);
 * trajectory: the 3-s ILC cycle (dwell 0.5 s at 0, poly7 move 0 -> pi in 0.5 s, dwell 1 s,
@@ -66,7 +66,7 @@ TOL_MULTIBODY = 1e-6
 
 
 # ---------------------------------------------------------------------------------------------
-# Trajectory: the thesis ILC cycle (MODEL.md: 6.3.1 corrected; eq 2.65-2.74 corrected).
+# Trajectory: the thesis ILC cycle (docs/model.md: 6.3.1 corrected; eq 2.65-2.74 corrected).
 
 
 def poly7(t: float, th0: float, thf: float, tf: float) -> tuple[float, float, float]:

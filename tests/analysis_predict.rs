@@ -221,7 +221,7 @@ fn q_filtered_law_settles_at_the_predicted_floor() {
         .frequency
         .converged_rms_rad
         .expect("E∞ where it converges");
-    // Stated tolerances: the linear prediction within 3 %; ILC.md's E∞ formula with the
+    // Stated tolerances: the linear prediction within 3 %; docs/ilc.md's E∞ formula with the
     // cycle-mean frozen T (an LTI approximation of an LTV loop) within a factor 1.5.
     assert!(
         (lifted / sim - 1.0).abs() < 0.03,

@@ -77,7 +77,7 @@ fn inverse_dynamics_csv_has_the_header_and_the_thesis_peak() {
     assert!((rows[3000][0] - 3.0).abs() < 1e-12);
     let peak_motor = rows.iter().map(|r| r[7].abs()).fold(0.0, f64::max);
     // Thesis 5.1.1 / Fig 5.4: "the maximum absolute value of the required torque is less than
-    // 0.04 N.m", compared with the motor's 128 mN·m, so motor side (MODEL.md); not zero either.
+    // 0.04 N.m", compared with the motor's 128 mN·m, so motor side (docs/model.md); not zero either.
     assert!(peak_motor < 0.04 && peak_motor > 0.01, "peak {peak_motor}");
     for r in &rows {
         assert!((r[7] - r[6] / 4.0).abs() <= 1e-15 * r[6].abs().max(1.0));

@@ -9,7 +9,7 @@
 //! - friction, encoder quantisation and measurement noise: RMS falls ≥ 10× and settles (the
 //!   last 50 iterations within a factor 2 of each other);
 //! - exact model, computed torque alone, continuous timing with RK8: the error stays at
-//!   round-off (thesis Fig 5.5: 1e-14), while sampled timing leaves a ZOH error (ILC.md
+//!   round-off (thesis Fig 5.5: 1e-14), while sampled timing leaves a ZOH error (docs/ilc.md
 //!   choice 3).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 

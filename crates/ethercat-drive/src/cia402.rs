@@ -559,7 +559,7 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
 
-    // Golden values: ETHERCAT.md and IEC 61800-7-201 Table 30, typed by hand.
+    // Golden values: docs/ethercat.md and IEC 61800-7-201 Table 30, typed by hand.
     #[test]
     fn statusword_golden_states() {
         let cases: [(u16, PowerState); 14] = [

@@ -1,5 +1,5 @@
 //! Reduced closed-chain dynamics of the four-bar by the Lagrange–d'Alembert projection
-//! (thesis 2.3, eq 2.42–2.64, re-derived; MODEL.md lists the printed errors).
+//! (thesis 2.3, eq 2.42–2.64, re-derived; docs/model.md lists the printed errors).
 //!
 //! Open the loop at C: coordinates θ = (θ1, θ2, θ3) with θ2 relative to link 1. The open-chain
 //! model (eq 2.50) is M(θ) θ̈ + F(θ, θ̇) = β τ with, writing c2 = cos θ2, s2 = sin θ2,

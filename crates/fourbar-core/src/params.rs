@@ -1,7 +1,7 @@
 //! Mechanical parameters of the four-bar robot (thesis Table 2.1, in SI), their validation and
 //! the Grashof classification of the linkage.
 //!
-//! Frame (MODEL.md): link 1 (length `d1`, actuated) turns about O = (0, 0); link 3 (length
+//! Frame (docs/model.md): link 1 (length `d1`, actuated) turns about O = (0, 0); link 3 (length
 //! `d3`) turns about P = (−l, 0); link 2 (length `d2`) joins B (end of link 1) to C (end of
 //! link 3). Centres of mass: link 1 at `lc1` from O, link 2 at `lc2` from B, link 3 at `lc3`
 //! from P, all on the line of the link.

@@ -10,7 +10,7 @@ use fourbar_core::{
 
 #[test]
 fn gains_match_the_thesis_numbers() {
-    // MODEL.md / thesis 5.1.2: λ = 6.27/0.25 = 25.08.
+    // docs/model.md / thesis 5.1.2: λ = 6.27/0.25 = 25.08.
     let g = PidGains::pid_from_response_time(0.25);
     assert!((g.kp - 1887.0192).abs() < 1e-10);
     assert!((g.ki - 15775.480512).abs() < 1e-9);

@@ -6,7 +6,7 @@ use core::f64::consts::PI;
 
 use fourbar_core::{CycleShape, IlcCycle, ParamError, Poly7, Setpoint, Trajectory};
 
-/// eq 2.65–2.68 with the coefficients of eq 2.69–2.74, a5 = 84(θ0 − θf)/tf⁵ (MODEL.md).
+/// eq 2.65–2.68 with the coefficients of eq 2.69–2.74, a5 = 84(θ0 − θf)/tf⁵ (docs/model.md).
 fn coefficient_form(theta0: f64, thetaf: f64, tf: f64, t: f64) -> [f64; 4] {
     let a = [
         theta0,

@@ -251,7 +251,7 @@ impl IlcSection {
     }
 }
 
-/// When the controller is evaluated in simulation (ILC.md choice 3).
+/// When the controller is evaluated in simulation (docs/ilc.md choice 3).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Timing {
@@ -263,7 +263,7 @@ pub enum Timing {
     Continuous,
 }
 
-/// Whether cycles run back to back (ILC.md choice 4).
+/// Whether cycles run back to back (docs/ilc.md choice 4).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Operation {

@@ -141,7 +141,7 @@ pub struct Design {
     pub worst: FrequencyPoint,
 }
 
-/// Designs a robust P-type law with phase lead and a zero-phase Q (the remedy of ILC.md):
+/// Designs a robust P-type law with phase lead and a zero-phase Q (the remedy of docs/ilc.md):
 /// picks the lead m that pushes the first frequency where |1 − kp·z^m·T| exceeds 1 − margin
 /// as high as possible, then the highest Butterworth cutoff (starting at 0.9 × Nyquist,
 /// lowered in 10 % steps) for which max |Q(1 − L·T)| ≤ 1 − margin on the grid. `t_of(f)` gives

@@ -3,7 +3,7 @@
 use crate::IlcError;
 use crate::complex::Complex;
 
-/// How the error derivative ė_k of PD- and PID-type laws is formed (ILC.md choice 2). At
+/// How the error derivative ė_k of PD- and PID-type laws is formed (docs/ilc.md choice 2). At
 /// 1 kHz the divided and per-sample forms differ in gain by 1/Ts = 1000, so `kd` has
 /// different units for each; they are named per variant.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

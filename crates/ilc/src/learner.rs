@@ -12,7 +12,7 @@ use crate::law::{Derivative, LawConfig};
 use crate::metrics::CycleMetrics;
 use crate::watchdog::{History, LearningState, WatchdogAction, WatchdogConfig, WatchdogEvent};
 
-/// Where the caller adds the correction (ILC.md choice 1). The learner's arithmetic is the
+/// Where the caller adds the correction (docs/ilc.md choice 1). The learner's arithmetic is the
 /// same for all three; the choice changes the closed-loop map T from correction to output
 /// that the analysis ([`crate::analysis`]) needs, and which learner outputs the caller reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -1,5 +1,5 @@
 //! Convergence watchdog: catches the classic ILC failure (RMS falls, then peaks grow, then
-//! everything diverges — ILC.md) and freezes learning or rolls back to the best correction.
+//! everything diverges — docs/ilc.md) and freezes learning or rolls back to the best correction.
 
 use crate::IlcError;
 use crate::metrics::CycleMetrics;
@@ -16,7 +16,7 @@ pub enum Watched {
     Rms,
     /// Peak |e| only.
     Peak,
-    /// Both; either one triggers. Peaks can grow while the RMS still falls (ILC.md).
+    /// Both; either one triggers. Peaks can grow while the RMS still falls (docs/ilc.md).
     /// **Default.**
     #[default]
     Both,

@@ -86,7 +86,7 @@ fn unfiltered_p_type_diverges_and_the_watchdog_rolls_back() {
     .unwrap();
     assert!(worst.learning_gain > 1.2, "{worst:?}");
 
-    // Without the watchdog: falls first, then grows by orders of magnitude (ILC.md).
+    // Without the watchdog: falls first, then grows by orders of magnitude (docs/ilc.md).
     {
         let mut p = plant;
         let cfg = IlcConfig {

@@ -21,7 +21,7 @@
 //! - accelerations `q̈ = S·θ̈1 + Ṡ·θ̇1`, where `Ṡ·θ̇1² = −G_d⁻¹ γ` and `γ` is the relative
 //!   acceleration of the closure points at `q̇ = S·θ̇1`, `q̈ = 0` (the velocity-product part of
 //!   `d²g/dt²`);
-//! - the Lagrange–d'Alembert projection (eq 2.62–2.64 as corrected in MODEL.md):
+//! - the Lagrange–d'Alembert projection (eq 2.62–2.64 as corrected in docs/model.md):
 //!   `τ1 = Σ_b [m_b v_b·a_b + I_b ω_b α_b] / θ̇1`, i.e. `M̄ = Σ_b m_b |v̂_b|² + I_b ω̂_b²` and
 //!   `F̄ = θ̇1² Σ_b m_b v̂_b·â_b + I_b ω̂_b α̂_b`, with `v̂, ω̂` the centre-of-mass velocities per
 //!   unit `θ̇1` (columns of `J·S`) and `â, α̂` the accelerations at unit `θ̇1`, `θ̈1 = 0`

@@ -15,7 +15,7 @@ from hypothesis.extra import numpy as hnp
 
 import fourbar
 
-# Thesis Table 2.1 in SI (MODEL.md), typed in independently of the Rust defaults.
+# Thesis Table 2.1 in SI (docs/model.md), typed in independently of the Rust defaults.
 TABLE_2_1: dict[str, Any] = {
     "d1_m": 0.06858,
     "d2_m": 0.149225,
@@ -134,7 +134,7 @@ def test_velocity_ratios_match_finite_differences(robot: fourbar.Robot) -> None:
 
 
 def test_bias_is_half_mass_derivative_times_speed_squared(robot: fourbar.Robot) -> None:
-    # One coordinate, no potential: F̄ = ½ dM̄/dθ1 · θ̇1² (MODEL.md), M̄′ by central differences.
+    # One coordinate, no potential: F̄ = ½ dM̄/dθ1 · θ̇1² (docs/model.md), M̄′ by central differences.
     theta1 = np.linspace(0.0, 2 * np.pi, 73)
     h = 1e-6
     dm = (robot.mass(theta1 + h) - robot.mass(theta1 - h)) / (2 * h)

@@ -1,5 +1,5 @@
 """Trajectories sampled to numpy, checked against the closed-form seventh-degree
-polynomial of MODEL.md (eq 2.72 corrected) and the 3-s cycle of thesis 5.1.1."""
+polynomial of docs/model.md (eq 2.72 corrected) and the 3-s cycle of thesis 5.1.1."""
 
 import math
 import pickle

@@ -230,7 +230,7 @@ impl Od {
         );
 
         // PDO mappings. Defaults as on Elmo drives: 0x1600/0x1A00 for position mode, the CST
-        // set 0x1602 + 0x160B / 0x1A02 + 0x1A11 (ETHERCAT.md).
+        // set 0x1602 + 0x160B / 0x1A02 + 0x1A11 (docs/ethercat.md).
         let rx: [(u16, &[u32]); 5] = [
             (0x1600, &[mapping(0x607A, 0, 32), mapping(0x6040, 0, 16)]),
             (

@@ -4,7 +4,7 @@
   (section 3.1): base and housing welded by a fixed joint, links 1, 2, 3 joined by revolute
   joints. Planar motion in the horizontal x-y plane; gravity along the joint axes (z).
 
-  Frame convention (shared/MODEL.md): ground pivot of link 1 at O = (0, 0), of link 3 at
+  Frame convention (docs/model.md): ground pivot of link 1 at O = (0, 0), of link 3 at
   P = (-l, 0); theta1 = joint1's position = absolute angle of link 1 from +x, counter-clockwise.
   Each link frame has its x axis along the link, so the centre of mass is at (Lc, 0, 0).
 

@@ -3,7 +3,7 @@
   subassemblies (base and housing welded: bodies without a joint; links 1-3 on hinges), the
   loop closed at pin C by <equality><connect>, the 1:4 pulley as the motor's gear.
 
-  Frames (shared/MODEL.md): O = (0, 0) for link 1, P = (-l, 0) for link 3, motion in the x-y
+  Frames (docs/model.md): O = (0, 0) for link 1, P = (-l, 0) for link 3, motion in the x-y
   plane; joint1's position is theta1, the absolute angle of link 1 from +x. The file's
   configuration is the robot assembled at theta1 = 0 on the "up" branch: link 2 is turned by
   phi2(0) = 2.6287897014942664 rad, link 3 by theta3(0) = 0.6951930998290507 rad. MuJoCo's

@@ -65,7 +65,7 @@ pub struct Nominal {
     pub theta_rad: Vec<f64>,
     /// True velocity at each sample, rad/s.
     pub theta_d_rad_s: Vec<f64>,
-    /// The error the learner records, θd − θ1_measured, rad (the "R − D" of ILC.md).
+    /// The error the learner records, θd − θ1_measured, rad (the "R − D" of docs/ilc.md).
     pub error_rad: Vec<f64>,
     /// The velocity error the learner records, θ̇d − θ̇1_measured, rad/s.
     pub error_rate_rad_s: Vec<f64>,

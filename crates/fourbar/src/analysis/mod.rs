@@ -6,7 +6,7 @@
 //! current-cycle term) is linearised along the nominal first cycle ([`linear`]): a linear
 //! time-varying system whose lifted matrix `P` (N × N, never formed) maps the learned
 //! correction at its injection point to the recorded output. With the learner's L and Q
-//! ([`lifted`]) the analysis reports (Bristow, Tharayil & Alleyne, IEEE CSM 2006; ILC.md):
+//! ([`lifted`]) the analysis reports (Bristow, Tharayil & Alleyne, IEEE CSM 2006; docs/ilc.md):
 //!
 //! - **Frequency factor** `max_f |Q(1 − L·T)|` with T the frozen-coefficient transfer function
 //!   at points of the cycle (worst case over the cycle, and with the cycle-mean T), evaluated
@@ -31,7 +31,7 @@
 //!   exceeds the first iteration's; (b) from the frequency factor — the first k at which the
 //!   growing bins of the first iteration's error, each multiplied by `|Q(1 − L T̄)|^{k−1}`,
 //!   reach the first iteration's RMS (Parseval).
-//! - **Converged error**: ILC.md's `E∞ = (1 − Q)/(1 − Q(1 − LT̄)) · E₁` per DFT bin, and the
+//! - **Converged error**: docs/ilc.md's `E∞ = (1 − Q)/(1 − Q(1 − LT̄)) · E₁` per DFT bin, and the
 //!   floor of the lifted prediction.
 //!
 //! ```no_run
@@ -150,7 +150,7 @@ pub struct FrequencyReport {
     pub iterations_to_divergence_mean: Option<u64>,
     /// The same with the worst-case gains (a faster, pessimistic bound).
     pub iterations_to_divergence_worst: Option<u64>,
-    /// ILC.md's E∞ with T̄ and E₁ the error without learning in steady operation (for
+    /// docs/ilc.md's E∞ with T̄ and E₁ the error without learning in steady operation (for
     /// back-to-back cycles the second cycle's), RMS, rad (`None` where some bin has
     /// |Q(1 − L T̄)| ≥ 1).
     pub converged_rms_rad: Option<f64>,

@@ -1,6 +1,6 @@
 //! Shared by the integration tests: an independent closed-form model of the thesis four-bar
 //! in absolute link angles (circle intersection for C, Cramer's rule for velocities and
-//! accelerations), written from MODEL.md's conventions without using the crate's code.
+//! accelerations), written from docs/model.md's conventions without using the crate's code.
 #![allow(
     dead_code,
     clippy::unwrap_used,
@@ -9,7 +9,7 @@
     missing_docs
 )]
 
-/// Table 2.1 in SI (MODEL.md).
+/// Table 2.1 in SI (docs/model.md).
 pub const D1: f64 = 0.06858;
 pub const D2: f64 = 0.149225;
 pub const D3: f64 = 0.1143;
@@ -54,7 +54,7 @@ fn cramer(c1: [f64; 2], c2: [f64; 2], r: [f64; 2]) -> (f64, f64) {
     )
 }
 
-/// Geometry and mass properties of a four-bar in MODEL.md's convention.
+/// Geometry and mass properties of a four-bar in docs/model.md's convention.
 #[derive(Debug, Clone, Copy)]
 pub struct Bar4 {
     pub d1: f64,
@@ -202,7 +202,7 @@ pub fn urdf_of(p: &Bar4) -> String {
     )
 }
 
-/// MODEL.md's corrected eq 2.72: θ0 + (θf − θ0)(35s⁴ − 84s⁵ + 70s⁶ − 20s⁷), s = t/tf, with
+/// docs/model.md's corrected eq 2.72: θ0 + (θf − θ0)(35s⁴ − 84s⁵ + 70s⁶ − 20s⁷), s = t/tf, with
 /// its first two derivatives.
 pub fn poly7(theta0: f64, thetaf: f64, tf: f64, t: f64) -> (f64, f64, f64) {
     let s = (t / tf).clamp(0.0, 1.0);

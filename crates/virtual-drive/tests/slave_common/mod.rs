@@ -277,7 +277,7 @@ pub fn abort_code(m: &[u8]) -> Option<u32> {
     (cmd == 0x80).then(|| u32::from_le_bytes([rest[0], rest[1], rest[2], rest[3]]))
 }
 
-/// The CST inputs (0x1A02 + 0x1A11), decoded by hand from the byte layout of ETHERCAT.md.
+/// The CST inputs (0x1A02 + 0x1A11), decoded by hand from the byte layout of docs/ethercat.md.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CstIn {
     pub position: i32,
