@@ -190,7 +190,7 @@ pub struct IlcSection {
 impl Default for IlcSection {
     fn default() -> Self {
         Self {
-            // The default law, chosen by simulation (see the README's "default learning law"):
+            // The default law, chosen by simulation (docs/ilc.md, "the default learning law"):
             // P-type, kp = 0.65, serial full-reference injection, zero-phase Q at 20 Hz.
             law: LawKind::P,
             kp: 0.65,
