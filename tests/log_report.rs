@@ -130,9 +130,10 @@ fn an_unknown_log_format_is_refused() {
     assert!(report(&path).status.success());
 }
 
-/// A finished log from our logger with a few iterations.
-fn good_log() -> (PathBuf, Vec<u8>) {
-    let path = temp_path("good.mcap");
+/// A finished log from our logger with a few iterations, at `name` (one per test: tests run in
+/// parallel, and one must not read the file while another rewrites it).
+fn good_log(name: &str) -> (PathBuf, Vec<u8>) {
+    let path = temp_path(name);
     let (logger, mut tx) = Logger::create(
         &path,
         "[simulation]\niterations = 20\n",
@@ -151,7 +152,7 @@ fn good_log() -> (PathBuf, Vec<u8>) {
 /// damaged (the chunk, data-section and summary crcs cover every byte but the leading magic).
 #[test]
 fn every_flipped_byte_is_noticed() {
-    let (path, bytes) = good_log();
+    let (path, bytes) = good_log("flip-every-byte.mcap");
     let full = parse_log(&path, &bytes, &ReadOptions::default()).unwrap();
     assert_eq!(full.truncated, None);
     let mut refused = 0;
@@ -180,7 +181,7 @@ fn every_flipped_byte_is_noticed() {
 
 #[test]
 fn report_on_a_damaged_log_prints_what_it_can_and_exits_2() {
-    let (_, bytes) = good_log();
+    let (_, bytes) = good_log("damaged-report.mcap");
     // Flip a byte in the summary section (after the data end): every iteration still reads.
     let data_end = bytes.len() - 200;
     let mut b = bytes.clone();
