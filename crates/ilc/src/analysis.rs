@@ -15,7 +15,7 @@
 //! For cycles run back to back with [`crate::Edge::Periodic`], these are exact at the cycle's
 //! DFT bins once the plant has reached its periodic steady state.
 
-use crate::complex::Complex;
+use crate::Complex;
 use crate::filter::ZeroPhaseFilter;
 use crate::law::LawConfig;
 
@@ -49,7 +49,7 @@ pub fn analyse(
     t: Complex,
 ) -> FrequencyPoint {
     let l = law.frequency_response(freq_hz, ts_s);
-    let q = Complex::real(filter.frequency_response(freq_hz));
+    let q = Complex::from(filter.frequency_response(freq_hz));
     let learning_map = q * (Complex::ONE - l * t);
     FrequencyPoint {
         freq_hz,
@@ -57,7 +57,7 @@ pub fn analyse(
         q,
         t,
         learning_map,
-        learning_gain: learning_map.abs(),
+        learning_gain: learning_map.norm(),
         converged_error_ratio: (Complex::ONE - q) / (Complex::ONE - learning_map),
     }
 }
@@ -190,7 +190,8 @@ pub fn design_lead_and_q(
         let law = LawConfig::p_type(spec.kp).with_lead(m);
         let first_bad = grid()
             .find(|&f| {
-                (Complex::ONE - law.frequency_response(f, ts_s) * t_of(f)).abs() > 1.0 - spec.margin
+                (Complex::ONE - law.frequency_response(f, ts_s) * t_of(f)).norm()
+                    > 1.0 - spec.margin
             })
             .unwrap_or(nyquist);
         if first_bad > best_f {

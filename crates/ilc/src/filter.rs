@@ -4,8 +4,8 @@
 //! so the filter of a constant is that constant. `cutoff_hz` always means the frequency where
 //! the *overall* zero-phase response |Q| equals 1/√2 (−3 dB).
 
+use crate::Complex;
 use crate::IlcError;
-use crate::complex::Complex;
 
 /// Largest Butterworth order accepted (sections of the one-way filter = order / 2).
 pub const MAX_BUTTERWORTH_ORDER: u8 = 8;
@@ -142,7 +142,7 @@ impl Biquad {
 
     fn response(&self, z_inv: Complex) -> Complex {
         let z_inv2 = z_inv * z_inv;
-        let num = Complex::real(self.b0) + z_inv * (2.0 * self.b0) + z_inv2 * self.b0;
+        let num = Complex::from(self.b0) + z_inv * (2.0 * self.b0) + z_inv2 * self.b0;
         let den = Complex::ONE + z_inv * self.a1 + z_inv2 * self.a2;
         num / den
     }
@@ -412,7 +412,7 @@ impl ZeroPhaseFilter {
                     .iter()
                     .take(self.n_sections)
                     .map(|s| {
-                        let h = s.response(z_inv).abs();
+                        let h = s.response(z_inv).norm();
                         h * h
                     })
                     .product()

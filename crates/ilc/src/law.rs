@@ -1,7 +1,7 @@
 //! Learning laws: the `L` in `a_{k+1} = Q(a_k + L e_k)`, plus the current-cycle term.
 
+use crate::Complex;
 use crate::IlcError;
-use crate::complex::Complex;
 
 /// How the error derivative ė_k of PD- and PID-type laws is formed (ILC.md choice 2). At
 /// 1 kHz the divided and per-sample forms differ in gain by 1/Ts = 1000, so `kd` has
@@ -154,10 +154,10 @@ impl LawConfig {
             Derivative::CentralDifference => Complex::new(0.0, libm::sin(w) / ts_s),
             Derivative::PerSampleDifference => one_minus,
         };
-        let mut base = Complex::real(self.kp) + d * self.kd;
+        let mut base = Complex::from(self.kp) + d * self.kd;
         if self.ki != 0.0 {
             let i = (Complex::ONE + z_inv) * (0.5 * ts_s) / one_minus;
-            base = base + i * self.ki;
+            base += i * self.ki;
         }
         Complex::cis(w * f64::from(self.lead_samples)) * base
     }

@@ -3,10 +3,10 @@
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
 
+use crate::Complex;
 use crate::IlcError;
 use crate::analysis::{self, FrequencyPoint};
 use crate::buffer::CycleBuffer;
-use crate::complex::Complex;
 use crate::filter::{Edge, QFilter, ZeroPhaseFilter};
 use crate::law::{Derivative, LawConfig};
 use crate::metrics::CycleMetrics;

@@ -3,7 +3,6 @@
 
 pub mod analysis;
 mod buffer;
-mod complex;
 mod error;
 mod filter;
 mod law;
@@ -13,7 +12,8 @@ pub mod norm_optimal;
 mod watchdog;
 
 pub use buffer::CycleBuffer;
-pub use complex::Complex;
+/// Complex number `re + j·im` for frequency responses (`num-complex`, `no_std` through `libm`).
+pub type Complex = num_complex::Complex64;
 pub use error::IlcError;
 pub use filter::{
     Edge, GAUSSIAN_TRUNCATION_SIGMAS, MAX_BUTTERWORTH_ORDER, MAX_GAUSSIAN_HALF_TAPS,

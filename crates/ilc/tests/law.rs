@@ -160,7 +160,7 @@ fn current_cycle_term_uses_the_latest_recorded_error_and_is_not_stored() {
 }
 
 fn close(a: Complex, b: Complex, tol: f64) -> bool {
-    (a - b).abs() < tol
+    (a - b).norm() < tol
 }
 
 #[test]
@@ -171,7 +171,7 @@ fn frequency_responses_by_hand() {
     let at = |law: LawConfig, f| law.frequency_response(f, TS);
     assert!(close(
         at(LawConfig::p_type(0.7), 123.0),
-        Complex::real(0.7),
+        Complex::from(0.7),
         1e-15
     ));
     // Backward difference at Nyquist: (1 − (−1))/Ts = 2000 /s.
@@ -180,7 +180,7 @@ fn frequency_responses_by_hand() {
             LawConfig::pd_type(0.0, kd, Derivative::BackwardDifference),
             nyq
         ),
-        Complex::real(kd * 2000.0),
+        Complex::from(kd * 2000.0),
         1e-9
     ));
     // Per-sample difference at Nyquist: 2, i.e. 1/Ts = 1000× smaller.
@@ -189,7 +189,7 @@ fn frequency_responses_by_hand() {
             LawConfig::pd_type(0.0, kd, Derivative::PerSampleDifference),
             nyq
         ),
-        Complex::real(kd * 2.0),
+        Complex::from(kd * 2.0),
         1e-12
     ));
     // Central difference: j sin(ω)/Ts → j·1000 at ω = π/2, 0 at Nyquist.
@@ -206,7 +206,7 @@ fn frequency_responses_by_hand() {
             LawConfig::pd_type(0.0, kd, Derivative::CentralDifference),
             nyq
         )
-        .abs()
+        .norm()
             < 1e-9
     );
     // Measured velocity error: ideal j·2πf.
@@ -255,28 +255,9 @@ proptest! {
         let l = law.frequency_response(f, TS);
         for (i, ui) in u.iter().enumerate() {
             let want = (Complex::cis(w * i as f64 + phase) * l).re;
-            prop_assert!((ui - want).abs() < 1e-9 * (1.0 + l.abs()), "{i}: {ui} vs {want}");
+            prop_assert!((ui - want).abs() < 1e-9 * (1.0 + l.norm()), "{i}: {ui} vs {want}");
         }
     }
-}
-
-#[test]
-fn complex_arithmetic_by_hand() {
-    let a = Complex::new(1.0, 2.0);
-    let b = Complex::new(3.0, -1.0);
-    assert_eq!(a * b, Complex::new(5.0, 5.0));
-    assert_eq!(Complex::new(5.0, 5.0) / b, a);
-    assert_eq!(a + b, Complex::new(4.0, 1.0));
-    assert_eq!(a - b, Complex::new(-2.0, 3.0));
-    assert_eq!(-a, Complex::new(-1.0, -2.0));
-    assert_eq!(a.conj(), Complex::new(1.0, -2.0));
-    assert_eq!(Complex::new(3.0, 4.0).abs(), 5.0);
-    assert!((Complex::new(0.0, 1.0).arg() - PI / 2.0).abs() < 1e-15);
-    assert!(close(
-        Complex::from_polar(2.0, PI / 2.0),
-        Complex::new(0.0, 2.0),
-        1e-15
-    ));
 }
 
 #[test]
@@ -342,7 +323,7 @@ fn design_spec_is_validated() {
             ..DesignSpec::default()
         },
         TS,
-        |_| Complex::real(-1.0),
+        |_| Complex::from(-1.0),
     );
     assert_eq!(
         bad.unwrap_err(),

@@ -47,7 +47,7 @@ fn p_type_small_gain_converges_on_a_positive_real_loop() {
     // 1 − 0.5·(0.05/1.95) = 0.98718.
     let t_of = |f: f64| {
         let w = 2.0 * core::f64::consts::PI * f * TS;
-        Complex::real(0.05) / (Complex::ONE - Complex::new(w.cos(), -w.sin()) * 0.95)
+        Complex::from(0.05) / (Complex::ONE - Complex::new(w.cos(), -w.sin()) * 0.95)
     };
     let worst =
         analysis::worst_case(&law, learner.filter(), TS, (0..=500).map(f64::from), t_of).unwrap();
@@ -107,10 +107,10 @@ fn unfiltered_p_type_diverges_and_the_watchdog_rolls_back() {
         let (k_max, _) = spec[1..N / 2]
             .iter()
             .enumerate()
-            .map(|(k, c)| (k + 1, c.abs()))
+            .map(|(k, c)| (k + 1, c.norm()))
             .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
         let f = bin_hz(k_max, N);
-        let at_peak = (Complex::ONE - plant.response(f)).abs();
+        let at_peak = (Complex::ONE - plant.response(f)).norm();
         assert!(at_peak > 1.0, "dominant {f} Hz has |1 − T| = {at_peak}");
     }
 
@@ -256,8 +256,8 @@ fn predicted_floor_with(
         let e0 = (Complex::ONE - t) * *rk / one_plus;
         let l = Complex::new((w * f64::from(lead)).cos(), (w * f64::from(lead)).sin()) * kp;
         let q = q_of(f);
-        let ratio = Complex::real(1.0 - q) / (Complex::ONE - (Complex::ONE - l * t_eff) * q);
-        sum += (ratio * e0).abs().powi(2);
+        let ratio = Complex::from(1.0 - q) / (Complex::ONE - (Complex::ONE - l * t_eff) * q);
+        sum += (ratio * e0).norm().powi(2);
     }
     sum.sqrt() / n as f64
 }
@@ -333,7 +333,7 @@ fn designed_lead_and_q_converge_monotonically_on_the_plant() {
         let w = 2.0 * core::f64::consts::PI * f * TS;
         let lead = f64::from(design.law.lead_samples);
         let l = Complex::new((w * lead).cos(), (w * lead).sin()) * spec.kp;
-        let g = butterworth_q(f, cutoff_hz, order) * (Complex::ONE - l * plant.response(f)).abs();
+        let g = butterworth_q(f, cutoff_hz, order) * (Complex::ONE - l * plant.response(f)).norm();
         assert!(g <= 0.95 + 1e-3, "{f} Hz: {g}");
     }
     let cfg = IlcConfig {

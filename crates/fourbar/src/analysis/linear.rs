@@ -636,21 +636,21 @@ impl LinearCycle {
         let ts = self.ts_s;
         let col = |r: usize| -> Complex {
             match self.injection {
-                Injection::SerialPosition => Complex::real(gamma[r][U_POS]),
-                Injection::ParallelTorque => Complex::real(gamma[r][U_TAU]),
+                Injection::SerialPosition => Complex::from(gamma[r][U_POS]),
+                Injection::ParallelTorque => Complex::from(gamma[r][U_TAU]),
                 Injection::SerialFull => {
-                    Complex::real(gamma[r][U_POS])
+                    Complex::from(gamma[r][U_POS])
                         + (z - zi) * (gamma[r][U_VEL] / (2.0 * ts))
-                        + (z + zi - Complex::real(2.0)) * (gamma[r][U_ACC] / (ts * ts))
+                        + (z + zi - Complex::from(2.0)) * (gamma[r][U_ACC] / (ts * ts))
                 }
             }
         };
         let mut m = [[Complex::ZERO; DIM + 1]; DIM];
         for (r, row) in m.iter_mut().enumerate() {
             for c in 0..DIM {
-                row[c] = Complex::real(-phi[r][c]);
+                row[c] = Complex::from(-phi[r][c]);
             }
-            row[r] = row[r] + z;
+            row[r] += z;
             row[DIM] = col(r);
         }
         match solve(&mut m) {
@@ -663,15 +663,15 @@ impl LinearCycle {
 /// Gaussian elimination with partial pivoting on an augmented DIM × (DIM + 1) system.
 fn solve(m: &mut [[Complex; DIM + 1]; DIM]) -> Option<[Complex; DIM]> {
     for k in 0..DIM {
-        let p = (k..DIM).max_by(|&a, &b| m[a][k].abs().total_cmp(&m[b][k].abs()))?;
-        if m[p][k].abs() == 0.0 {
+        let p = (k..DIM).max_by(|&a, &b| m[a][k].norm().total_cmp(&m[b][k].norm()))?;
+        if m[p][k].norm() == 0.0 {
             return None;
         }
         m.swap(k, p);
         for r in k + 1..DIM {
             let f = m[r][k] / m[k][k];
             for c in k..=DIM {
-                m[r][c] = m[r][c] - f * m[k][c];
+                m[r][c] -= f * m[k][c];
             }
         }
     }
@@ -679,7 +679,7 @@ fn solve(m: &mut [[Complex; DIM + 1]; DIM]) -> Option<[Complex; DIM]> {
     for k in (0..DIM).rev() {
         let mut s = m[k][DIM];
         for c in k + 1..DIM {
-            s = s - m[k][c] * x[c];
+            s -= m[k][c] * x[c];
         }
         x[k] = s / m[k][k];
     }

@@ -314,7 +314,7 @@ fn iterations_to_divergence(
         .zip(gains)
         .enumerate()
         .filter(|(_, (_, g))| **g > 1.0)
-        .map(|(k, (e, g))| (bin_weight(k, n) * e.abs() * e.abs() / (nf * nf), g.ln()))
+        .map(|(k, (e, g))| (bin_weight(k, n) * e.norm() * e.norm() / (nf * nf), g.ln()))
         .filter(|(p, _)| *p > 0.0)
         .collect();
     if grow.is_empty() || rms1.is_nan() || rms1 <= 0.0 {
@@ -450,7 +450,7 @@ pub fn analyze_cancellable(
         let (mut sum, mut g_worst, mut at, mut growing) = (Complex::ZERO, 0.0_f64, 0usize, 0usize);
         for &i in &points {
             let t = lin.frozen_response(i, f);
-            sum = sum + t;
+            sum += t;
             let g = gain_of(f, t);
             if g > g_worst {
                 g_worst = g;
@@ -468,9 +468,9 @@ pub fn analyze_cancellable(
             gain_worst: g_worst,
             worst_t_s: at as f64 * ts,
             growing_fraction: growing as f64 / points.len() as f64,
-            t_mean_abs: t_mean.abs(),
+            t_mean_abs: t_mean.norm(),
             t_mean_arg_rad: t_mean.arg(),
-            first_error_amplitude_rad: bin_weight(k, n) * e1k.abs() / n as f64,
+            first_error_amplitude_rad: bin_weight(k, n) * e1k.norm() / n as f64,
         };
         if g_worst > worst {
             worst = g_worst;
@@ -504,7 +504,7 @@ pub fn analyze_cancellable(
             let t_mean = Complex::from_polar(rows[k].t_mean_abs, rows[k].t_mean_arg_rad);
             let p = ilc::analysis::analyse(&law, filter, ts, f, t_mean);
             let e = p.converged_error_ratio * *e1k;
-            ss += bin_weight(k, n) * e.abs() * e.abs();
+            ss += bin_weight(k, n) * e.norm() * e.norm();
         }
         (ss / (nf * nf)).sqrt()
     });

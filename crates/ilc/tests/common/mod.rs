@@ -122,7 +122,7 @@ pub fn dft(x: &[f64]) -> Vec<Complex> {
             let mut acc = Complex::ZERO;
             for (i, &xi) in x.iter().enumerate() {
                 let a = -2.0 * PI * (k * i % n) as f64 / n as f64;
-                acc = acc + Complex::new(a.cos(), a.sin()) * xi;
+                acc += Complex::new(a.cos(), a.sin()) * xi;
             }
             acc
         })
