@@ -48,6 +48,7 @@ pub mod linear;
 use std::fmt::Write as _;
 
 use ilc::{Complex, Derivative, Injection, LearningState};
+use realfft::RealFftPlanner;
 use serde::Serialize;
 
 use crate::config::{Config, LawKind, Operation};
@@ -248,22 +249,20 @@ fn rms_max(e: &[f64]) -> (f64, f64) {
     )
 }
 
-/// One-sided DFT of a real cycle at bins 0..=n/2.
+/// One-sided DFT of a real cycle at bins 0..=n/2 (`realfft`, O(N log N)).
 fn dft(x: &[f64]) -> Vec<Complex> {
-    let n = x.len();
-    let mut out = Vec::with_capacity(n / 2 + 1);
-    for k in 0..=n / 2 {
-        let (mut re, mut im) = (0.0, 0.0);
-        // Twiddles by recurrence would drift over 3000 steps; index arithmetic mod n is exact.
-        for (i, v) in x.iter().enumerate() {
-            #[allow(clippy::cast_precision_loss)]
-            let ang = -2.0 * core::f64::consts::PI * ((k * i) % n) as f64 / n as f64;
-            re += v * ang.cos();
-            im += v * ang.sin();
-        }
-        out.push(Complex::new(re, im));
+    if x.is_empty() {
+        return vec![Complex::ZERO];
     }
-    out
+    let r2c = RealFftPlanner::<f64>::new().plan_fft_forward(x.len());
+    let mut input = x.to_vec();
+    let mut spectrum = r2c.make_output_vec();
+    // Both buffers have the plan's lengths, the only thing `process` refuses; NaN (not a
+    // silent zero) if that ever broke.
+    if r2c.process(&mut input, &mut spectrum).is_err() {
+        spectrum.fill(Complex::new(f64::NAN, f64::NAN));
+    }
+    spectrum
 }
 
 /// Weight of bin k in Parseval's sum over the one-sided spectrum.
@@ -1021,5 +1020,55 @@ impl Analysis {
             path: "-".to_owned(),
             reason: e.to_string(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The textbook O(N²) sum, with the angle reduced mod n so no twiddle drifts.
+    fn dft_by_definition(x: &[f64]) -> Vec<Complex> {
+        let n = x.len();
+        (0..=n / 2)
+            .map(|k| {
+                x.iter().enumerate().fold(Complex::ZERO, |acc, (i, v)| {
+                    #[allow(clippy::cast_precision_loss)]
+                    let ang = -2.0 * core::f64::consts::PI * ((k * i) % n) as f64 / n as f64;
+                    acc + Complex::cis(ang) * *v
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fft_spectrum_matches_the_definition() {
+        // Cycle lengths as configured (3000 = 2³·3·5³, odd, prime), a tracking-error-like
+        // signal: a few harmonics, a ramp and a deterministic pseudo-random part.
+        for n in [3000_usize, 1001, 257, 16, 1] {
+            #[allow(clippy::cast_precision_loss)]
+            let x: Vec<f64> = (0..n)
+                .map(|i| {
+                    let t = i as f64 / n as f64;
+                    let noise = ((i * 7919 + 13) % 1009) as f64 / 1009.0 - 0.5;
+                    1e-3 * (2.0 * core::f64::consts::PI * 3.0 * t).sin()
+                        + 4e-4 * (2.0 * core::f64::consts::PI * 41.0 * t).cos()
+                        + 2e-4 * t
+                        + 1e-5 * noise
+                })
+                .collect();
+            let (fast, slow) = (dft(&x), dft_by_definition(&x));
+            assert_eq!(fast.len(), n / 2 + 1, "n = {n}");
+            let scale = slow.iter().map(|c| c.norm()).fold(0.0, f64::max);
+            let worst = fast
+                .iter()
+                .zip(&slow)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            assert!(
+                worst <= 1e-12 * scale,
+                "n = {n}: {worst:e} against {scale:e}"
+            );
+        }
     }
 }
