@@ -23,6 +23,7 @@
 use fourbar_core::trajectory::{Setpoint, Trajectory};
 use fourbar_core::{Model, ModelError};
 use ilc::{Complex, Edge, Injection};
+use nalgebra::{SMatrix, SVector};
 
 use crate::config::{Config, Timing};
 use crate::controller::Controller;
@@ -645,43 +646,15 @@ impl LinearCycle {
                 }
             }
         };
-        let mut m = [[Complex::ZERO; DIM + 1]; DIM];
-        for (r, row) in m.iter_mut().enumerate() {
-            for c in 0..DIM {
-                row[c] = Complex::from(-phi[r][c]);
-            }
-            row[r] += z;
-            row[DIM] = col(r);
-        }
-        match solve(&mut m) {
+        // zI − Φ_i, solved by LU with partial pivoting.
+        let a = SMatrix::<Complex, DIM, DIM>::from_fn(|r, c| {
+            let diagonal = if r == c { z } else { Complex::ZERO };
+            diagonal - phi[r][c]
+        });
+        let b = SVector::<Complex, DIM>::from_fn(|r, _| col(r));
+        match a.lu().solve(&b) {
             Some(x) => x[self.output_state()],
             None => Complex::new(f64::INFINITY, 0.0),
         }
     }
-}
-
-/// Gaussian elimination with partial pivoting on an augmented DIM × (DIM + 1) system.
-fn solve(m: &mut [[Complex; DIM + 1]; DIM]) -> Option<[Complex; DIM]> {
-    for k in 0..DIM {
-        let p = (k..DIM).max_by(|&a, &b| m[a][k].norm().total_cmp(&m[b][k].norm()))?;
-        if m[p][k].norm() == 0.0 {
-            return None;
-        }
-        m.swap(k, p);
-        for r in k + 1..DIM {
-            let f = m[r][k] / m[k][k];
-            for c in k..=DIM {
-                m[r][c] -= f * m[k][c];
-            }
-        }
-    }
-    let mut x = [Complex::ZERO; DIM];
-    for k in (0..DIM).rev() {
-        let mut s = m[k][DIM];
-        for c in k + 1..DIM {
-            s -= m[k][c] * x[c];
-        }
-        x[k] = s / m[k][k];
-    }
-    Some(x)
 }
