@@ -665,32 +665,11 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
 
 /// A fresh log path under `dir`: `simulate-<UTC time>-<pid>.mcap`.
 fn log_path(dir: &str) -> PathBuf {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let (days, rem) = (secs / 86_400, secs % 86_400);
-    let (y, mo, d) = civil_from_days(days);
     PathBuf::from(dir).join(format!(
-        "simulate-{y:04}{mo:02}{d:02}T{:02}{:02}{:02}Z-{}.mcap",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60,
+        "simulate-{}-{}.mcap",
+        fourbar::log::report::utc_file_stamp_now(),
         std::process::id()
     ))
-}
-
-/// Gregorian date of a day count since 1970-01-01 (H. Hinnant's `civil_from_days`).
-fn civil_from_days(days: u64) -> (u64, u64, u64) {
-    let z = days + 719_468;
-    let era = z / 146_097;
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + u64::from(m <= 2);
-    (y, m, d)
 }
 
 /// Creates the log directory; a path that exists but is not a directory is named as such
@@ -733,17 +712,4 @@ fn report(table: &[IterationMetrics], rms: &[f64], result: &RunResult) -> Result
         );
     }
     super::out(text)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn civil_dates_match_known_days() {
-        assert_eq!(civil_from_days(0), (1970, 1, 1));
-        // 2000-02-29 is day 11 016; 2026-12-13 is day 20 800.
-        assert_eq!(civil_from_days(11_016), (2000, 2, 29));
-        assert_eq!(civil_from_days(20_800), (2026, 12, 13));
-    }
 }

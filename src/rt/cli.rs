@@ -400,14 +400,11 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
 
 /// A fresh log path under `dir`: `run-<UTC time>-<pid>.mcap`.
 fn default_log_path(dir: &str) -> PathBuf {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_secs()).unwrap_or(0));
-    let stamp: String = fourbar::log::report::utc_stamp(secs)
-        .chars()
-        .filter(|c| !matches!(c, '-' | ':'))
-        .collect();
-    PathBuf::from(dir).join(format!("run-{stamp}-{}.mcap", std::process::id()))
+    PathBuf::from(dir).join(format!(
+        "run-{}-{}.mcap",
+        fourbar::log::report::utc_file_stamp_now(),
+        std::process::id()
+    ))
 }
 
 /// How the run ended, for the log's `fourbar.stop` record.

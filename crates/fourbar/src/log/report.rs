@@ -41,31 +41,18 @@ pub fn is_headline_iteration(iteration: u32, last: u32) -> bool {
     }
 }
 
-/// Days since 1970-01-01 to a civil date (H. Hinnant's `civil_from_days`), for a UTC stamp
-/// without a date library.
-fn civil_from_days(z: i64) -> (i64, u32, u32) {
-    let z = z + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    (y, m, d)
+/// Unix seconds as `YYYY-MM-DDTHH:MM:SSZ` (`?` outside jiff's years −9999..=9999).
+pub fn utc_stamp(unix_s: i64) -> String {
+    jiff::Timestamp::from_second(unix_s).map_or_else(|_| "?".to_string(), |t| t.to_string())
 }
 
-/// Unix seconds as `YYYY-MM-DDTHH:MM:SSZ`.
-pub fn utc_stamp(unix_s: i64) -> String {
-    let (y, mo, d) = civil_from_days(unix_s.div_euclid(86_400));
-    let s = unix_s.rem_euclid(86_400);
-    format!(
-        "{y:04}-{mo:02}-{d:02}T{:02}:{:02}:{:02}Z",
-        s / 3600,
-        s / 60 % 60,
-        s % 60
-    )
+/// The current UTC time as `YYYYMMDDTHHMMSSZ`, for log file names.
+pub fn utc_file_stamp_now() -> String {
+    file_stamp(jiff::Timestamp::now())
+}
+
+fn file_stamp(t: jiff::Timestamp) -> String {
+    t.strftime("%Y%m%dT%H%M%SZ").to_string()
 }
 
 fn config_summary(text: &str) -> String {
@@ -251,6 +238,10 @@ mod tests {
         assert_eq!(utc_stamp(0), "1970-01-01T00:00:00Z");
         assert_eq!(utc_stamp(951_782_400), "2000-02-29T00:00:00Z");
         assert_eq!(utc_stamp(1_797_162_553), "2026-12-13T11:49:13Z");
+        assert_eq!(utc_stamp(-1), "1969-12-31T23:59:59Z");
+        assert_eq!(utc_stamp(i64::MAX), "?");
+        let t = jiff::Timestamp::constant(1_797_162_553, 0);
+        assert_eq!(file_stamp(t), "20261213T114913Z");
     }
 
     #[test]
