@@ -104,6 +104,7 @@ fn config_err(origin: &str, reason: String) -> Error {
 /// CPU that does not exist, an interface for a drive that has none.
 fn check_flags(args: &RunArgs) -> Result<(), Error> {
     if let Some(p) = args.priority {
+        // libc: neither rustix nor nix wraps the scheduling-policy calls.
         // SAFETY: no preconditions; -1 on an unknown policy.
         let (lo, hi) = unsafe {
             (
@@ -152,19 +153,14 @@ fn check_flags(args: &RunArgs) -> Result<(), Error> {
 
 /// The CPUs this process may run on (empty when the system does not say).
 fn allowed_cpus() -> Vec<usize> {
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity writes at most its size.
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    let ok =
-        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
-    if ok != 0 {
-        return Vec::new();
-    }
-    #[allow(clippy::cast_sign_loss)]
-    let max = libc::CPU_SETSIZE as usize;
-    // SAFETY: `set` is initialised and i < CPU_SETSIZE.
-    (0..max)
-        .filter(|&i| unsafe { libc::CPU_ISSET(i, &set) })
-        .collect()
+    rustix::thread::sched_getaffinity(None).map_or_else(
+        |_| Vec::new(),
+        |set| {
+            (0..rustix::thread::CpuSet::MAX_CPU)
+                .filter(|&i| set.is_set(i))
+                .collect()
+        },
+    )
 }
 
 fn load_master_config(path: Option<&PathBuf>) -> Result<MasterConfig, Error> {

@@ -5,18 +5,18 @@
 
 use std::fmt;
 
+use rustix::io::Errno;
+use rustix::mm::{MlockAllFlags, mlockall};
+use rustix::thread::{ClockId, CpuSet, clock_nanosleep_absolute, sched_setaffinity};
+use rustix::time::{Timespec, clock_gettime};
+
 /// Nanoseconds per second.
 pub const NS_PER_S: u64 = 1_000_000_000;
 
 /// CLOCK_MONOTONIC now, ns.
 #[must_use]
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    let ts = clock_gettime(ClockId::Monotonic);
     // Monotonic time is non-negative.
     #[allow(clippy::cast_sign_loss)]
     let (s, ns) = (ts.tv_sec as u64, ts.tv_nsec as u64);
@@ -27,25 +27,11 @@ pub fn now_ns() -> u64 {
 /// Interrupted sleeps (EINTR, e.g. by Ctrl-C) are resumed: the caller checks its stop flag.
 pub fn sleep_until(deadline_ns: u64) {
     #[allow(clippy::cast_possible_wrap)]
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / NS_PER_S) as libc::time_t,
-        tv_nsec: (deadline_ns % NS_PER_S) as libc::c_long,
+    let ts = Timespec {
+        tv_sec: (deadline_ns / NS_PER_S) as i64,
+        tv_nsec: (deadline_ns % NS_PER_S) as i64,
     };
-    loop {
-        // SAFETY: `ts` is a valid timespec; the remaining-time pointer may be null with
-        // TIMER_ABSTIME.
-        let r = unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            )
-        };
-        if r != libc::EINTR {
-            return;
-        }
-    }
+    while clock_nanosleep_absolute(ClockId::Monotonic, &ts) == Err(Errno::INTR) {}
 }
 
 /// What the real-time set-up achieved, each item with a message a user can act on.
@@ -90,6 +76,7 @@ impl fmt::Display for RtSetup {
 pub fn setup_realtime(priority: Option<i32>, cpu: Option<usize>, lock_memory: bool) -> RtSetup {
     let mut setup = RtSetup::default();
     if let Some(p) = priority {
+        // libc: neither rustix nor nix wraps sched_setscheduler.
         let param = libc::sched_param {
             sched_priority: p.clamp(1, 99),
         };
@@ -107,37 +94,30 @@ pub fn setup_realtime(priority: Option<i32>, cpu: Option<usize>, lock_memory: bo
         }
     }
     if let Some(c) = cpu {
-        // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET stays in bounds for
-        // c < CPU_SETSIZE, checked first.
-        let r = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            if c < libc::CPU_SETSIZE as usize {
-                libc::CPU_SET(c, &mut set);
-                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-            } else {
-                -1
-            }
-        };
-        if r == 0 {
-            setup.pinned_cpu = Some(c);
+        // CpuSet::set indexes a fixed array: a CPU past its size is refused here, not there.
+        let r = if c < CpuSet::MAX_CPU {
+            let mut set = CpuSet::new();
+            set.set(c);
+            sched_setaffinity(None, &set)
         } else {
-            let e = std::io::Error::last_os_error();
-            setup.messages.push(format!(
-                "cannot pin to CPU {c} ({e}); the thread is not pinned"
-            ));
+            Err(Errno::INVAL)
+        };
+        match r {
+            Ok(()) => setup.pinned_cpu = Some(c),
+            Err(e) => setup.messages.push(format!(
+                "cannot pin to CPU {c} ({}); the thread is not pinned",
+                std::io::Error::from(e)
+            )),
         }
     }
     if lock_memory {
-        // SAFETY: plain mlockall(2) call.
-        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-        if r == 0 {
-            setup.memory_locked = true;
-        } else {
-            let e = std::io::Error::last_os_error();
-            setup.messages.push(format!(
-                "mlockall failed ({e}); page faults may add latency (needs CAP_IPC_LOCK or a \
-                 memlock limit)"
-            ));
+        match mlockall(MlockAllFlags::CURRENT | MlockAllFlags::FUTURE) {
+            Ok(()) => setup.memory_locked = true,
+            Err(e) => setup.messages.push(format!(
+                "mlockall failed ({}); page faults may add latency (needs CAP_IPC_LOCK or a \
+                 memlock limit)",
+                std::io::Error::from(e)
+            )),
         }
     }
     setup
