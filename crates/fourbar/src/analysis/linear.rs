@@ -23,6 +23,7 @@
 use fourbar_core::trajectory::{Setpoint, Trajectory};
 use fourbar_core::{Model, ModelError};
 use ilc::{Complex, Edge, Injection};
+use nalgebra::{SMatrix, SVector};
 
 use crate::config::{Config, Timing};
 use crate::controller::Controller;
@@ -636,52 +637,24 @@ impl LinearCycle {
         let ts = self.ts_s;
         let col = |r: usize| -> Complex {
             match self.injection {
-                Injection::SerialPosition => Complex::real(gamma[r][U_POS]),
-                Injection::ParallelTorque => Complex::real(gamma[r][U_TAU]),
+                Injection::SerialPosition => Complex::from(gamma[r][U_POS]),
+                Injection::ParallelTorque => Complex::from(gamma[r][U_TAU]),
                 Injection::SerialFull => {
-                    Complex::real(gamma[r][U_POS])
+                    Complex::from(gamma[r][U_POS])
                         + (z - zi) * (gamma[r][U_VEL] / (2.0 * ts))
-                        + (z + zi - Complex::real(2.0)) * (gamma[r][U_ACC] / (ts * ts))
+                        + (z + zi - Complex::from(2.0)) * (gamma[r][U_ACC] / (ts * ts))
                 }
             }
         };
-        let mut m = [[Complex::ZERO; DIM + 1]; DIM];
-        for (r, row) in m.iter_mut().enumerate() {
-            for c in 0..DIM {
-                row[c] = Complex::real(-phi[r][c]);
-            }
-            row[r] = row[r] + z;
-            row[DIM] = col(r);
-        }
-        match solve(&mut m) {
+        // zI − Φ_i, solved by LU with partial pivoting.
+        let a = SMatrix::<Complex, DIM, DIM>::from_fn(|r, c| {
+            let diagonal = if r == c { z } else { Complex::ZERO };
+            diagonal - phi[r][c]
+        });
+        let b = SVector::<Complex, DIM>::from_fn(|r, _| col(r));
+        match a.lu().solve(&b) {
             Some(x) => x[self.output_state()],
             None => Complex::new(f64::INFINITY, 0.0),
         }
     }
-}
-
-/// Gaussian elimination with partial pivoting on an augmented DIM × (DIM + 1) system.
-fn solve(m: &mut [[Complex; DIM + 1]; DIM]) -> Option<[Complex; DIM]> {
-    for k in 0..DIM {
-        let p = (k..DIM).max_by(|&a, &b| m[a][k].abs().total_cmp(&m[b][k].abs()))?;
-        if m[p][k].abs() == 0.0 {
-            return None;
-        }
-        m.swap(k, p);
-        for r in k + 1..DIM {
-            let f = m[r][k] / m[k][k];
-            for c in k..=DIM {
-                m[r][c] = m[r][c] - f * m[k][c];
-            }
-        }
-    }
-    let mut x = [Complex::ZERO; DIM];
-    for k in (0..DIM).rev() {
-        let mut s = m[k][DIM];
-        for c in k + 1..DIM {
-            s = s - m[k][c] * x[c];
-        }
-        x[k] = s / m[k][k];
-    }
-    Some(x)
 }
