@@ -164,6 +164,25 @@ pub struct SimulateArgs {
     /// Log only per-iteration metrics, no per-sample channels.
     #[arg(long)]
     pub no_samples: bool,
+    /// Serve the run live over the Foxglove WebSocket protocol on ADDR (default
+    /// 127.0.0.1:8765: loopback only unless another address is named), with the log's
+    /// channels; open it in Foxglove or Lichtblick as a "Foxglove WebSocket" connection. The
+    /// log's records go to it, so it needs the log (not with --no-log) and shows the
+    /// iterations the log samples (log.sample_every_iterations).
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        default_missing_value = fourbar::log::live::DEFAULT_ADDR,
+        conflicts_with = "no_log"
+    )]
+    pub foxglove: Option<String>,
+    /// Pace the simulation at F times real time (1: robot time runs as the wall clock; 2:
+    /// twice as fast). Default: real time with --foxglove (unpaced, the run would be over
+    /// before a viewer connects, and a client receives more than it can draw and drops most of
+    /// it), as fast as possible without it. The results do not depend on it.
+    #[arg(long, value_name = "F", allow_negative_numbers = true)]
+    pub realtime_factor: Option<f64>,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -316,6 +335,23 @@ struct Progress {
     csv: Option<MetricsCsv>,
     /// Every iteration's RMS for the terminal plot, up to [`PLOT_ITERATIONS`] (8 bytes each).
     plot_rms: Vec<f64>,
+    /// Real-time pacing: the wall-clock start and the factor (robot seconds per wall second).
+    pace: Option<(std::time::Instant, f64)>,
+}
+
+impl Progress {
+    /// Sleeps until the wall clock has caught up with robot time `t_s` (at the pace's factor).
+    /// Sleeps of less than 2 ms are saved up, so a 1 kHz run sleeps about every other sample.
+    fn pace(&self, t_s: f64) {
+        let Some((start, factor)) = self.pace else {
+            return;
+        };
+        let due = std::time::Duration::try_from_secs_f64(t_s / factor).unwrap_or_default();
+        let ahead = due.saturating_sub(start.elapsed());
+        if ahead >= std::time::Duration::from_millis(2) {
+            std::thread::sleep(ahead);
+        }
+    }
 }
 
 /// Runs longer than this get no terminal plot, so memory stays flat in the iterations.
@@ -376,10 +412,14 @@ impl MetricsCsv {
 
 impl RunSink for Progress {
     fn wants_samples(&self) -> bool {
-        self.log.is_some() && self.per_sample
+        (self.log.is_some() && self.per_sample) || self.pace.is_some()
     }
 
     fn on_sample(&mut self, r: &SampleRecord) {
+        self.pace(r.t_s);
+        if !self.per_sample {
+            return;
+        }
         let k = r.iteration;
         if !(k == 1 || k % self.every == 0 || k == self.iterations) {
             return;
@@ -574,18 +614,49 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         .as_deref()
         .map(MetricsCsv::create)
         .transpose()?;
+    let pace = match (args.realtime_factor, &args.foxglove) {
+        (Some(f), _) if !(f.is_finite() && f > 0.0) => {
+            return Err(Error::flag(
+                "realtime-factor",
+                format!("must be a positive number (robot seconds per wall second), got {f}"),
+            ));
+        }
+        (Some(f), _) => Some(f),
+        (None, Some(_)) => Some(1.0),
+        (None, None) => None,
+    };
+    // The server starts before the log, so a bad or busy address leaves no log behind.
+    let live = args
+        .foxglove
+        .as_deref()
+        .map(|addr| {
+            fourbar::log::live::LiveServer::start(addr, "fourbar simulate").map_err(|reason| {
+                Error::Write {
+                    path: format!("--foxglove {addr}"),
+                    reason,
+                }
+            })
+        })
+        .transpose()?;
+    if let Some(l) = &live {
+        eprintln!(
+            "live: Foxglove WebSocket on ws://{} (open it in Foxglove or Lichtblick)",
+            l.local_addr()
+        );
+    }
     let (logger, sender) = if cfg.log.enabled {
         let path = log_path(&cfg.log.directory);
         create_log_dir(&cfg.log.directory)?;
         let config_toml = toml::to_string(&cfg).unwrap_or_default();
         let info = LogRunInfo::new("simulate").with("summary", describe(&cfg));
         let scene = fourbar::log::scene::source_for(&plant_model, &cfg);
-        let (logger, tx) = Logger::create_with_scene(
+        let (logger, tx) = Logger::create_live(
             &path,
             &config_toml,
             &info,
             fourbar::log::LoggerOptions::default(),
             Some(scene),
+            live.as_ref(),
         )
         .map_err(|e| Error::Write {
             path: path.display().to_string(),
@@ -609,6 +680,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         last: None,
         csv,
         plot_rms: Vec::new(),
+        pace: pace.map(|f| (std::time::Instant::now(), f)),
     };
     eprintln!("{}", prototype::error::readable(&describe(&cfg)));
     let outcome = fourbar::runner::run_with_models(
@@ -654,6 +726,16 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
             stats.messages,
             stats.dropped,
         ))?;
+        if let Some(l) = &live {
+            super::out(format_args!(
+                "live: {} messages to subscribed clients on ws://{}\n",
+                stats.live_published,
+                l.local_addr()
+            ))?;
+        }
+    }
+    if let Some(l) = live {
+        l.stop();
     }
     if result.cancelled {
         return Err(Error::Cancelled {

@@ -73,6 +73,19 @@ pub struct RunArgs {
     /// Do not write an MCAP log.
     #[arg(long)]
     pub no_log: bool,
+    /// Serve the run live over the Foxglove WebSocket protocol on ADDR (default
+    /// 127.0.0.1:8765: loopback only unless another address is named), with the log's
+    /// channels; open it in Foxglove or Lichtblick as a "Foxglove WebSocket" connection. The
+    /// loop never waits for it: the log's writer thread publishes what it writes (so it needs
+    /// the log, not --no-log), and a client too slow to read loses the oldest messages.
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        default_missing_value = fourbar::log::live::DEFAULT_ADDR,
+        conflicts_with = "no_log"
+    )]
+    pub foxglove: Option<String>,
     /// Run as fast as the drive answers instead of at the period (lock-step drives only:
     /// `sim`, `virtual`).
     #[arg(long)]
@@ -281,6 +294,31 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
             Some(default_log_path(&cfg.log.directory))
         }
     };
+    if args.foxglove.is_some() && log_path.is_none() {
+        return Err(Error::flag(
+            "foxglove",
+            "streams the log's records, and the configuration turns the log off (log.enabled = false)",
+        ));
+    }
+    // The server starts before the log, so a bad or busy address leaves no log behind.
+    let live = args
+        .foxglove
+        .as_deref()
+        .map(|addr| {
+            fourbar::log::live::LiveServer::start(addr, "fourbar run").map_err(|reason| {
+                Error::Write {
+                    path: format!("--foxglove {addr}"),
+                    reason,
+                }
+            })
+        })
+        .transpose()?;
+    if let Some(l) = &live {
+        eprintln!(
+            "live: Foxglove WebSocket on ws://{} (open it in Foxglove or Lichtblick)",
+            l.local_addr()
+        );
+    }
     let (logger, sender) = match &log_path {
         Some(path) => {
             // The 3D scene from the configured mechanism's kinematics (none if it does not load;
@@ -289,11 +327,12 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
                 .ok()
                 .map(|m| fourbar::log::scene::source_for(&m, &cfg));
             let options = fourbar::log::LoggerOptions::default();
-            let (l, s) = Logger::create_with_scene(path, &config_text, &info, options, scene)
-                .map_err(|e| Error::Write {
-                    path: path.display().to_string(),
-                    reason: e.to_string(),
-                })?;
+            let (l, s) =
+                Logger::create_live(path, &config_text, &info, options, scene, live.as_ref())
+                    .map_err(|e| Error::Write {
+                        path: path.display().to_string(),
+                        reason: e.to_string(),
+                    })?;
             (Some(l), Some(s))
         }
         None => (None, None),
@@ -370,10 +409,19 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
         l.add_metadata(fourbar::log::records::METADATA_STOP, stop_metadata(&result));
         let path = l.path().display().to_string();
         match l.finish() {
-            Ok(stats) => eprintln!(
-                "log: {path} ({} messages, {} dropped)",
-                stats.messages, stats.dropped
-            ),
+            Ok(stats) => {
+                eprintln!(
+                    "log: {path} ({} messages, {} dropped)",
+                    stats.messages, stats.dropped
+                );
+                if let Some(l) = &live {
+                    eprintln!(
+                        "live: {} messages to subscribed clients on ws://{}",
+                        stats.live_published,
+                        l.local_addr()
+                    );
+                }
+            }
             Err(e) => {
                 log_failure = Some(Error::Write {
                     path,
@@ -381,6 +429,9 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
                 });
             }
         }
+    }
+    if let Some(l) = live {
+        l.stop();
     }
     let summary = result?;
     crate::cli::out(format_args!("{summary}\n"))?;

@@ -69,6 +69,8 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
+#[cfg(feature = "live")]
+pub mod live;
 pub mod read;
 pub mod records;
 pub mod report;

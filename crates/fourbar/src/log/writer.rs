@@ -90,6 +90,8 @@ pub struct LogStats {
     pub bytes: u64,
     /// Wall-clock time from creation to finish, s.
     pub wall_s: f64,
+    /// Messages handed to the live server for subscribed clients (0 without one).
+    pub live_published: u64,
 }
 
 /// State shared by the producer handle, the logger and the writer thread.
@@ -203,6 +205,20 @@ impl Logger {
         options: LoggerOptions,
         scene: Option<SceneSource>,
     ) -> Result<(Logger, LogSender), LogError> {
+        Self::create_live(path, config_toml, run_info, options, scene, None)
+    }
+
+    /// [`create_with_scene`](Self::create_with_scene), also publishing every message on the
+    /// live server's channel of the same topic, schema and encoding when `live` is given.
+    pub fn create_live(
+        path: impl AsRef<Path>,
+        config_toml: &str,
+        run_info: &RunInfo,
+        options: LoggerOptions,
+        scene: Option<SceneSource>,
+        #[cfg(feature = "live")] live: Option<&super::live::LiveServer>,
+        #[cfg(not(feature = "live"))] live: Option<std::convert::Infallible>,
+    ) -> Result<(Logger, LogSender), LogError> {
         let path = path.as_ref().to_path_buf();
         if options.queue_capacity == 0 {
             return Err(LogError::BadOption {
@@ -221,7 +237,7 @@ impl Logger {
         let sink = TailFile::create(&path, options.slow_writes)
             .map_err(|e| LogError::io(&path, "create", &e))?;
         let started = Instant::now();
-        let mut writer = RecordWriter::new(&path, sink, &options, scene)?;
+        let mut writer = RecordWriter::new(&path, sink, &options, scene, live)?;
         writer.write_header(config_toml, run_info)?;
 
         let (mut producer, mut consumer) = RingBuffer::new(options.queue_capacity);
@@ -322,10 +338,34 @@ fn unix_now() -> Duration {
         .unwrap_or_default()
 }
 
-/// One channel with its own sequence counter.
+/// One channel with its own sequence counter (and its live twin).
 struct Channel {
     id: u16,
     sequence: u32,
+    #[cfg(feature = "live")]
+    live: Option<super::live::LiveChannel>,
+}
+
+#[cfg(feature = "live")]
+type LiveRef<'a> = Option<&'a super::live::LiveServer>;
+#[cfg(not(feature = "live"))]
+type LiveRef<'a> = Option<std::convert::Infallible>;
+
+/// The live server's channel for `topic`, if there is a server.
+#[cfg(feature = "live")]
+fn live_channel(
+    path: &Path,
+    live: LiveRef<'_>,
+    topic: &str,
+    encoding: &str,
+    schema: &foxglove::Schema,
+) -> Result<Option<super::live::LiveChannel>, LogError> {
+    live.map(|server| server.channel(topic, encoding, schema.clone()))
+        .transpose()
+        .map_err(|message| LogError::Mcap {
+            path: path.to_path_buf(),
+            message,
+        })
 }
 
 /// The writer thread's MCAP side: channels, a reused JSON buffer, counters.
@@ -342,6 +382,10 @@ struct RecordWriter {
     scene_source: Option<SceneSource>,
     json: Vec<u8>,
     messages: u64,
+    /// Messages handed to the live server for subscribed clients.
+    live_published: u64,
+    /// Whether there is a live server (its count goes into the summary).
+    live: bool,
     last_log_time: u64,
     /// Unix time of the run's time 0, ns (added to every record's time).
     origin_ns: u64,
@@ -353,6 +397,7 @@ impl RecordWriter {
         sink: TailFile,
         options: &LoggerOptions,
         scene_source: Option<SceneSource>,
+        live: LiveRef<'_>,
     ) -> Result<Self, LogError> {
         let err = |e: mcap::McapError| LogError::write(path, &e);
         let origin_ns = options
@@ -381,7 +426,12 @@ impl RecordWriter {
             let id = mcap
                 .add_channel(schema_id, topic, "protobuf", &no_meta)
                 .map_err(err)?;
-            Ok::<_, LogError>(Channel { id, sequence: 0 })
+            Ok::<_, LogError>(Channel {
+                id,
+                sequence: 0,
+                #[cfg(feature = "live")]
+                live: live_channel(path, live, topic, "protobuf", &schema)?,
+            })
         };
         let sample = proto_channel(
             rec::TOPIC_SAMPLE,
@@ -395,31 +445,42 @@ impl RecordWriter {
             scene::TOPIC_TF,
             <foxglove::schemas::FrameTransforms as foxglove::Encode>::get_schema(),
         )?;
-        let mut channel = |topic: &str, schema_name: &str, schema: &str| -> Result<Channel, _> {
-            let schema_id = mcap.add_schema(schema_name, "jsonschema", schema.as_bytes())?;
-            let id = mcap.add_channel(schema_id, topic, "json", &no_meta)?;
-            Ok(Channel { id, sequence: 0 })
+        let mut channel = |topic: &str, schema_name: &str, schema: &str| {
+            let schema_id = mcap
+                .add_schema(schema_name, "jsonschema", schema.as_bytes())
+                .map_err(err)?;
+            let id = mcap
+                .add_channel(schema_id, topic, "json", &no_meta)
+                .map_err(err)?;
+            Ok::<_, LogError>(Channel {
+                id,
+                sequence: 0,
+                #[cfg(feature = "live")]
+                live: live_channel(
+                    path,
+                    live,
+                    topic,
+                    "json",
+                    &foxglove::Schema::new(schema_name, "jsonschema", schema.as_bytes().to_vec()),
+                )?,
+            })
         };
         let iteration = channel(
             rec::TOPIC_ITERATION,
             "fourbar.IterationRecord",
             rec::SCHEMA_ITERATION,
-        )
-        .map_err(err)?;
+        )?;
         let timing = channel(
             rec::TOPIC_TIMING,
             "fourbar.TimingRecord",
             rec::SCHEMA_TIMING,
-        )
-        .map_err(err)?;
+        )?;
         let jitter = channel(
             rec::TOPIC_JITTER,
             "fourbar.JitterHistogram",
             rec::SCHEMA_JITTER,
-        )
-        .map_err(err)?;
-        let status =
-            channel(rec::TOPIC_STATUS, "fourbar.LogStatus", rec::SCHEMA_STATUS).map_err(err)?;
+        )?;
+        let status = channel(rec::TOPIC_STATUS, "fourbar.LogStatus", rec::SCHEMA_STATUS)?;
         Ok(Self {
             path: path.to_path_buf(),
             mcap,
@@ -433,6 +494,8 @@ impl RecordWriter {
             scene_source,
             json: Vec::with_capacity(1024),
             messages: 0,
+            live_published: 0,
+            live: live.is_some(),
             last_log_time: origin_ns,
             origin_ns,
         })
@@ -500,6 +563,12 @@ impl RecordWriter {
         self.mcap
             .write_to_known_channel(&header, &self.json)
             .map_err(|e| LogError::write(&self.path, &e))?;
+        #[cfg(feature = "live")]
+        if let Some(live) = &channel.live
+            && live.publish(&self.json, log_time)
+        {
+            self.live_published += 1;
+        }
         if !matches!(which, Which::Status | Which::Scene | Which::Tf) {
             self.messages += 1;
         }
@@ -594,6 +663,9 @@ impl RecordWriter {
         meta.insert("messages".into(), self.messages.to_string());
         meta.insert("dropped".into(), dropped.to_string());
         meta.insert("wall_s".into(), format!("{wall_s:.3}"));
+        if self.live {
+            meta.insert("live_published".into(), self.live_published.to_string());
+        }
         meta.insert("finished_unix_s".into(), unix_now().as_secs().to_string());
         self.mcap
             .write_metadata(&Metadata {
@@ -611,6 +683,7 @@ impl RecordWriter {
             dropped,
             bytes,
             wall_s,
+            live_published: self.live_published,
         })
     }
 }
