@@ -164,6 +164,10 @@ pub struct SimulateArgs {
     /// Log only per-iteration metrics, no per-sample channels.
     #[arg(long)]
     pub no_samples: bool,
+    /// Write the log's chunks uncompressed: about 1.5 times the file size, less of the writer
+    /// thread's time (LZ4 is most of it).
+    #[arg(long)]
+    pub log_uncompressed: bool,
     /// Serve the run live over the Foxglove WebSocket protocol on ADDR (default
     /// 127.0.0.1:8765: loopback only unless another address is named), with the log's
     /// channels; open it in Foxglove or Lichtblick as a "Foxglove WebSocket" connection. The
@@ -629,21 +633,8 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
     let live = args
         .foxglove
         .as_deref()
-        .map(|addr| {
-            fourbar::log::live::LiveServer::start(addr, "fourbar simulate").map_err(|reason| {
-                Error::Write {
-                    path: format!("--foxglove {addr}"),
-                    reason,
-                }
-            })
-        })
+        .map(|addr| start_live(addr, "fourbar simulate"))
         .transpose()?;
-    if let Some(l) = &live {
-        eprintln!(
-            "live: Foxglove WebSocket on ws://{} (open it in Foxglove or Lichtblick)",
-            l.local_addr()
-        );
-    }
     let (logger, sender) = if cfg.log.enabled {
         let path = log_path(&cfg.log.directory);
         create_log_dir(&cfg.log.directory)?;
@@ -654,7 +645,10 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
             &path,
             &config_toml,
             &info,
-            fourbar::log::LoggerOptions::default(),
+            fourbar::log::LoggerOptions {
+                compress: !args.log_uncompressed,
+                ..fourbar::log::LoggerOptions::default()
+            },
             Some(scene),
             live.as_ref(),
         )
@@ -743,6 +737,20 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
         });
     }
     Ok(())
+}
+
+/// Starts the live server of `--foxglove ADDR` and says where it listens.
+///
+/// # Errors
+/// An address that is not one, or cannot be served (in use, not this host's): bad input.
+pub fn start_live(addr: &str, name: &str) -> Result<fourbar::log::live::LiveServer, Error> {
+    let live = fourbar::log::live::LiveServer::start(addr, name)
+        .map_err(|r| Error::flag("foxglove", r))?;
+    eprintln!(
+        "live: Foxglove WebSocket on ws://{} (open it in Foxglove or Lichtblick)",
+        live.local_addr()
+    );
+    Ok(live)
 }
 
 /// A fresh log path under `dir`: `simulate-<UTC time>-<pid>.mcap`.

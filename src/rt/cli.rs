@@ -304,21 +304,8 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
     let live = args
         .foxglove
         .as_deref()
-        .map(|addr| {
-            fourbar::log::live::LiveServer::start(addr, "fourbar run").map_err(|reason| {
-                Error::Write {
-                    path: format!("--foxglove {addr}"),
-                    reason,
-                }
-            })
-        })
+        .map(|addr| crate::cli::simulate::start_live(addr, "fourbar run"))
         .transpose()?;
-    if let Some(l) = &live {
-        eprintln!(
-            "live: Foxglove WebSocket on ws://{} (open it in Foxglove or Lichtblick)",
-            l.local_addr()
-        );
-    }
     let (logger, sender) = match &log_path {
         Some(path) => {
             // The 3D scene from the configured mechanism's kinematics (none if it does not load;

@@ -48,7 +48,7 @@ from test_mcap_log import _binary_or_skip  # noqa: E402
 OFFERED = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
 SUBPROTOCOL = "foxglove.sdk.v1"
 TOPICS = {"/fourbar/sample", "/fourbar/scene", "/fourbar/tf", "/fourbar/iteration", "/fourbar/timing",
-          "/fourbar/jitter", "/fourbar/log_status"}
+          "/fourbar/jitter", "/fourbar/log_status", "/fourbar/limits"}
 
 
 def _free_port() -> int:

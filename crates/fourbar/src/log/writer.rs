@@ -379,6 +379,7 @@ struct RecordWriter {
     status: Channel,
     scene: Channel,
     tf: Channel,
+    limits: Channel,
     scene_source: Option<SceneSource>,
     json: Vec<u8>,
     messages: u64,
@@ -481,6 +482,11 @@ impl RecordWriter {
             rec::SCHEMA_JITTER,
         )?;
         let status = channel(rec::TOPIC_STATUS, "fourbar.LogStatus", rec::SCHEMA_STATUS)?;
+        let limits = channel(
+            scene::TOPIC_LIMITS,
+            "fourbar.TorqueLimits",
+            scene::SCHEMA_LIMITS,
+        )?;
         Ok(Self {
             path: path.to_path_buf(),
             mcap,
@@ -491,6 +497,7 @@ impl RecordWriter {
             status,
             scene,
             tf,
+            limits,
             scene_source,
             json: Vec::with_capacity(1024),
             messages: 0,
@@ -552,6 +559,7 @@ impl RecordWriter {
             Which::Status => &mut self.status,
             Which::Scene => &mut self.scene,
             Which::Tf => &mut self.tf,
+            Which::Limits => &mut self.limits,
         };
         let header = MessageHeader {
             channel_id: channel.id,
@@ -569,7 +577,10 @@ impl RecordWriter {
         {
             self.live_published += 1;
         }
-        if !matches!(which, Which::Status | Which::Scene | Which::Tf) {
+        if !matches!(
+            which,
+            Which::Status | Which::Scene | Which::Tf | Which::Limits
+        ) {
             self.messages += 1;
         }
         self.last_log_time = self.last_log_time.max(log_time);
@@ -611,8 +622,15 @@ impl RecordWriter {
             r.tau_link_nm,
             src.torque_limit_nm,
         );
+        let limit = src.torque_limit_nm;
         self.write_proto(Which::Tf, log_time, &scene::frame_transforms(log_time))?;
-        self.write_proto(Which::Scene, log_time, &update)
+        self.write_proto(Which::Scene, log_time, &update)?;
+        let limits = scene::TorqueLimits {
+            t_s: r.t_s,
+            tau_link_max_nm: limit,
+            tau_link_min_nm: -limit,
+        };
+        self.write_json(Which::Limits, log_time, &limits)
     }
 
     fn write_json<T: Serialize>(
@@ -697,6 +715,7 @@ enum Which {
     Status,
     Scene,
     Tf,
+    Limits,
 }
 
 /// Runs [`drain_loop`]; when writing fails, asks the run to stop (as Ctrl-C does, see
