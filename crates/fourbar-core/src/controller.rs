@@ -30,7 +30,10 @@ use core::fmt;
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
 
-use ilc::{CycleBuffer, IlcConfig, IlcError, Injection, Learner};
+use ilc::{
+    CycleBuffer, IlcConfig, IlcError, Injection, Learner, LtvSample, LtvSystem, NormOptimal,
+    NormOptimalConfig, NormOptimalReport,
+};
 
 use crate::control::{ComputedTorque, CtTerms, PidGains};
 use crate::error::ModelError;
@@ -126,6 +129,14 @@ pub enum ControlError {
     },
     /// The learner refused its configuration or a correction.
     Ilc(IlcError),
+    /// The controller's model could not be evaluated along the cycle (linearising it for the
+    /// norm-optimal law).
+    Model {
+        /// Sample of the cycle where it failed.
+        sample: usize,
+        /// Why.
+        error: ModelError,
+    },
 }
 
 impl fmt::Display for ControlError {
@@ -151,6 +162,11 @@ impl fmt::Display for ControlError {
                 write!(f, "{name} = {value} is out of range")
             }
             Self::Ilc(e) => e.fmt(f),
+            Self::Model { sample, error } => write!(
+                f,
+                "the controller's model cannot be linearised at sample {sample} of the cycle: \
+                 {error}"
+            ),
         }
     }
 }
@@ -196,6 +212,11 @@ pub struct ControllerSettings {
     /// The learning law, Q filter, watchdog, and where the correction enters the loop
     /// ([`IlcConfig::injection`]).
     pub ilc: IlcConfig,
+    /// `Some`: learn with the norm-optimal law on the controller's own model of the closed
+    /// loop ([`NormOptimalLoop`]) instead of `ilc.law` and `ilc.q_filter` (the watchdog and the
+    /// injection still apply). Its `correction_limit`, if set, is tightened to the torque
+    /// limit mapped to correction units ([`Controller::norm_optimal_limit`]).
+    pub norm_optimal: Option<NormOptimalConfig>,
 }
 
 impl ControllerSettings {
@@ -213,6 +234,7 @@ impl ControllerSettings {
                 ts_s: 1e-3,
                 ..IlcConfig::DEFAULT
             },
+            norm_optimal: None,
         }
     }
 }
@@ -288,6 +310,9 @@ pub struct CycleSummary {
     pub report: ilc::CycleReport,
     /// Samples whose torque was saturated.
     pub saturated_samples: usize,
+    /// The norm-optimal update's report (its predicted next-cycle error), when that law
+    /// learned at this cycle's end.
+    pub norm_optimal: Option<NormOptimalReport>,
 }
 
 /// The command for one reference and measurement ([`Controller::command`]).
@@ -351,6 +376,7 @@ pub struct Controller<M: Model, const N: usize> {
     saturated: usize,
     table: ReferenceTable<N>,
     learner: Learner<N>,
+    norm: NormOptimalStage<N>,
 }
 
 impl<M: Model, const N: usize> Controller<M, N> {
@@ -397,12 +423,132 @@ impl<M: Model, const N: usize> Controller<M, N> {
             Learner::<N>::init_in_place(
                 &mut *addr_of_mut!((*p).learner).cast::<MaybeUninit<Learner<N>>>(),
             );
+            NormOptimalStage::<N>::init_in_place(
+                &mut *addr_of_mut!((*p).norm).cast::<MaybeUninit<NormOptimalStage<N>>>(),
+            );
             slot.assume_init_mut()
         };
         this.learner.configure(settings.ilc, samples)?;
         this.table
             .fill(settings.trajectory, settings.period_s, samples);
+        if let Some(config) = settings.norm_optimal {
+            this.linearise()?;
+            let mapped = this.norm_optimal_limit();
+            let limit = match (config.correction_limit, mapped) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            };
+            let config = NormOptimalConfig {
+                correction_limit: limit,
+                ..config
+            };
+            this.norm.learner.configure(config, samples)?;
+            this.norm.active = true;
+        }
         Ok(this)
+    }
+
+    /// Linearises one control period of the loop the controller believes in — its own
+    /// `command` (law, limit, anti-windup), its model's RK4 step over the period with the
+    /// torque held, and the forward-Euler integral — at every sample of the desired cycle
+    /// (state on the desired trajectory, integral 0, no correction), by central differences.
+    fn linearise(&mut self) -> Result<(), ControlError> {
+        let mut peak_mass = 0.0_f64;
+        for t in 0..self.samples {
+            let d = self.table.at_sample(t);
+            let x0 = [d.pos_rad, d.vel_rad_s, 0.0];
+            let model_error = |error| ControlError::Model { sample: t, error };
+            let mass = self
+                .law
+                .model()
+                .reduced(d.pos_rad, d.vel_rad_s)
+                .map_err(model_error)?
+                .mass_kgm2;
+            peak_mass = peak_mass.max(mass);
+            let mut sample = LoopSample::ZERO;
+            for j in 0..3 {
+                let h = fd_step(x0[j]);
+                let (mut lo, mut hi) = (x0, x0);
+                lo[j] -= h;
+                hi[j] += h;
+                let a = self.model_period(&d, [0.0; 4], &lo).map_err(model_error)?;
+                let b = self.model_period(&d, [0.0; 4], &hi).map_err(model_error)?;
+                for i in 0..3 {
+                    sample.a[i][j] = (b[i] - a[i]) / (2.0 * h);
+                }
+            }
+            let scales = [d.pos_rad, d.vel_rad_s, d.acc_rad_s2, 0.0];
+            for c in 0..4 {
+                let h = fd_step(scales[c]);
+                let (mut lo, mut hi) = ([0.0; 4], [0.0; 4]);
+                lo[c] = -h;
+                hi[c] = h;
+                let a = self.model_period(&d, lo, &x0).map_err(model_error)?;
+                let b = self.model_period(&d, hi, &x0).map_err(model_error)?;
+                for i in 0..3 {
+                    sample.b[c][i] = (b[i] - a[i]) / (2.0 * h);
+                }
+            }
+            if !sample.is_finite() {
+                return Err(model_error(ModelError::NonFinite));
+            }
+            self.norm.model[t] = sample;
+        }
+        self.norm.peak_mass_kgm2 = peak_mass;
+        Ok(())
+    }
+
+    /// One control period of the controller's model of the loop from `x` = (θ, θ̇, ∫e) with
+    /// the reference `desired` shifted by `channels` = (δpos, δvel, δacc, δτ_ff).
+    fn model_period(
+        &self,
+        desired: &Setpoint,
+        channels: [f64; 4],
+        x: &[f64; 3],
+    ) -> Result<[f64; 3], ModelError> {
+        let mut r = *desired;
+        r.pos_rad += channels[0];
+        r.vel_rad_s += channels[1];
+        r.acc_rad_s2 += channels[2];
+        let cmd = self.command(&r, channels[3], x[0], x[1], x[2])?;
+        let [theta, theta_d] =
+            self.law
+                .model()
+                .step_rk4(x[0], x[1], cmd.tau_link_nm, self.period_s)?;
+        Ok([theta, theta_d, x[2] + cmd.integral_rate_rad * self.period_s])
+    }
+
+    /// The torque limit in correction units, as the norm-optimal law enforces it (`None`
+    /// without a limit): for parallel torque injection the limit itself, N·m; for serial
+    /// injection limit / (Kp · max M̄) rad, the largest position correction whose proportional
+    /// torque M̄(θ)·Kp·u stays within the limit everywhere on the cycle (the velocity and
+    /// acceleration terms of serial-full injection and the correction's share of the
+    /// integral are not bounded by it).
+    #[must_use]
+    pub fn norm_optimal_limit(&self) -> Option<f64> {
+        let lim = self.saturation.limit_nm;
+        if !lim.is_finite() {
+            return None;
+        }
+        match self.injection {
+            Injection::ParallelTorque => Some(lim),
+            Injection::SerialPosition | Injection::SerialFull => {
+                let k = self.law.gains().kp * self.norm.peak_mass_kgm2;
+                (k > 0.0).then(|| lim / k)
+            }
+        }
+    }
+
+    /// The norm-optimal learner and the controller's linearised loop it learns with (`None`
+    /// unless the settings chose that law).
+    #[must_use]
+    pub fn norm_optimal(&self) -> Option<NormOptimalLoop<'_, N>> {
+        self.norm.active.then(|| NormOptimalLoop {
+            learner: &self.norm.learner,
+            samples: &self.norm.model[..self.samples],
+            injection: self.injection,
+            period_s: self.period_s,
+        })
     }
 
     /// Checks `settings` against the storage; returns the samples per cycle.
@@ -704,15 +850,175 @@ impl<M: Model, const N: usize> Controller<M, N> {
     /// [`Controller::init`]).
     pub fn end_cycle(&mut self) -> Result<CycleSummary, ControlError> {
         self.iteration += 1;
-        let report = self.learner.end_cycle()?;
+        let mut norm_optimal = None;
+        let report = if self.norm.active {
+            let stage = &mut self.norm;
+            let view = LoopView {
+                samples: &stage.model[..self.samples],
+                injection: self.injection,
+                period_s: self.period_s,
+            };
+            let shifted = self.injection == Injection::SerialFull;
+            let learner = &mut stage.learner;
+            self.learner.end_cycle_with(|e, u| {
+                // Serial-full's learned input at sample t is u[t+1] (see `LoopView`).
+                if shifted {
+                    u.rotate_left(1);
+                }
+                let r = learner.update(&view, e, u, None);
+                if shifted {
+                    u.rotate_right(1);
+                }
+                norm_optimal = Some(r?);
+                Ok(())
+            })?
+        } else {
+            self.learner.end_cycle()?
+        };
         let summary = CycleSummary {
             iteration: self.iteration,
             report,
             saturated_samples: self.saturated,
+            norm_optimal,
         };
         self.saturated = 0;
         self.position_offset_rad += self.advance_per_cycle_rad;
         Ok(summary)
+    }
+}
+
+/// Central-difference step for an argument of size `x`.
+fn fd_step(x: f64) -> f64 {
+    1e-6 * libm::fabs(x).max(1.0)
+}
+
+/// The controller's loop over one control period, linearised at one sample of the desired
+/// cycle: `δx⁺ = a δx + Σ_c b[c] δu_c` with `δx = (δθ, δθ̇, δ∫e)` and the four places a
+/// correction enters, `δu = (δpos, δvel, δacc, δτ_ff)` (rad, rad/s, rad/s², N·m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoopSample {
+    /// State transition, row-major.
+    pub a: [[f64; 3]; 3],
+    /// Input columns, one per channel: position, velocity, acceleration, torque.
+    pub b: [[f64; 3]; 4],
+}
+
+impl LoopSample {
+    /// All zeros.
+    pub const ZERO: Self = Self {
+        a: [[0.0; 3]; 3],
+        b: [[0.0; 3]; 4],
+    };
+
+    fn is_finite(&self) -> bool {
+        self.a
+            .iter()
+            .chain(&self.b)
+            .flatten()
+            .all(|v| v.is_finite())
+    }
+}
+
+/// States of the norm-optimal model: (δθ, δθ̇, δ∫e) and, for serial-full injection, the
+/// correction at the current and the previous sample.
+pub const NORM_OPTIMAL_STATES: usize = 5;
+
+/// The controller's linearised loop as the norm-optimal learner sees it, from the correction
+/// at its injection point to θ (`y_t = δθ_t`, no feedthrough: the torque computed at t first
+/// moves θ at t + 1).
+///
+/// Serial-full injection feeds u̇[t] = (u[t+1] − u[t−1])/(2Ts) and ü[t] = (u[t+1] − 2u[t] +
+/// u[t−1])/Ts², so the loop at t depends on u[t+1]: the learned input at sample t is then
+/// w_t = u[t+1], with u[t] and u[t−1] carried as two extra states. The other injections use
+/// u[t] and leave those states at zero.
+#[derive(Clone, Copy, Debug)]
+struct LoopView<'a> {
+    samples: &'a [LoopSample],
+    injection: Injection,
+    period_s: f64,
+}
+
+impl LtvSystem<NORM_OPTIMAL_STATES> for LoopView<'_> {
+    fn sample(&self, t: usize) -> Option<LtvSample<NORM_OPTIMAL_STATES>> {
+        let s = self.samples.get(t)?;
+        let mut m = LtvSample::<NORM_OPTIMAL_STATES>::ZERO;
+        for i in 0..3 {
+            m.a[i][..3].copy_from_slice(&s.a[i]);
+        }
+        m.c[0] = 1.0;
+        let [pos, vel, acc, tau] = s.b;
+        match self.injection {
+            Injection::SerialPosition => m.b[..3].copy_from_slice(&pos),
+            Injection::ParallelTorque => m.b[..3].copy_from_slice(&tau),
+            Injection::SerialFull => {
+                let (k_vel, k_acc) = (0.5 / self.period_s, 1.0 / (self.period_s * self.period_s));
+                for i in 0..3 {
+                    m.b[i] = k_vel * vel[i] + k_acc * acc[i];
+                    m.a[i][3] = pos[i] - 2.0 * k_acc * acc[i];
+                    m.a[i][4] = -k_vel * vel[i] + k_acc * acc[i];
+                }
+                m.b[3] = 1.0;
+                m.a[4][3] = 1.0;
+            }
+        }
+        Some(m)
+    }
+}
+
+/// The norm-optimal learner of a controller with the linearised loop it learns with
+/// ([`Controller::norm_optimal`]): for analysis and tests.
+#[derive(Clone, Copy, Debug)]
+pub struct NormOptimalLoop<'a, const N: usize> {
+    /// The learner (weights, limit, gains of the last update).
+    pub learner: &'a NormOptimal<N, NORM_OPTIMAL_STATES>,
+    /// The controller's loop at each sample of the cycle.
+    pub samples: &'a [LoopSample],
+    /// Injection point.
+    pub injection: Injection,
+    /// Control period, s.
+    pub period_s: f64,
+}
+
+impl<const N: usize> LtvSystem<NORM_OPTIMAL_STATES> for NormOptimalLoop<'_, N> {
+    fn sample(&self, t: usize) -> Option<LtvSample<NORM_OPTIMAL_STATES>> {
+        LoopView {
+            samples: self.samples,
+            injection: self.injection,
+            period_s: self.period_s,
+        }
+        .sample(t)
+    }
+}
+
+/// The norm-optimal law's state: the learner's gains and the controller's linearised loop,
+/// one [`LoopSample`] per sample (168 B) plus the learner's 56 B per sample.
+#[derive(Clone, Debug)]
+struct NormOptimalStage<const N: usize> {
+    active: bool,
+    peak_mass_kgm2: f64,
+    learner: NormOptimal<N, NORM_OPTIMAL_STATES>,
+    model: [LoopSample; N],
+}
+
+impl<const N: usize> NormOptimalStage<N> {
+    fn init_in_place(slot: &mut MaybeUninit<Self>) -> &mut Self {
+        let p = slot.as_mut_ptr();
+        // SAFETY: every field is written once through a raw pointer into `slot`; the model
+        // array is written element by element within its length; the learner is initialised
+        // by its own in-place constructor. Afterwards every field is initialised.
+        unsafe {
+            addr_of_mut!((*p).active).write(false);
+            addr_of_mut!((*p).peak_mass_kgm2).write(0.0);
+            NormOptimal::<N, NORM_OPTIMAL_STATES>::init_in_place(
+                &mut *addr_of_mut!((*p).learner)
+                    .cast::<MaybeUninit<NormOptimal<N, NORM_OPTIMAL_STATES>>>(),
+            );
+            let model = addr_of_mut!((*p).model).cast::<LoopSample>();
+            for t in 0..N {
+                model.add(t).write(LoopSample::ZERO);
+            }
+            slot.assume_init_mut()
+        }
     }
 }
 

@@ -144,6 +144,11 @@ pub enum LawKind {
     Pd,
     /// PID-type, eq 1.2: a_{k+1} = a_k + kp·e_k + kd·ė_k + ki·∫e_k.
     Pid,
+    /// Norm-optimal (Amann, Owens & Rogers 1996): a_{k+1} minimises
+    /// q‖e_{k+1}‖² + r‖a_{k+1} − a_k‖² + s‖a_{k+1}‖² on the controller's own model of the
+    /// closed loop, linearised along the cycle. Uses `error_weight`, `change_weight` and
+    /// `effort_weight`; `kp` and `q_filter` are not used.
+    NormOptimal,
 }
 
 impl LawKind {
@@ -155,6 +160,7 @@ impl LawKind {
             Self::P => "p",
             Self::Pd => "pd",
             Self::Pid => "pid",
+            Self::NormOptimal => "norm_optimal",
         }
     }
 }
@@ -173,6 +179,13 @@ pub struct IlcSection {
     pub ki: f64,
     /// Current-cycle (CITE) gain on the latest error of the running cycle.
     pub kc: f64,
+    /// norm_optimal: q, weight on the next cycle's error ‖e_{k+1}‖², 1/rad².
+    pub error_weight: f64,
+    /// norm_optimal: r, weight on the change of correction ‖a_{k+1} − a_k‖², 1/(correction
+    /// unit)².
+    pub change_weight: f64,
+    /// norm_optimal: s, weight on the correction ‖a_{k+1}‖², 1/(correction unit)².
+    pub effort_weight: f64,
     /// How ė is taken for pd and pid.
     pub derivative: Derivative,
     /// Phase lead m: learn from e(t + m·Ts), samples (0 = none).
@@ -197,6 +210,9 @@ impl Default for IlcSection {
             kd: 0.0,
             ki: 0.0,
             kc: 0.0,
+            error_weight: ilc::NormOptimalConfig::DEFAULT.error_weight,
+            change_weight: ilc::NormOptimalConfig::DEFAULT.change_weight,
+            effort_weight: ilc::NormOptimalConfig::DEFAULT.effort_weight,
             derivative: Derivative::BackwardDifference,
             lead_samples: 0,
             injection: Injection::SerialFull,
@@ -218,10 +234,12 @@ impl IlcSection {
     #[must_use]
     pub fn to_ilc(&self, period_s: f64) -> ilc::IlcConfig {
         let learning = self.law != LawKind::None;
+        // The norm-optimal update replaces the law and the Q filter; the watchdog still runs.
+        let gains = learning && self.law != LawKind::NormOptimal;
         ilc::IlcConfig {
             ts_s: period_s,
             law: ilc::LawConfig {
-                kp: if learning { self.kp } else { 0.0 },
+                kp: if gains { self.kp } else { 0.0 },
                 kd: if matches!(self.law, LawKind::Pd | LawKind::Pid) {
                     self.kd
                 } else {
@@ -234,13 +252,9 @@ impl IlcSection {
                 },
                 derivative: self.derivative,
                 lead_samples: self.lead_samples,
-                kc: if learning { self.kc } else { 0.0 },
+                kc: if gains { self.kc } else { 0.0 },
             },
-            q_filter: if learning {
-                self.q_filter
-            } else {
-                QFilter::None
-            },
+            q_filter: if gains { self.q_filter } else { QFilter::None },
             edge: self.edge,
             injection: self.injection,
             watchdog: WatchdogConfig {
@@ -248,6 +262,18 @@ impl IlcSection {
                 ..self.watchdog
             },
         }
+    }
+
+    /// The norm-optimal weights, when that is the law (the correction limit comes from the
+    /// controller's torque limit).
+    #[must_use]
+    pub fn to_norm_optimal(&self) -> Option<ilc::NormOptimalConfig> {
+        (self.law == LawKind::NormOptimal).then_some(ilc::NormOptimalConfig {
+            error_weight: self.error_weight,
+            change_weight: self.change_weight,
+            effort_weight: self.effort_weight,
+            correction_limit: None,
+        })
     }
 }
 
@@ -528,6 +554,38 @@ impl Config {
                     ),
                 );
             }
+        }
+        for (name, v, ok) in [
+            ("error_weight", l.error_weight, finite_pos(l.error_weight)),
+            (
+                "change_weight",
+                l.change_weight,
+                finite_pos(l.change_weight),
+            ),
+            (
+                "effort_weight",
+                l.effort_weight,
+                finite_nonneg(l.effort_weight),
+            ),
+        ] {
+            if !ok {
+                return bad(
+                    &format!("ilc.{name}"),
+                    format!(
+                        "a norm-optimal weight must be finite and {} 0, got {v}",
+                        if name == "effort_weight" { ">=" } else { ">" }
+                    ),
+                );
+            }
+        }
+        if l.law == LawKind::NormOptimal && l.kc != 0.0 {
+            return bad(
+                "ilc.kc",
+                format!(
+                    "law \"norm_optimal\" has no current-cycle term (got {}); set kc = 0",
+                    l.kc
+                ),
+            );
         }
         let s = &self.simulation;
         if !finite_pos(s.period_s) {
@@ -926,7 +984,7 @@ const FIELD_DOCS: &[(&str, &str)] = &[
     ),
     (
         "ilc.law",
-        "\"none\", \"p\" (eq 4.1), \"pd\" (eq 4.3) or \"pid\" (eq 1.2); gains a law lacks must be 0.",
+        "\"none\", \"p\" (eq 4.1), \"pd\" (eq 4.3), \"pid\" (eq 1.2) or \"norm_optimal\"\n (minimises q|e_k+1|² + r|a_k+1 - a_k|² + s|a_k+1|² on the controller's model of the loop;\n kp and q_filter unused); gains a law lacks must be 0.",
     ),
     (
         "ilc.kp",
@@ -943,6 +1001,18 @@ const FIELD_DOCS: &[(&str, &str)] = &[
     (
         "ilc.kc",
         "Current-cycle (CITE) gain on the latest error of the running cycle (0 = off).",
+    ),
+    (
+        "ilc.error_weight",
+        "norm_optimal: q > 0, weight on the next cycle's error, 1/rad² (only r/q and s/q matter).",
+    ),
+    (
+        "ilc.change_weight",
+        "norm_optimal: r > 0, weight on the change of correction per cycle; larger = slower,\n more robust to model error and noise (correction units⁻²).",
+    ),
+    (
+        "ilc.effort_weight",
+        "norm_optimal: s >= 0, weight on the size of the correction (0 = learn to zero error).",
     ),
     (
         "ilc.derivative",

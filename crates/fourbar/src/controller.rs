@@ -101,6 +101,7 @@ pub fn settings_of(cfg: &Config) -> ControllerSettings {
         },
         measurement_delay_samples: cfg.controller.measurement_delay_samples as usize,
         ilc: cfg.ilc.to_ilc(period_s),
+        norm_optimal: cfg.ilc.to_norm_optimal(),
     }
 }
 
@@ -127,6 +128,7 @@ pub fn control_error(e: &ControlError) -> Error {
             _ => "controller",
         },
         ControlError::Ilc(_) => "ilc",
+        ControlError::Model { .. } => "controller",
     };
     Error::field(field, e)
 }

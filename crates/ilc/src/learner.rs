@@ -376,6 +376,26 @@ impl<const N: usize> Learner<N> {
     /// `u_{k+1} = Q(u_k + L e_k)` and its derivatives. The recorded errors are kept (readable
     /// with [`errors`](Self::errors)) until overwritten by the next cycle's records.
     pub fn end_cycle(&mut self) -> Result<CycleReport, IlcError> {
+        self.finish_cycle(None::<fn(&[f64], &mut [f64]) -> Result<(), IlcError>>)
+    }
+
+    /// [`end_cycle`](Self::end_cycle) with the caller's update in place of `Q(u_k + L e_k)`:
+    /// metrics, watchdog, best correction and derivatives as usual, but when learning,
+    /// `update(e_k, u_k)` overwrites `u_k` with the next correction (a model-based law such
+    /// as [`crate::NormOptimal`]). The Q filter and the law's gains are not applied. If
+    /// `update` fails, its error is returned and the iteration does not advance; the
+    /// correction is whatever `update` left (it must leave it unchanged on error).
+    pub fn end_cycle_with<F>(&mut self, update: F) -> Result<CycleReport, IlcError>
+    where
+        F: FnOnce(&[f64], &mut [f64]) -> Result<(), IlcError>,
+    {
+        self.finish_cycle(Some(update))
+    }
+
+    fn finish_cycle<F>(&mut self, external: Option<F>) -> Result<CycleReport, IlcError>
+    where
+        F: FnOnce(&[f64], &mut [f64]) -> Result<(), IlcError>,
+    {
         let n = self.n;
         if n == 0 {
             return Err(IlcError::NotConfigured);
@@ -423,7 +443,16 @@ impl<const N: usize> Learner<N> {
                 restored_iteration,
             });
         } else if learning {
-            self.learn(new_best)?;
+            match external {
+                Some(update) => {
+                    if new_best {
+                        let (dst, src) = (self.best.head_mut(n), self.correction.head(n));
+                        dst.copy_from_slice(src);
+                    }
+                    update(self.error.head(n), self.correction.head_mut(n))?;
+                }
+                None => self.learn(new_best)?,
+            }
             self.differentiate_correction();
         }
         self.iteration = self.iteration.saturating_add(1);
