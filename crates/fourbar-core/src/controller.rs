@@ -217,6 +217,13 @@ pub struct ControllerSettings {
     /// injection still apply). Its `correction_limit`, if set, is tightened to the torque
     /// limit mapped to correction units ([`Controller::norm_optimal_limit`]).
     pub norm_optimal: Option<NormOptimalConfig>,
+    /// With `norm_optimal`: apply the optimal update in its current-cycle feedback form,
+    /// `u_{k+1}[t] = u_k[t] + v_t − k_t·(x_{k+1}[t] − x_k[t])`, from the measured state
+    /// (θ, θ̇, ∫e) of this cycle and the last, instead of the feedforward-only form computed
+    /// between cycles. On the exact model the two agree; with model error the feedback acts on
+    /// the real loop. Serial position and parallel torque injection, no measurement delay
+    /// (otherwise the feedforward form is used).
+    pub norm_optimal_feedback: bool,
 }
 
 impl ControllerSettings {
@@ -235,6 +242,7 @@ impl ControllerSettings {
                 ..IlcConfig::DEFAULT
             },
             norm_optimal: None,
+            norm_optimal_feedback: false,
         }
     }
 }
@@ -444,6 +452,10 @@ impl<M: Model, const N: usize> Controller<M, N> {
             };
             this.norm.learner.configure(config, samples)?;
             this.norm.active = true;
+            this.norm.limit = limit.unwrap_or(f64::INFINITY);
+            this.norm.feedback = settings.norm_optimal_feedback
+                && settings.measurement_delay_samples == 0
+                && settings.ilc.injection != Injection::SerialFull;
         }
         Ok(this)
     }
@@ -790,6 +802,9 @@ impl<M: Model, const N: usize> Controller<M, N> {
         measured_theta_rad: f64,
         measured_theta_d_rad_s: f64,
     ) -> Result<StepOutput, ModelError> {
+        if self.norm.feedback {
+            self.norm_optimal_feedback(sample_index, measured_theta_rad, measured_theta_d_rad_s);
+        }
         let out = self.evaluate(
             sample_index,
             0.0,
@@ -821,6 +836,38 @@ impl<M: Model, const N: usize> Controller<M, N> {
         let _refused = self.learner.record(j, e, e_d);
         self.saturated += usize::from(out.saturated);
         Ok(out)
+    }
+
+    /// The current-cycle form of the norm-optimal update at sample `i`: feeds the change of
+    /// the measured state since the last cycle through the gains of the last backward pass,
+    /// writes the correction for this sample into the learner (clamped to the limit), and
+    /// keeps the state for the next cycle. A few multiply-adds, no allocation.
+    #[inline(always)]
+    fn norm_optimal_feedback(&mut self, sample_index: usize, theta_rad: f64, theta_d_rad_s: f64) {
+        let i = if sample_index < self.samples {
+            sample_index
+        } else {
+            sample_index % self.samples
+        };
+        // The position relative to the cycle (full rotations add a constant offset).
+        let x = [
+            theta_rad - self.position_offset_rad,
+            theta_d_rad_s,
+            self.integral_rad_s,
+        ];
+        let stage = &mut self.norm;
+        let Some(prev) = stage.state.get_mut(i) else {
+            return;
+        };
+        if stage.primed && self.learner.state() == ilc::LearningState::Learning {
+            let z = [x[0] - prev[0], x[1] - prev[1], x[2] - prev[2], 0.0, 0.0];
+            if let Some(delta) = stage.learner.feedback_change(i, &z) {
+                let u = (self.learner.correction(i) + delta).clamp(-stage.limit, stage.limit);
+                // A non-finite change is refused and the stored correction kept.
+                let _refused = self.learner.set_correction(i, u);
+            }
+        }
+        *prev = x;
     }
 
     /// One sampled control step: evaluate with the stored integral, record the error, then
@@ -859,8 +906,15 @@ impl<M: Model, const N: usize> Controller<M, N> {
                 period_s: self.period_s,
             };
             let shifted = self.injection == Injection::SerialFull;
-            let learner = &mut stage.learner;
+            let feedback = stage.feedback;
+            let (learner, primed) = (&mut stage.learner, &mut stage.primed);
             self.learner.end_cycle_with(|e, u| {
+                if feedback {
+                    // The change is applied during the next cycle, from the measured state.
+                    learner.compute_gains(&view, e, u)?;
+                    *primed = true;
+                    return Ok(());
+                }
                 // Serial-full's learned input at sample t is u[t+1] (see `LoopView`).
                 if shifted {
                     u.rotate_left(1);
@@ -991,11 +1045,18 @@ impl<const N: usize> LtvSystem<NORM_OPTIMAL_STATES> for NormOptimalLoop<'_, N> {
 }
 
 /// The norm-optimal law's state: the learner's gains and the controller's linearised loop,
-/// one [`LoopSample`] per sample (168 B) plus the learner's 56 B per sample.
+/// one [`LoopSample`] per sample (168 B), the learner's 56 B and the measured state's 24 B per
+/// sample.
 #[derive(Clone, Debug)]
 struct NormOptimalStage<const N: usize> {
     active: bool,
+    feedback: bool,
+    /// Gains of a backward pass are in place (feedback form).
+    primed: bool,
+    limit: f64,
     peak_mass_kgm2: f64,
+    /// Measured (θ, θ̇, ∫e) at each sample of the last cycle (feedback form).
+    state: [[f64; 3]; N],
     learner: NormOptimal<N, NORM_OPTIMAL_STATES>,
     model: [LoopSample; N],
 }
@@ -1008,7 +1069,14 @@ impl<const N: usize> NormOptimalStage<N> {
         // by its own in-place constructor. Afterwards every field is initialised.
         unsafe {
             addr_of_mut!((*p).active).write(false);
+            addr_of_mut!((*p).feedback).write(false);
+            addr_of_mut!((*p).primed).write(false);
+            addr_of_mut!((*p).limit).write(f64::INFINITY);
             addr_of_mut!((*p).peak_mass_kgm2).write(0.0);
+            let state = addr_of_mut!((*p).state).cast::<[f64; 3]>();
+            for t in 0..N {
+                state.add(t).write([0.0; 3]);
+            }
             NormOptimal::<N, NORM_OPTIMAL_STATES>::init_in_place(
                 &mut *addr_of_mut!((*p).learner)
                     .cast::<MaybeUninit<NormOptimal<N, NORM_OPTIMAL_STATES>>>(),

@@ -186,6 +186,9 @@ pub struct IlcSection {
     pub change_weight: f64,
     /// norm_optimal: s, weight on the correction ‖a_{k+1}‖², 1/(correction unit)².
     pub effort_weight: f64,
+    /// norm_optimal: apply the update in its current-cycle feedback form (serial_position or
+    /// parallel_torque injection, no measurement delay; otherwise the feedforward form).
+    pub norm_optimal_feedback: bool,
     /// How ė is taken for pd and pid.
     pub derivative: Derivative,
     /// Phase lead m: learn from e(t + m·Ts), samples (0 = none).
@@ -211,8 +214,11 @@ impl Default for IlcSection {
             ki: 0.0,
             kc: 0.0,
             error_weight: ilc::NormOptimalConfig::DEFAULT.error_weight,
-            change_weight: ilc::NormOptimalConfig::DEFAULT.change_weight,
+            // Chosen by simulation (perturbed model, ±50 % inertia, plant effects): 1e-3
+            // learns ~100x per iteration at first and stays monotone in all of them.
+            change_weight: 1e-3,
             effort_weight: ilc::NormOptimalConfig::DEFAULT.effort_weight,
+            norm_optimal_feedback: true,
             derivative: Derivative::BackwardDifference,
             lead_samples: 0,
             injection: Injection::SerialFull,
@@ -1013,6 +1019,10 @@ const FIELD_DOCS: &[(&str, &str)] = &[
     (
         "ilc.effort_weight",
         "norm_optimal: s >= 0, weight on the size of the correction (0 = learn to zero error).",
+    ),
+    (
+        "ilc.norm_optimal_feedback",
+        "norm_optimal: apply the optimal change during the cycle from the measured state\n (v - k·(x_now - x_last_cycle)), robust to model error; with serial_position or parallel_torque\n injection and no measurement delay (otherwise the change is computed between cycles).",
     ),
     (
         "ilc.derivative",

@@ -102,6 +102,7 @@ pub fn settings_of(cfg: &Config) -> ControllerSettings {
         measurement_delay_samples: cfg.controller.measurement_delay_samples as usize,
         ilc: cfg.ilc.to_ilc(period_s),
         norm_optimal: cfg.ilc.to_norm_optimal(),
+        norm_optimal_feedback: cfg.ilc.norm_optimal_feedback,
     }
 }
 

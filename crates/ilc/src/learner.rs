@@ -498,6 +498,26 @@ impl<const N: usize> Learner<N> {
         Ok(())
     }
 
+    /// Overwrites the learned correction at sample `i` of the running cycle (a current-cycle
+    /// update computed by the caller, e.g. the feedback form of [`crate::NormOptimal`]); it is
+    /// what [`correction`](Self::correction) returns from now on and what the next
+    /// [`end_cycle`](Self::end_cycle) learns from. u̇ and ü are not recomputed. A non-finite
+    /// value or an index past the cycle changes nothing and is refused.
+    #[inline]
+    pub fn set_correction(&mut self, i: usize, u: f64) -> Result<(), IlcError> {
+        if i >= self.n {
+            return Err(IlcError::SampleIndex {
+                index: i,
+                samples: self.n,
+            });
+        }
+        if !u.is_finite() {
+            return Err(IlcError::NonFinite { index: i });
+        }
+        self.correction.set(i, u);
+        Ok(())
+    }
+
     /// The learned correction for the running cycle.
     pub fn corrections(&self) -> &[f64] {
         self.correction.head(self.n)
