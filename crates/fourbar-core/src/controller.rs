@@ -11,6 +11,28 @@
 //! learner's seven cycle buffers and the reference table's three): construct it where it will
 //! live with [`Controller::init`] — in a `static` or a heap block — rather than by value.
 //!
+//! # Norm-optimal learning
+//!
+//! With [`ControllerSettings::norm_optimal`] the between-cycle update is the norm-optimal law
+//! ([`ilc::NormOptimal`]) on the loop the controller believes in: at [`Controller::init`] its
+//! own `command` (law, limit, anti-windup), its model's RK4 step over one period with the
+//! torque held and the forward-Euler integral are linearised by central differences at every
+//! sample of the desired cycle ([`LoopSample`]). The plant is never consulted. The learner's
+//! output is θ at the sample the error is recorded (no feedthrough: the torque computed at t
+//! first moves θ at t + 1), so the first samples of a cycle are barely reachable from its own
+//! correction; in continuous operation they inherit the previous cycle's end, and that is
+//! where the residual error of the law sits after a few iterations.
+//!
+//! The update is computed in [`Controller::end_cycle`] (one backward pass, O(N·n³), n = 5) or,
+//! in the current-cycle feedback form ([`ControllerSettings::norm_optimal_feedback`]), the
+//! backward pass runs there and the change `v_t − k_t·(x_now − x_last)` is formed in the step
+//! from the measured θ, θ̇ and the integral (a five-term dot product). The torque limit is
+//! enforced by projection in correction units ([`Controller::norm_optimal_limit`]).
+//!
+//! RAM of the law on top of the rest: 248 B per sample of `N` (the linearised loop 168 B,
+//! the learner's gains and change 56 B, the measured state 24 B): 744 KB at N = 3 000,
+//! 4.1 MB at N = 16 384, whether or not the law is chosen.
+//!
 //! ```
 //! use core::mem::MaybeUninit;
 //! use fourbar_core::controller::{Controller, ControllerSettings};

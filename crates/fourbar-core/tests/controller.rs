@@ -2,7 +2,6 @@
 //! anti-windup, the sampled integral, the reference table, construction in place, errors.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use core::mem::MaybeUninit;
 
 use fourbar_core::controller::{
     AntiWindup, ControlError, Controller, ControllerSettings, Saturation,
@@ -14,7 +13,7 @@ const N: usize = 3000;
 
 /// A controller in a leaked heap slot (tests only: firmware uses a `static`).
 fn controller(settings: &ControllerSettings) -> &'static mut Controller<FourBarModel, N> {
-    let slot = Box::leak(Box::new(MaybeUninit::uninit()));
+    let slot = Box::leak(Box::new_uninit());
     Controller::init(slot, FourBarModel::thesis(), settings).unwrap()
 }
 
@@ -194,9 +193,7 @@ fn reference_is_the_trajectory_on_and_off_the_sample_grid() {
 
 #[test]
 fn a_cycle_that_does_not_fit_or_is_not_whole_is_refused_with_its_numbers() {
-    let slot = Box::leak(Box::new(
-        MaybeUninit::<Controller<FourBarModel, 1000>>::uninit(),
-    ));
+    let slot = Box::leak(Box::<Controller<FourBarModel, 1000>>::new_uninit());
     let e =
         Controller::init(slot, FourBarModel::thesis(), &ControllerSettings::thesis()).unwrap_err();
     assert_eq!(
@@ -211,16 +208,12 @@ fn a_cycle_that_does_not_fit_or_is_not_whole_is_refused_with_its_numbers() {
     assert!(e.to_string().contains("hold at most 1000"), "{e}");
     let mut s = ControllerSettings::thesis();
     s.period_s = 0.7e-3;
-    let slot = Box::leak(Box::new(
-        MaybeUninit::<Controller<FourBarModel, N>>::uninit(),
-    ));
+    let slot = Box::leak(Box::<Controller<FourBarModel, N>>::new_uninit());
     let e = Controller::init(slot, FourBarModel::thesis(), &s).unwrap_err();
     assert!(matches!(e, ControlError::CycleNotWhole { .. }), "{e:?}");
     s = ControllerSettings::thesis();
     s.saturation.limit_nm = 0.0;
-    let slot = Box::leak(Box::new(
-        MaybeUninit::<Controller<FourBarModel, N>>::uninit(),
-    ));
+    let slot = Box::leak(Box::<Controller<FourBarModel, N>>::new_uninit());
     let e = Controller::init(slot, FourBarModel::thesis(), &s).unwrap_err();
     assert_eq!(
         e,
@@ -254,16 +247,19 @@ fn a_full_rotation_cycle_advances_the_desired_angle_by_a_turn() {
 
 #[test]
 fn size_is_the_buffers_plus_a_few_hundred_bytes() {
-    // Ten cycle buffers of N doubles (seven in the learner, three in the reference table).
+    // Ten cycle buffers of N doubles (seven in the learner, three in the reference table),
+    // plus the norm-optimal law's 248 B per sample (linearised loop 168, gains and change 56,
+    // measured state 24).
+    let per_sample = 10 * 8 + 248;
     let size = core::mem::size_of::<Controller<FourBarModel, N>>();
-    let buffers = 10 * 8 * N;
+    let buffers = per_sample * N;
     println!("Controller<FourBarModel, {N}>: {size} B");
     assert!(size >= buffers && size < buffers + 16 * 1024, "{size}");
     // Model is a generic parameter: the plant model's size counts, the learner's does not
     // change with it.
     assert_eq!(
         core::mem::size_of::<Controller<FourBarModel, 16_384>>() - size,
-        10 * 8 * (16_384 - N)
+        per_sample * (16_384 - N)
     );
     let _ = FourBarModel::thesis().transmission_ratio();
 }
