@@ -2,7 +2,6 @@
 //! anti-windup, the sampled integral, the reference table, construction in place, errors.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-
 use fourbar_core::controller::{
     AntiWindup, ControlError, Controller, ControllerSettings, Saturation,
 };

@@ -193,3 +193,46 @@ fn the_learned_correction_respects_the_torque_limit() {
         );
     }
 }
+
+/// Per-iteration contraction RMS_{k+1}/RMS_k of iterations 1..=k.
+fn contractions(rms: &[f64]) -> Vec<f64> {
+    rms.windows(2).map(|w| w[1] / w[0]).collect()
+}
+
+#[test]
+fn the_analysis_predicts_the_contraction_within_10_percent_over_5_iterations() {
+    for injection in [Injection::SerialPosition, Injection::ParallelTorque] {
+        let mut cfg = norm_optimal(6);
+        cfg.ilc.injection = injection;
+        cfg.ilc.watchdog.enabled = false;
+        let analysis = fourbar::analysis::analyze(
+            &cfg,
+            &fourbar::analysis::AnalysisOptions {
+                stride_samples: 300,
+                norm_iterations: 4,
+                radius_iterations: 8,
+                predict_iterations: Some(6),
+            },
+        )
+        .unwrap();
+        let predicted: Vec<f64> = analysis
+            .prediction
+            .iterations
+            .iter()
+            .map(|p| p.rms_rad)
+            .collect();
+        let simulated: Vec<f64> = metrics(&cfg).iter().map(|m| m.rms_rad).collect();
+        let (p, s) = (contractions(&predicted), contractions(&simulated));
+        eprintln!("{injection:?}: predicted {p:.4?}\n simulated {s:.4?}");
+        for k in 0..5 {
+            let rel = (p[k] / s[k] - 1.0).abs();
+            assert!(
+                rel <= 0.10,
+                "{injection:?} iteration {}: predicted contraction {:.4}, simulated {:.4}",
+                k + 2,
+                p[k],
+                s[k]
+            );
+        }
+    }
+}

@@ -540,6 +540,42 @@ impl LinearCycle {
         x
     }
 
+    /// [`LinearCycle::simulate`] with a correction formed during the cycle: before sample
+    /// `i` is applied, `update(i, x, a)` may rewrite `a[i]` from the state deviation `x` at
+    /// that sample (the norm-optimal law's current-cycle feedback form). For injections
+    /// that read only `a[i]` at sample i (serial position, parallel torque).
+    pub fn simulate_with(
+        &self,
+        a: &mut [f64],
+        x0: [f64; DIM],
+        y_pos: &mut [f64],
+        y_vel: &mut [f64],
+        mut update: impl FnMut(usize, &[f64; DIM], &mut [f64]),
+    ) -> [f64; DIM] {
+        let (op, ov) = (self.output_state(), self.output_rate_state());
+        let mut x = x0;
+        for i in 0..self.samples {
+            y_pos[i] = x[op];
+            y_vel[i] = x[ov];
+            update(i, &x, a);
+            let u = self.inputs(a, i);
+            let (phi, gamma) = (&self.phi[i], &self.gamma[i]);
+            let mut nx = [0.0; DIM];
+            for (r, v) in nx.iter_mut().enumerate() {
+                let mut acc = 0.0;
+                for c in 0..DIM {
+                    acc += phi[r][c] * x[c];
+                }
+                for ch in 0..CHANNELS {
+                    acc += gamma[r][ch] * u[ch];
+                }
+                *v = acc;
+            }
+            x = nx;
+        }
+        x
+    }
+
     /// The adjoint of [`LinearCycle::simulate`] from `x0 = 0`: for output weights `w_pos`,
     /// `w_vel`, writes `g = Pᵀ w` (the gradient of Σ w·δy with respect to the correction).
     pub fn adjoint(&self, w_pos: &[f64], w_vel: &[f64], g: &mut [f64]) {

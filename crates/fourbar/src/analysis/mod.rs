@@ -712,12 +712,128 @@ fn diagonal_radius(lin: &LinearCycle, law_op: &LawOperator, ahead: i64, rd: i64)
     if any_zero { worst.max(1.0) } else { worst }
 }
 
+/// The norm-optimal law run on the linear model of the real loop: the learner, its weights,
+/// its limit and the linearised loop it learns with are the controller's (built from the
+/// configuration as the runner builds it), the errors come from [`LinearCycle`] (the plant's
+/// loop), so model error shows in the prediction as in the simulation.
+fn predict_norm_optimal(
+    cfg: &Config,
+    lin: &LinearCycle,
+    k_max: usize,
+    cancel: Option<&std::sync::atomic::AtomicBool>,
+) -> Result<Vec<PredictedIteration>, Error> {
+    use fourbar_core::controller::NORM_OPTIMAL_STATES;
+    type Nol = ilc::NormOptimal<{ crate::controller::MAX_CYCLE_SAMPLES }, NORM_OPTIMAL_STATES>;
+    let n = lin.samples;
+    let ctrl = crate::controller::build(crate::runner::controller_model(cfg)?, cfg)?;
+    let Some(model) = ctrl.norm_optimal() else {
+        return Err(Error::field(
+            "ilc.law",
+            "the controller has no norm-optimal law",
+        ));
+    };
+    let ilc_error = |e: ilc::IlcError| Error::field("ilc", e.to_string());
+    let mut slot = Box::<Nol>::new_uninit();
+    Nol::init_in_place(&mut slot);
+    // SAFETY: init_in_place initialised every field.
+    let mut learner = unsafe { slot.assume_init() };
+    learner
+        .configure(*model.learner.config(), n)
+        .map_err(ilc_error)?;
+    let limit = model
+        .learner
+        .config()
+        .correction_limit
+        .unwrap_or(f64::INFINITY);
+    let feedback = cfg.ilc.norm_optimal_feedback
+        && cfg.controller.measurement_delay_samples == 0
+        && cfg.ilc.injection != Injection::SerialFull;
+    let shifted = cfg.ilc.injection == Injection::SerialFull;
+    let e1 = &lin.nominal.error_rad;
+    let (mut yp, mut yv) = (vec![0.0; n], vec![0.0; n]);
+    let mut e = vec![0.0; n];
+    let mut a = vec![0.0; n];
+    let mut prev = vec![[0.0; 3]; n];
+    let mut x0 = [0.0; DIM];
+    let mut primed = false;
+    let mut out = Vec::with_capacity(k_max);
+    for k in 1..=k_max {
+        if cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed)) {
+            return Err(Error::Cancelled { completed: k - 1 });
+        }
+        let end = lin.simulate_with(&mut a, x0, &mut yp, &mut yv, |i, x, a| {
+            if !feedback {
+                return;
+            }
+            let now = [
+                x[linear::S_THETA],
+                x[linear::S_THETA_D],
+                x[linear::S_INTEGRAL],
+            ];
+            if primed {
+                let z = [
+                    now[0] - prev[i][0],
+                    now[1] - prev[i][1],
+                    now[2] - prev[i][2],
+                    0.0,
+                    0.0,
+                ];
+                if let Some(d) = learner.feedback_change(i, &z) {
+                    a[i] = (a[i] + d).clamp(-limit, limit);
+                }
+            }
+            prev[i] = now;
+        });
+        if cfg.simulation.operation == Operation::Continuous {
+            for (x, (d, o)) in x0.iter_mut().zip(end.iter().zip(&lin.end_offset)) {
+                *x = d + o;
+            }
+        } else {
+            x0 = [0.0; DIM];
+        }
+        for i in 0..n {
+            e[i] = e1[i] - yp[i];
+        }
+        let (rms, max) = rms_max(&e);
+        out.push(PredictedIteration {
+            iteration: k,
+            rms_rad: rms,
+            max_abs_rad: max,
+        });
+        if !rms.is_finite() {
+            break;
+        }
+        if feedback {
+            learner.compute_gains(&model, &e, &a).map_err(ilc_error)?;
+            primed = true;
+        } else {
+            if shifted {
+                a.rotate_left(1);
+            }
+            let r = learner.update(&model, &e, &mut a, None);
+            if shifted {
+                a.rotate_right(1);
+            }
+            r.map_err(ilc_error)?;
+        }
+    }
+    Ok(out)
+}
+
 fn predict(
     cfg: &Config,
     lin: &LinearCycle,
     options: &AnalysisOptions,
     cancel: Option<&std::sync::atomic::AtomicBool>,
 ) -> Result<Prediction, Error> {
+    if cfg.ilc.law == LawKind::NormOptimal {
+        let k_max = options
+            .predict_iterations
+            .unwrap_or(cfg.simulation.iterations as usize)
+            .max(1);
+        let out = predict_norm_optimal(cfg, lin, k_max, cancel)?;
+        return Ok(summarise(out));
+    }
     let n = lin.samples;
     let mut ilc_cfg = cfg.ilc.to_ilc(lin.ts_s);
     ilc_cfg.watchdog.enabled = false;
@@ -777,6 +893,11 @@ fn predict(
         }
         a.copy_from_slice(learner.corrections());
     }
+    Ok(summarise(out))
+}
+
+/// Divergence, minimum and final value of a predicted run.
+fn summarise(out: Vec<PredictedIteration>) -> Prediction {
     let first = out.first().copied().unwrap_or(PredictedIteration {
         iteration: 1,
         rms_rad: 0.0,
@@ -786,7 +907,7 @@ fn predict(
         .iter()
         .map(|p| (p.iteration, p.rms_rad))
         .fold((1, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
-    Ok(Prediction {
+    Prediction {
         divergence_rms_iteration: out
             .iter()
             .skip(1)
@@ -801,7 +922,7 @@ fn predict(
         min_rms_iteration,
         final_rms_rad: out.last().map_or(0.0, |p| p.rms_rad),
         iterations: out,
-    })
+    }
 }
 
 fn verdict(learning: bool, f: &FrequencyReport, l: &LiftedReport, p: &Prediction) -> String {
