@@ -25,12 +25,24 @@ fn fourbar_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<trajectory::PyPoly7>()?;
     m.add_class::<trajectory::PyIlcCycle>()?;
     m.add_class::<trajectory::Setpoints>()?;
-    m.add_function(wrap_pyfunction!(simulate::_simulate, m)?)?;
-    m.add_function(wrap_pyfunction!(simulate::_config, m)?)?;
-    m.add_function(wrap_pyfunction!(simulate::_bench_simulate_rust, m)?)?;
-    m.add_function(wrap_pyfunction!(log::_read_log, m)?)?;
-    m.add_function(wrap_pyfunction!(analyze::_analyze, m)?)?;
-    m.add_function(wrap_pyfunction!(robot::_bench_inverse_dynamics_rust, m)?)?;
+    // The `_`-prefixed hooks (used by the package and its benches) are set as attributes, not
+    // added: `add_function` would list them in the module's public `__all__`.
+    m.setattr("_simulate", wrap_pyfunction!(simulate::_simulate, m)?)?;
+    m.setattr("_config", wrap_pyfunction!(simulate::_config, m)?)?;
+    m.setattr(
+        "_bench_simulate_rust",
+        wrap_pyfunction!(simulate::_bench_simulate_rust, m)?,
+    )?;
+    m.setattr(
+        "_thesis_cases",
+        wrap_pyfunction!(simulate::_thesis_cases, m)?,
+    )?;
+    m.setattr("_read_log", wrap_pyfunction!(log::_read_log, m)?)?;
+    m.setattr("_analyze", wrap_pyfunction!(analyze::_analyze, m)?)?;
+    m.setattr(
+        "_bench_inverse_dynamics_rust",
+        wrap_pyfunction!(robot::_bench_inverse_dynamics_rust, m)?,
+    )?;
     m.add(
         "SimulationError",
         m.py().get_type::<error::SimulationError>(),

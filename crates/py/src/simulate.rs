@@ -343,6 +343,24 @@ pub fn _config<'py>(
     Ok((toml_to_py(py, &to_toml(&cfg)?)?, text))
 }
 
+/// `fourbar reproduce`'s thesis cases as `(name, thesis_reference, configuration)`, each
+/// configuration the whole effective one (nested dicts) under reproduce's default choices —
+/// one definition for the CLI table and the Python figures.
+#[pyfunction]
+pub fn _thesis_cases(
+    py: Python<'_>,
+) -> PyResult<Vec<(&'static str, &'static str, Bound<'_, PyAny>)>> {
+    let base = Config::default();
+    let choices = fourbar::reproduce::Choices::default();
+    fourbar::reproduce::CASES
+        .iter()
+        .map(|case| {
+            let cfg = fourbar::reproduce::case_config(&base, case, &choices);
+            Ok((case.name, case.thesis, toml_to_py(py, &to_toml(&cfg)?)?))
+        })
+        .collect()
+}
+
 /// Benchmark helper: runs the same experiment `repeats` times entirely in Rust (no Python
 /// objects built) and returns the wall time of each run, s.
 #[pyfunction]

@@ -76,3 +76,38 @@ def test_figures_writes_every_png(tmp_path: Path) -> None:
     assert len(names) == 12, names
     for p in tmp_path.glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_figures_run_reproduce_cases() -> None:
+    cases = fourbar.figures.THESIS_CASES
+    assert sorted(cases) == sorted(fourbar.figures._KEYS.values())
+    for sections in cases.values():
+        assert sections["simulation"]["timing"] == "continuous"
+        assert sections["simulation"]["integrator"] == "rk8"
+        assert sections["ilc"]["injection"] == "serial_position"
+        assert sections["ilc"]["q_filter"] == "none"
+    assert cases["pd_kp0.2_kd0.2"]["ilc"]["law"] == "pd"
+    assert cases["pd_kp0.2_kd0.2"]["ilc"]["derivative"] == "backward_difference"
+    assert cases["p_kp0.5"]["ilc"]["kp"] == 0.5
+    assert cases["ct_exact"]["controller"]["model_error"]["link1_inertia_offset_kgm2"] == 0.0
+    assert cases["ct_perturbed"]["controller"]["model_error"]["link1_inertia_offset_kgm2"] > 0.0
+    # The same configuration the CLI's `fourbar config` validation accepts.
+    for sections in cases.values():
+        fourbar.config(sections)
+
+
+def test_figures_without_matplotlib_names_the_extra(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['matplotlib'] = None\n"
+        "import fourbar.figures\n"
+        f"sys.exit(fourbar.figures.main([{str(tmp_path)!r}, '--iterations', '1']))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "pip install './crates/py[plot]'" in lines[0]
+    assert not list(tmp_path.glob("*.png"))

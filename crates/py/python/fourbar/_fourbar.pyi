@@ -17,12 +17,6 @@ __all__ = [
     "Setpoints",
     "SimulationError",
     "__version__",
-    "_analyze",
-    "_bench_inverse_dynamics_rust",
-    "_bench_simulate_rust",
-    "_config",
-    "_read_log",
-    "_simulate",
 ]
 
 _Array = NDArray[np.float64]
@@ -206,6 +200,7 @@ def _bench_simulate_rust(
     keep_series: bool = False,
     repeats: int = 1,
 ) -> list[float]: ...
+def _thesis_cases() -> list[tuple[str, str, dict[str, Any]]]: ...
 def _read_log(path: str, samples: bool = True) -> dict[str, Any]: ...
 def _bench_inverse_dynamics_rust(
     theta1_rad: NDArray[np.float64], theta1d_rad_s: NDArray[np.float64], theta1dd_rad_s2: NDArray[np.float64]

@@ -1,14 +1,13 @@
 """Writes the thesis's chapter-5 figures as PNG files: ``python -m fourbar.figures OUTDIR``.
 
-The scenario is the thesis's (sections 5.1.1–5.1.3): Table 2.1 robot, the 3-s cycle, PID
-computed torque with Tr = 0.25 s, the controller's model perturbed by +0.001 kg·m² on link 1
-(except Fig 5.5), 200 iterations, 1-ms control period. Choices the thesis leaves open are set to
-match its Simulink model and stated here: the controller evaluated continuously with an
-eighth-order Runge–Kutta integrator (``timing = "continuous"``, ``integrator = "rk8"``), and the
-learning laws as printed — no Q filter, no watchdog — so that P-type learning at kp = 0.5 is
-free to diverge as the thesis reports. The correction enters serially and into the position
-reference only (thesis 4.2, ``injection = "serial_position"``) — the same choices as
-``fourbar reproduce``. The PD law's ė is the per-sample difference (see ``THESIS_CASES``).
+The runs are ``fourbar reproduce``'s cases, taken from the same Rust definition
+(:data:`THESIS_CASES`): Table 2.1 robot, the 3-s cycle, PID computed torque with Tr = 0.25 s,
+the controller's model perturbed by +0.001 kg·m² on link 1 (except Fig 5.5), 200 iterations,
+1-ms control period, and the choices the thesis leaves open as ``reproduce`` states them — the
+controller evaluated continuously with an eighth-order Runge–Kutta integrator, the correction
+added to the position reference only, the PD law's ė as the backward difference divided by
+Ts, no Q filter, no watchdog. Each figure's title names the reading it shows. Needs matplotlib
+(``pip install './crates/py[plot]'``).
 """
 
 from __future__ import annotations
@@ -19,47 +18,38 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Dict, List, Optional
 
-import matplotlib
-
 from . import _api
+from . import _fourbar
+from ._extras import MissingExtra, require
 from ._fourbar import SimulationError
 from ._result import SimResult
 
 __all__ = ["THESIS_CASES", "main", "write_figures"]
 
 
-def _case(**ilc: Any) -> Dict[str, Any]:
-    return {
-        "simulation": {"integrator": "rk8", "timing": "continuous"},
-        "ilc": {
-            "q_filter": "none",
-            "injection": "serial_position",
-            "watchdog": {"enabled": False},
-            **ilc,
-        },
-    }
-
-
-#: The runs behind the figures: name → configuration sections.
-THESIS_CASES: Dict[str, Dict[str, Any]] = {
-    "ct_exact": {
-        **_case(law="none"),
-        "controller": {"model_error": {"link1_inertia_offset_kgm2": 0.0}},
-    },
-    "ct_perturbed": _case(law="none"),
-    "p_kp0.5": _case(law="p", kp=0.5),
-    "p_kp0.05": _case(law="p", kp=0.05),
-    # ė as the per-sample difference e[i] − e[i−1] (kd dimensionless): the reading of the
-    # thesis's PD law under which it converges as reported; divided by Ts (backward
-    # difference) the same kd is a 1000× larger high-frequency gain and diverges at once.
-    "pd_kp0.2_kd0.2": _case(law="pd", kp=0.2, kd=0.2, derivative="per_sample_difference"),
+#: ``fourbar reproduce``'s name of each case → the short key the figures use.
+_KEYS = {
+    "CT alone, exact model": "ct_exact",
+    "CT alone, perturbed model": "ct_perturbed",
+    "P-type kp = 0.5": "p_kp0.5",
+    "P-type kp = 0.05": "p_kp0.05",
+    "PD-type kp = kd = 0.2": "pd_kp0.2_kd0.2",
 }
+
+#: The runs behind the figures, ``fourbar reproduce``'s cases: key → the whole effective
+#: configuration (nested dicts, as :func:`fourbar.config` returns it).
+THESIS_CASES: Dict[str, Dict[str, Any]] = {
+    _KEYS[name]: sections for name, _thesis, sections in _fourbar._thesis_cases()
+}
+
+#: The reading of the choices the thesis leaves open, for the figures' titles.
+READING = "reproduce's reading: continuous CT, RK8, position injection, ė backward difference / Ts"
 
 
 def _run(sections: Dict[str, Any], iterations: int) -> Optional[SimResult]:
     its = 1 if sections["ilc"]["law"] == "none" else iterations
     try:
-        return _api.simulate(None, iterations=its, keep_series=True, **sections)
+        return _api.simulate(sections, iterations=its, keep_series=True)
     except SimulationError as e:
         print(f"warning: {e}", file=sys.stderr)
         return None
@@ -68,7 +58,7 @@ def _run(sections: Dict[str, Any], iterations: int) -> Optional[SimResult]:
 def write_figures(outdir: Path, iterations: int = 200, jobs: int = 2) -> List[Path]:
     """Runs the thesis cases (in parallel threads: the runs release the GIL) and writes every
     figure into ``outdir``; returns the files written."""
-    matplotlib.use("Agg")
+    require("matplotlib", "fourbar.figures", "plot").use("Agg")
     import matplotlib.pyplot as plt
 
     from . import plot
@@ -81,6 +71,7 @@ def write_figures(outdir: Path, iterations: int = 200, jobs: int = 2) -> List[Pa
     written: List[Path] = []
 
     def save(fig: Any, name: str) -> None:
+        fig.text(0.99, 0.005, READING, ha="right", va="bottom", fontsize=7, color="0.4")
         path = outdir / f"{name}.png"
         fig.savefig(path, dpi=120)
         plt.close(fig)
@@ -129,7 +120,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument("--iterations", type=int, default=200, help="ILC iterations (thesis: 200)")
     parser.add_argument("--jobs", type=int, default=2, help="runs in parallel (threads)")
     args = parser.parse_args(argv)
-    for path in write_figures(args.outdir, args.iterations, args.jobs):
+    try:
+        written = write_figures(args.outdir, args.iterations, args.jobs)
+    except MissingExtra as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    for path in written:
         print(path)
     return 0
 

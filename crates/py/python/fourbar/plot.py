@@ -21,11 +21,15 @@ from __future__ import annotations
 
 from typing import Mapping, Optional, Sequence, Union
 
-import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.axes import Axes
-from matplotlib.figure import Figure
 from numpy.typing import NDArray
+
+from ._extras import require
+
+require("matplotlib", "fourbar.plot", "plot")
+import matplotlib.pyplot as plt  # noqa: E402  (after the check that names the extra)
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from ._fourbar import IlcCycle, Robot
 from ._result import SimResult
