@@ -144,47 +144,30 @@ impl FourBarModel {
         Ok(self.mass_and_bias_of(&ch))
     }
 
-    /// M̄ and F̄/θ̇1² from (sin θ1, cos θ1); `theta1_rad` only names the angle in errors.
-    #[inline(always)]
-    fn mass_and_bias_sc(
-        &self,
-        s1: f64,
-        c1: f64,
-        theta1_rad: f64,
-    ) -> Result<(f64, f64), ModelError> {
-        let ch = self.chain_sc(s1, c1, theta1_rad)?;
-        Ok(self.mass_and_bias_of(&ch))
-    }
-
-    #[inline(always)]
+    /// M̄ and F̄/θ̇1² of the assembled chain.
+    #[inline]
     fn mass_and_bias_of(&self, ch: &Chain) -> (f64, f64) {
         let r = self.rates(ch);
         let phi2_d = r.phi2_d; // φ2′ = 1 + θ2′
-        let sigma2 = phi2_d - 1.0; // θ2′ (θ2 relative to link 1)
-        let sigma3 = r.theta3_d; // θ3′
-        let k_c2 = self.k_over_d2 * ch.x_bc; // K cos θ2
-        let k_s2 = self.k_over_d2 * ch.y_bc; // K sin θ2
-        // eq 2.62: Sᵀ M S = M11 + 2 M12 θ2′ + M22 θ2′² + J3 θ3′², regrouped with
-        // M11 = J1 + m2 d1² + A2 + 2K c2, M12 = A2 + K c2, M22 = A2 around φ2′ = 1 + θ2′
-        // (the chain's kinetic energy per θ̇1²/2):
-        // M̄ = J1 + m2 d1² + A2 φ2′² + 2K c2 φ2′ + J3 θ3′² (+ the rotor), φ2′² added last.
-        let m12_m22_sigma2 = self.a2 * phi2_d + k_c2; // M12 + M22 θ2′
-        let mass = ((self.m1_const + self.j3 * sigma3 * sigma3) + 2.0 * k_c2 * phi2_d)
-            + self.a2 * (phi2_d * phi2_d);
-        // eq 2.63 (corrected): Sᵀ F / θ̇1² = −K s2 θ2′ (2 + θ2′) + θ2′ K s2, plus Sᵀ M S′;
-        // φ2″, known last, added last.
-        let bias_coef =
-            (self.j3 * sigma3 * r.theta3_dd - k_s2 * sigma2 * phi2_d) + r.phi2_dd * m12_m22_sigma2;
+        let theta2_d = phi2_d - 1.0; // θ2′ (θ2 relative to link 1)
+        let theta3_d = r.theta3_d; // θ3′
+        let k_cos2 = self.k_over_d2 * ch.x_bc; // K cos θ2
+        let k_sin2 = self.k_over_d2 * ch.y_bc; // K sin θ2
+        // eq 2.62: Sᵀ M S = M11 + 2 M12 θ2′ + M22 θ2′² + J3 θ3′², with
+        // M11 = J1 + m2 d1² + A2 + 2K c2, M12 = A2 + K c2, M22 = A2, regrouped around
+        // φ2′ = 1 + θ2′ (the chain's kinetic energy per θ̇1²/2):
+        // M̄ = J1 + m2 d1² + A2 φ2′² + 2K c2 φ2′ + J3 θ3′² (+ the rotor).
+        let mass = self.m1_const
+            + self.a2 * phi2_d * phi2_d
+            + 2.0 * k_cos2 * phi2_d
+            + self.j3 * theta3_d * theta3_d;
+        // eq 2.63 (corrected): Sᵀ (F + M S′ θ̇1²) / θ̇1²
+        // = −K s2 θ2′ (1 + θ2′) + φ2″ (M12 + M22 θ2′) + J3 θ3′ θ3″.
+        let m12_plus_m22_theta2_d = self.a2 * phi2_d + k_cos2;
+        let bias_coef = -k_sin2 * theta2_d * phi2_d
+            + r.phi2_dd * m12_plus_m22_theta2_d
+            + self.j3 * theta3_d * r.theta3_dd;
         (mass, bias_coef)
-    }
-
-    /// θ̈1 from M̄, F̄/θ̇1², the velocity and the link torque.
-    #[inline(always)]
-    fn acceleration(&self, (mass, bias_coef): (f64, f64), theta1d_rad_s: f64, tau: f64) -> f64 {
-        // 1/M̄ first: M̄ is known before F̄, so the division overlaps the rest.
-        let inv_mass = 1.0 / mass;
-        (tau - (bias_coef * theta1d_rad_s * theta1d_rad_s + self.friction_nm(theta1d_rad_s)))
-            * inv_mass
     }
 
     /// M̄(θ1) alone, kg·m² (link side, including the reflected rotor inertia).
@@ -214,115 +197,4 @@ impl Model for FourBarModel {
     fn transmission_ratio(&self) -> f64 {
         self.params.transmission_ratio
     }
-
-    /// One classical RK4 step, fused: one `sincos` of θ1; stage 2 at θ + h/2·θ̇ and θ + h·θ̇
-    /// by angle addition with a short series for those offsets (|θ̇1|·h/2 and |θ̇1|·h: 5 and
-    /// 10 mrad at 10 rad/s and 1 ms; larger offsets fall back to `sincos`); stage 3 at stage
-    /// 2's angle plus h²/4·θ̈₁ and stage 4 at θ + h·θ̇ plus h²/2·θ̈₂, by angle addition over
-    /// those second-order offsets. The torque-free work (stages 1 and 2 but for the torque)
-    /// comes first, reciprocal masses before the loads. The stage arithmetic is otherwise
-    /// that of [`crate::Integrator::step`]; tests hold the two to round-off.
-    #[inline]
-    fn step_rk4(
-        &self,
-        theta1_rad: f64,
-        theta1d_rad_s: f64,
-        tau_link_nm: f64,
-        h_s: f64,
-    ) -> Result<[f64; 2], ModelError> {
-        if !(theta1_rad.is_finite() && theta1d_rad_s.is_finite() && h_s.is_finite()) {
-            return Err(ModelError::NonFinite);
-        }
-        let (theta, v1, h) = (theta1_rad, theta1d_rad_s, h_s);
-        let half = 0.5 * h;
-        let (s0, c0) = libm::sincos(theta);
-        let d2 = half * v1;
-        let d4 = h * v1;
-        let (s2, c2) = rotate(s0, c0, theta, d2);
-        let (s4, c4) = rotate(s0, c0, theta, d4);
-        let (m1, b1) = self.mass_and_bias_sc(s0, c0, theta)?;
-        let (m2, b2) = self.mass_and_bias_sc(s2, c2, theta + d2)?;
-        // Stage 1 entirely but for the torque: θ̈ = (τ − F̄ − τ_f)/M̄.
-        let (inv_m1, f1) = (1.0 / m1, b1 * v1 * v1 + self.friction_nm(v1));
-        let inv_m2 = 1.0 / m2;
-        if !tau_link_nm.is_finite() {
-            return Err(ModelError::NonFinite);
-        }
-        let a1 = (tau_link_nm - f1) * inv_m1;
-        let v2 = v1 + half * a1;
-        let a2 = (tau_link_nm - b2 * v2 * v2 - self.friction_nm(v2)) * inv_m2;
-        let v3 = v1 + half * a2;
-        // Stage 3: θ + h/2·v2 = (θ + h/2·v1) + h/2·(h/2·a1).
-        let (theta2, e3) = (theta + d2, half * (half * a1));
-        let (s3, c3) = rotate_small(s2, c2, theta2, e3);
-        let a3 = self.acceleration(self.mass_and_bias_sc(s3, c3, theta2 + e3)?, v3, tau_link_nm);
-        let v4 = v1 + h * a3;
-        // Stage 4: θ + h·v3 = (θ + h·v1) + h·(h/2·a2).
-        let (theta4, e4) = (theta + d4, h * (half * a2));
-        let (s4, c4) = rotate_small(s4, c4, theta4, e4);
-        let a4 = self.acceleration(self.mass_and_bias_sc(s4, c4, theta4 + e4)?, v4, tau_link_nm);
-        // x + h·(k1/6 + k2/3 + k3/3 + k4/6), summed in the order of Integrator::step.
-        let (h6, h3) = (h * (1.0 / 6.0), h * (1.0 / 3.0));
-        Ok([
-            theta + h6 * v1 + h3 * v2 + h3 * v3 + h6 * v4,
-            v1 + h6 * a1 + h3 * a2 + h3 * a3 + h6 * a4,
-        ])
-    }
-}
-
-/// Second-order offsets up to this use the short series in [`rotate_small`]: the first
-/// omitted terms, ε⁴/4! and ε⁵/5!, are below 5e-18 here, under one ulp of sin and cos.
-const TINY_ANGLE_RAD: f64 = 1e-4;
-
-/// [`rotate`] for the tiny offsets ε = O(h²·θ̈) of stages 3 and 4 (about 1e-5 rad in the
-/// thesis scenario): sin ε = ε − ε³/6, cos ε − 1 = −ε²/2, with the first-order term added
-/// before the smaller ones reach it.
-#[inline(always)]
-fn rotate_small(s: f64, c: f64, theta_rad: f64, eps: f64) -> (f64, f64) {
-    if eps.abs() > TINY_ANGLE_RAD || eps.is_nan() {
-        return rotate(s, c, theta_rad, eps);
-    }
-    if eps.abs() < NEGLIGIBLE_ANGLE_RAD {
-        return (s + c * eps, c - s * eps);
-    }
-    let e2 = eps * eps;
-    let (half_e2, sixth_e3) = (0.5 * e2, eps * e2 * (1.0 / 6.0));
-    (
-        s + (c * eps - (s * half_e2 + c * sixth_e3)),
-        c - (s * eps + (c * half_e2 - s * sixth_e3)),
-    )
-}
-
-/// Below this offset sin ε = ε and cos ε = 1 to far under one ulp; kept apart so that the
-/// squares of the series never go subnormal (slow) as a plant comes to rest.
-const NEGLIGIBLE_ANGLE_RAD: f64 = 1e-30;
-
-/// Offsets up to this use the series in [`rotate`]: its first omitted terms, δ¹¹/11! and
-/// δ¹²/12!, are below 2e-22 here, far under one ulp of sin and cos.
-const SMALL_ANGLE_RAD: f64 = 0.05;
-
-/// (sin(θ + δ), cos(θ + δ)) from s = sin θ, c = cos θ by angle addition, with sin δ and
-/// cos δ − 1 from their Taylor series (written so the small corrections are added last).
-#[inline(always)]
-fn rotate(s: f64, c: f64, theta_rad: f64, delta: f64) -> (f64, f64) {
-    if delta.abs() > SMALL_ANGLE_RAD || delta.is_nan() {
-        return libm::sincos(theta_rad + delta);
-    }
-    if delta.abs() < NEGLIGIBLE_ANGLE_RAD {
-        return (s + c * delta, c - s * delta);
-    }
-    let d2 = delta * delta;
-    // sin δ = δ (1 − δ²/3! + δ⁴/5! − δ⁶/7! + δ⁸/9!), cos δ − 1 = −δ²/2! + δ⁴/4! − … + δ¹⁰/10!.
-    let sin_d = delta
-        * (1.0
-            + d2 * (-1.0 / 6.0
-                + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 + d2 * (1.0 / 362_880.0)))));
-    let cos_d_m1 = d2
-        * (-0.5
-            + d2 * (1.0 / 24.0
-                + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40_320.0 + d2 * (-1.0 / 3_628_800.0)))));
-    (
-        s + (s * cos_d_m1 + c * sin_d),
-        c + (c * cos_d_m1 - s * sin_d),
-    )
 }

@@ -135,15 +135,7 @@ impl FourBarModel {
             return Err(ModelError::NonFinite);
         }
         let (s1, c1) = libm::sincos(theta1_rad);
-        self.chain_sc(s1, c1, theta1_rad)
-    }
-
-    /// [`FourBarModel::chain`] from sin θ1 and cos θ1 (computed by the caller, for instance by
-    /// angle addition from a nearby angle); `theta1_rad` only names the angle in errors.
-    #[inline(always)]
-    pub(crate) fn chain_sc(&self, s1: f64, c1: f64, theta1_rad: f64) -> Result<Chain, ModelError> {
         let p = &self.params;
-        // Nothing waits on a division before the square root (see [`Chain`]).
         let rho2 = self.rho2_const + self.two_l_d1 * c1;
         let a = self.a_const + self.l_d1 * c1;
         let h2 = self.d2_sq * rho2 - a * a;
@@ -155,15 +147,12 @@ impl FourBarModel {
         if h2 < self.singular_h2 {
             return Err(ModelError::Singular { theta1_rad });
         }
-        // 1/h as √h²/h², so that the division runs beside the square root.
-        let (root, inv_h2) = (libm::sqrt(h2), 1.0 / h2);
-        let h = self.branch_sign * root;
-        let inv_h = h * inv_h2;
+        let h = self.branch_sign * libm::sqrt(h2);
+        let inv_h = 1.0 / h;
         let inv_rho2 = 1.0 / rho2;
         let p_d = -(p.l_m * c1 + p.d1_m);
         let q_d = p.l_m * s1;
-        // e1·n = e1 × D and e1 × n = −e1·D. Terms known before h come first: these products
-        // are on the critical path of a simulation step.
+        // e1·n = e1 × D and e1 × n = −e1·D.
         let ny = a * q_d - h * p_d;
         Ok(Chain {
             c1,
@@ -176,8 +165,8 @@ impl FourBarModel {
             x_bc: (a * p_d + h * q_d) * inv_rho2,
             y_bc: ny * inv_rho2,
             ny,
-            ny_q: (a * q_d - q_d * rho2) - h * p_d,
-            g: (p.d1_m * inv_rho2) * inv_h,
+            ny_q: ny - q_d * rho2,
+            g: p.d1_m * inv_rho2 * inv_h,
         })
     }
 

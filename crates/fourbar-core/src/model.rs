@@ -3,7 +3,6 @@
 //! `τ_link = M̄(θ1)·θ̈1 + F̄(θ1, θ̇1) + τ_friction(θ̇1)`.
 
 use crate::error::ModelError;
-use crate::integrate::Integrator;
 
 /// The reduced dynamics of a one-degree-of-freedom mechanism at one state, all about the
 /// actuated (input) joint, link side of the transmission.
@@ -89,34 +88,6 @@ pub trait Model {
     fn motor_torque_nm(&self, tau_link_nm: f64) -> f64 {
         tau_link_nm / self.transmission_ratio()
     }
-
-    /// One classical RK4 step ([`Integrator::Rk4`]) of size `h_s` of θ̈1 =
-    /// [`Model::forward_dynamics`] under the link torque `tau_link_nm` held constant, from
-    /// (θ1, θ̇1); returns the new `[θ1, θ̇1]`.
-    ///
-    /// The default runs [`Integrator::step`]. A model may override it with a fused evaluation
-    /// of the four stages (the hand-derived four-bar shares its trigonometry across them); an
-    /// override must return the same step up to round-off.
-    ///
-    /// # Errors
-    /// As [`Model::reduced`], at any stage.
-    #[inline]
-    fn step_rk4(
-        &self,
-        theta1_rad: f64,
-        theta1d_rad_s: f64,
-        tau_link_nm: f64,
-        h_s: f64,
-    ) -> Result<[f64; 2], ModelError> {
-        Integrator::Rk4.step(
-            |_t, x: &[f64; 2]| -> Result<[f64; 2], ModelError> {
-                Ok([x[1], self.forward_dynamics(x[0], x[1], tau_link_nm)?])
-            },
-            0.0,
-            &[theta1_rad, theta1d_rad_s],
-            h_s,
-        )
-    }
 }
 
 impl<M: Model + ?Sized> Model for &M {
@@ -127,15 +98,5 @@ impl<M: Model + ?Sized> Model for &M {
     #[inline]
     fn transmission_ratio(&self) -> f64 {
         (**self).transmission_ratio()
-    }
-    #[inline]
-    fn step_rk4(
-        &self,
-        theta1_rad: f64,
-        theta1d_rad_s: f64,
-        tau_link_nm: f64,
-        h_s: f64,
-    ) -> Result<[f64; 2], ModelError> {
-        (**self).step_rk4(theta1_rad, theta1d_rad_s, tau_link_nm, h_s)
     }
 }

@@ -58,21 +58,13 @@ impl<M: Model> Plant<M> {
         if !tau_link_nm.is_finite() || !dt_s.is_finite() {
             return Err(ModelError::NonFinite);
         }
-        let model = &self.model;
-        let x = match self.integrator {
-            // The model's own RK4 step: fused for the hand-derived four-bar.
-            Integrator::Rk4 => {
-                model.step_rk4(self.theta1_rad, self.theta1d_rad_s, tau_link_nm, dt_s)?
-            }
-            Integrator::Rk8 => self.integrator.step(
-                |_t, x: &[f64; 2]| -> Result<[f64; 2], ModelError> {
-                    Ok([x[1], model.forward_dynamics(x[0], x[1], tau_link_nm)?])
-                },
-                self.t_s,
-                &self.state(),
-                dt_s,
-            )?,
-        };
+        let x = step(
+            &self.model,
+            self.integrator,
+            self.state(),
+            tau_link_nm,
+            dt_s,
+        )?;
         if !(x[0].is_finite() && x[1].is_finite()) {
             return Err(ModelError::NonFinite);
         }
@@ -81,6 +73,30 @@ impl<M: Model> Plant<M> {
         self.t_s += dt_s;
         Ok(())
     }
+}
+
+/// One step of `integrator` of size `h_s` of θ̈1 = [`Model::forward_dynamics`] under the
+/// link torque `tau_link_nm` held constant, from `state` = `[θ1, θ̇1]`; returns the new
+/// `[θ1, θ̇1]`. The plant's step, and the controller's one-period prediction of its model.
+///
+/// # Errors
+/// As [`Model::reduced`], at any stage.
+#[inline]
+pub fn step<M: Model + ?Sized>(
+    model: &M,
+    integrator: Integrator,
+    state: [f64; 2],
+    tau_link_nm: f64,
+    h_s: f64,
+) -> Result<[f64; 2], ModelError> {
+    integrator.step(
+        |_t, x: &[f64; 2]| -> Result<[f64; 2], ModelError> {
+            Ok([x[1], model.forward_dynamics(x[0], x[1], tau_link_nm)?])
+        },
+        0.0,
+        &state,
+        h_s,
+    )
 }
 
 /// Magnitudes below this (rad, rad/s) are set to zero in the simulated state.
