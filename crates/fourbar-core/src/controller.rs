@@ -297,14 +297,23 @@ impl<const N: usize> ReferenceTable<N> {
         }
     }
 
-    /// The desired setpoint at sample `i` (< samples; no jerk: the controller does not use it).
+    /// The desired setpoint at sample `i`: from the table (no jerk: the controller does not
+    /// use it) within the tabulated samples, evaluated from the trajectory past them.
     #[inline]
     fn at_sample(&self, i: usize) -> Setpoint {
-        Setpoint {
-            pos_rad: self.pos_rad.get(i),
-            vel_rad_s: self.vel_rad_s.get(i),
-            acc_rad_s2: self.acc_rad_s2.get(i),
-            jerk_rad_s3: 0.0,
+        match (
+            self.pos_rad.head(self.samples).get(i),
+            self.vel_rad_s.head(self.samples).get(i),
+            self.acc_rad_s2.head(self.samples).get(i),
+        ) {
+            (Some(&pos_rad), Some(&vel_rad_s), Some(&acc_rad_s2)) => Setpoint {
+                pos_rad,
+                vel_rad_s,
+                acc_rad_s2,
+                jerk_rad_s3: 0.0,
+            },
+            #[allow(clippy::cast_precision_loss)]
+            _ => self.trajectory.sample(i as f64 * self.period_s),
         }
     }
 
@@ -319,12 +328,7 @@ impl<const N: usize> ReferenceTable<N> {
         let r = libm::round(f);
         if libm::fabs(f - r) < 1e-9 && r >= 0.0 {
             #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-            let j = i + r as usize;
-            if j < self.samples {
-                return self.at_sample(j);
-            }
-            #[allow(clippy::cast_precision_loss)]
-            return self.trajectory.sample(j as f64 * self.period_s);
+            return self.at_sample(i + r as usize);
         }
         #[allow(clippy::cast_precision_loss)]
         self.trajectory.sample(i as f64 * self.period_s + offset_s)

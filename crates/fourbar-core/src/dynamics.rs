@@ -151,8 +151,8 @@ impl FourBarModel {
         let phi2_d = r.phi2_d; // φ2′ = 1 + θ2′
         let theta2_d = phi2_d - 1.0; // θ2′ (θ2 relative to link 1)
         let theta3_d = r.theta3_d; // θ3′
-        let k_cos2 = self.k_over_d2 * ch.x_bc; // K cos θ2
-        let k_sin2 = self.k_over_d2 * ch.y_bc; // K sin θ2
+        let k_cos2 = self.k_over_d2 * ch.d2_cos_theta2; // K cos θ2
+        let k_sin2 = self.k_over_d2 * ch.d2_sin_theta2; // K sin θ2
         // eq 2.62: Sᵀ M S = M11 + 2 M12 θ2′ + M22 θ2′² + J3 θ3′², with
         // M11 = J1 + m2 d1² + A2 + 2K c2, M12 = A2 + K c2, M22 = A2, regrouped around
         // φ2′ = 1 + θ2′ (the chain's kinetic energy per θ̇1²/2):

@@ -89,28 +89,30 @@ pub struct Ratios {
 /// triangle B C P (zero only at a parallel singularity).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Chain {
-    /// cos θ1, sin θ1.
-    pub c1: f64,
-    pub s1: f64,
-    /// 1/ρ².
-    pub inv_rho2: f64,
+    /// cos θ1.
+    pub cos_theta1: f64,
+    /// sin θ1.
+    pub sin_theta1: f64,
+    /// 1/ρ², 1/m².
+    pub inv_rho_sq: f64,
     /// a = (C − B)·(P − B), m².
-    pub a: f64,
+    pub bc_dot_bp: f64,
     /// h = (C − B) × (P − B) = d2 d3 sin(φ2 − θ3), m² (signed by the branch).
-    pub h: f64,
-    /// 1/h.
-    pub inv_h: f64,
-    /// e1·(P − B), m. (e1 × (P − B) = l sin θ1 enters only through `ny_q`.)
-    pub p_d: f64,
+    pub bc_cross_bp: f64,
+    /// 1/h, 1/m².
+    pub inv_bc_cross_bp: f64,
+    /// e1·(P − B), m.
+    pub e1_dot_bp: f64,
     /// e1·(C − B) = d2 cos θ2, m.
-    pub x_bc: f64,
+    pub d2_cos_theta2: f64,
     /// e1 × (C − B) = d2 sin θ2, m.
-    pub y_bc: f64,
-    /// ρ²·y_bc and ρ²·(y_bc − e1 × D), m³: the numerators of the first-order rates.
-    pub ny: f64,
-    pub ny_q: f64,
-    /// d1 / (ρ² h), 1/m³: their common factor.
-    pub g: f64,
+    pub d2_sin_theta2: f64,
+    /// ρ²·d2 sin θ2, m³: the numerator of θ3′.
+    pub theta3_rate_num: f64,
+    /// ρ²·(d2 sin θ2 − e1 × (P − B)) = ρ²·d3 sin(θ3 − θ1), m³: the numerator of φ2′.
+    pub phi2_rate_num: f64,
+    /// d1 / (ρ² h), 1/m³: the common factor of θ3′ and φ2′.
+    pub rate_factor: f64,
 }
 
 /// Internal: first and second derivatives of φ2 and θ3 with respect to θ1.
@@ -134,10 +136,10 @@ impl FourBarModel {
         if !theta1_rad.is_finite() {
             return Err(ModelError::NonFinite);
         }
-        let (s1, c1) = libm::sincos(theta1_rad);
+        let (sin_theta1, cos_theta1) = libm::sincos(theta1_rad);
         let p = &self.params;
-        let rho2 = self.rho2_const + self.two_l_d1 * c1;
-        let a = self.a_const + self.l_d1 * c1;
+        let rho2 = self.rho2_const + self.two_l_d1 * cos_theta1;
+        let a = self.a_const + self.l_d1 * cos_theta1;
         let h2 = self.d2_sq * rho2 - a * a;
         // ρ = 0 (B on P) or no intersection; NaN fails the comparison too.
         if !(rho2 > 0.0 && h2 >= 0.0) {
@@ -148,50 +150,51 @@ impl FourBarModel {
             return Err(ModelError::Singular { theta1_rad });
         }
         let h = self.branch_sign * libm::sqrt(h2);
-        let inv_h = 1.0 / h;
-        let inv_rho2 = 1.0 / rho2;
-        let p_d = -(p.l_m * c1 + p.d1_m);
-        let q_d = p.l_m * s1;
-        // e1·n = e1 × D and e1 × n = −e1·D.
-        let ny = a * q_d - h * p_d;
+        let inv_rho_sq = 1.0 / rho2;
+        let e1_dot_bp = -(p.l_m * cos_theta1 + p.d1_m);
+        let e1_cross_bp = p.l_m * sin_theta1;
+        // With n = (Dy, −Dx): e1·n = e1 × D and e1 × n = −e1·D.
+        let theta3_rate_num = a * e1_cross_bp - h * e1_dot_bp;
         Ok(Chain {
-            c1,
-            s1,
-            inv_rho2,
-            a,
-            h,
-            inv_h,
-            p_d,
-            x_bc: (a * p_d + h * q_d) * inv_rho2,
-            y_bc: ny * inv_rho2,
-            ny,
-            ny_q: ny - q_d * rho2,
-            g: p.d1_m * inv_rho2 * inv_h,
+            cos_theta1,
+            sin_theta1,
+            inv_rho_sq,
+            bc_dot_bp: a,
+            bc_cross_bp: h,
+            inv_bc_cross_bp: 1.0 / h,
+            e1_dot_bp,
+            d2_cos_theta2: (a * e1_dot_bp + h * e1_cross_bp) * inv_rho_sq,
+            d2_sin_theta2: theta3_rate_num * inv_rho_sq,
+            theta3_rate_num,
+            phi2_rate_num: theta3_rate_num - e1_cross_bp * rho2,
+            rate_factor: p.d1_m * inv_rho_sq / h,
         })
     }
 
     /// The derivatives of φ2 and θ3 with respect to θ1 (module doc for the derivation).
-    #[inline(always)]
+    #[inline]
     pub(crate) fn rates(&self, ch: &Chain) -> Rates {
         let d1 = self.params.d1_m;
         // First order, projected on e(θ3) and e(φ2):
         //   φ2′ = d1 sin(θ3 − θ1) / (d2 sin(φ2 − θ3)),  θ3′ = d1 sin θ2 / (d3 sin(φ2 − θ3)),
-        // and with d3 sin(θ3 − θ1) = e1 × (C − P) = y_bc − e1 × D, d2 sin θ2 = y_bc,
-        // d2 d3 sin(φ2 − θ3) = h:
-        let phi2_d = ch.ny_q * ch.g;
-        let theta3_d = ch.ny * ch.g;
+        // with d3 sin(θ3 − θ1) = e1 × (C − P) = d2 sin θ2 − e1 × D and
+        // d2 d3 sin(φ2 − θ3) = h (the numerators and factor of `Chain`):
+        let phi2_d = ch.phi2_rate_num * ch.rate_factor;
+        let theta3_d = ch.theta3_rate_num * ch.rate_factor;
         // Second order, same projections:
         //   φ2″ = −(d1 cos(θ1 − θ3) + d2 cos(φ2 − θ3) φ2′² − d3 θ3′²) / (d2 sin(φ2 − θ3))
         //   θ3″ = (−d1 cos θ2 − d2 φ2′² + d3 cos(φ2 − θ3) θ3′²) / (d3 sin(φ2 − θ3))
-        // with d3 cos(θ1 − θ3) = x_bc − p_d, d2 cos θ2 = x_bc and
-        // d2 d3 cos(φ2 − θ3) = (C − B)·(C − P) = d2² − a; the φ2′² terms, known last, are
-        // added last.
+        // with d3 cos(θ1 − θ3) = d2 cos θ2 − e1·D and
+        // d2 d3 cos(φ2 − θ3) = (C − B)·(C − P) = d2² − a:
+        let d1_d3_cos13 = d1 * (ch.d2_cos_theta2 - ch.e1_dot_bp);
+        let d2_d3_cos23 = self.d2_sq - ch.bc_dot_bp;
         let phi2_d_sq = phi2_d * phi2_d;
         let theta3_d_sq = theta3_d * theta3_d;
-        let c23 = self.d2_sq - ch.a;
-        let phi2_dd =
-            -((d1 * (ch.x_bc - ch.p_d) - self.d3_sq * theta3_d_sq) + c23 * phi2_d_sq) * ch.inv_h;
-        let theta3_dd = ((c23 * theta3_d_sq - d1 * ch.x_bc) - self.d2_sq * phi2_d_sq) * ch.inv_h;
+        let phi2_dd = -(d1_d3_cos13 + d2_d3_cos23 * phi2_d_sq - self.d3_sq * theta3_d_sq)
+            * ch.inv_bc_cross_bp;
+        let theta3_dd = (-d1 * ch.d2_cos_theta2 - self.d2_sq * phi2_d_sq
+            + d2_d3_cos23 * theta3_d_sq)
+            * ch.inv_bc_cross_bp;
         Rates {
             phi2_d,
             theta3_d,
@@ -230,26 +233,26 @@ impl FourBarModel {
 
     fn position(&self, theta1_rad: f64, ch: &Chain) -> Position {
         let p = &self.params;
-        let b = [p.d1_m * ch.c1, p.d1_m * ch.s1];
+        let b = [p.d1_m * ch.cos_theta1, p.d1_m * ch.sin_theta1];
         let d = [-p.l_m - b[0], -b[1]];
         // C = B + (a·D + h·n)/ρ², n = (Dy, −Dx).
         let bc = [
-            (ch.a * d[0] + ch.h * d[1]) * ch.inv_rho2,
-            (ch.a * d[1] - ch.h * d[0]) * ch.inv_rho2,
+            (ch.bc_dot_bp * d[0] + ch.bc_cross_bp * d[1]) * ch.inv_rho_sq,
+            (ch.bc_dot_bp * d[1] - ch.bc_cross_bp * d[0]) * ch.inv_rho_sq,
         ];
         let c = [b[0] + bc[0], b[1] + bc[1]];
-        let theta2_rad = libm::atan2(ch.y_bc, ch.x_bc);
+        let theta2_rad = libm::atan2(ch.d2_sin_theta2, ch.d2_cos_theta2);
         let theta3_rad = libm::atan2(c[1], c[0] + p.l_m);
         // Residual of eq 2.1 from the reported angles, so it checks the angles a caller sees
         // (θ1's sine and cosine are the chain's: the same `sincos` of the same angle).
-        let (s1, c1) = (ch.s1, ch.c1);
+        let (s1, c1) = (ch.sin_theta1, ch.cos_theta1);
         let (s12, c12) = libm::sincos(theta1_rad + theta2_rad);
         let (s3, c3) = libm::sincos(theta3_rad);
         let rx = p.d1_m * c1 + p.d2_m * c12 + p.l_m - p.d3_m * c3;
         let ry = p.d1_m * s1 + p.d2_m * s12 - p.d3_m * s3;
         let closure_residual_m = libm::sqrt(rx * rx + ry * ry);
         // μ = the angle between C − B and C − P: sin μ ∝ |h|, cos μ ∝ d2² − a.
-        let transmission_angle_rad = libm::atan2(ch.h.abs(), self.d2_sq - ch.a);
+        let transmission_angle_rad = libm::atan2(ch.bc_cross_bp.abs(), self.d2_sq - ch.bc_dot_bp);
         Position {
             theta1_rad,
             theta2_rad,
@@ -257,7 +260,7 @@ impl FourBarModel {
             b_m: b,
             c_m: c,
             closure_residual_m,
-            serial_margin_rad: libm::atan2(ch.y_bc.abs(), ch.x_bc.abs()),
+            serial_margin_rad: libm::atan2(ch.d2_sin_theta2.abs(), ch.d2_cos_theta2.abs()),
             transmission_angle_rad,
             parallel_margin_rad: transmission_angle_rad.min(PI - transmission_angle_rad),
         }

@@ -3,8 +3,8 @@
 /// One cycle of `N` samples of `f64`, stored inline (no allocation). `const fn new()` so a
 /// buffer (or a [`crate::Learner`] made of them) can live in a `static`.
 ///
-/// Reads never panic: [`CycleBuffer::get`] returns 0.0 past the end and writes past the end
-/// are refused.
+/// Reads and writes never panic: [`CycleBuffer::get`] returns `None` past the end and writes
+/// past the end are refused.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CycleBuffer<const N: usize> {
     data: [f64; N],
@@ -37,10 +37,10 @@ impl<const N: usize> CycleBuffer<N> {
         N
     }
 
-    /// Sample `i`, or 0.0 if `i >= N`.
+    /// Sample `i`, or `None` if `i >= N`.
     #[inline]
-    pub fn get(&self, i: usize) -> f64 {
-        self.data.get(i).copied().unwrap_or(0.0)
+    pub fn get(&self, i: usize) -> Option<f64> {
+        self.data.get(i).copied()
     }
 
     /// Stores `v` at `i`; returns false (and stores nothing) if `i >= N`.

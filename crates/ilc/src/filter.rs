@@ -48,13 +48,24 @@ impl Edge {
         }
     }
 
-    /// Index of sample `i` of a cycle of `n ≥ 1` samples after extension.
+    /// Sample `i` (any integer) of the cycle `x` after extension; NaN for an empty `x`, which
+    /// has no samples to extend.
     #[inline]
-    pub(crate) fn index(self, i: isize, n: usize) -> usize {
+    pub fn sample(self, x: &[f64], i: isize) -> f64 {
+        x.get(self.index(i, x.len())).copied().unwrap_or(f64::NAN)
+    }
+
+    /// Index of sample `i` (any integer) of a cycle of `n` samples after extension: `i`
+    /// itself inside the cycle, else `i mod n` (periodic) or the nearer end (hold). A cycle
+    /// of no samples has no index: 0 is returned, which no empty slice holds.
+    #[inline]
+    pub fn index(self, i: isize, n: usize) -> usize {
         let n_i = n as isize;
-        // Interior samples (nearly all) skip the division of rem_euclid.
         if (0..n_i).contains(&i) {
             return i as usize;
+        }
+        if n == 0 {
+            return 0;
         }
         match self {
             Self::Periodic => i.rem_euclid(n_i) as usize,
@@ -178,11 +189,11 @@ impl Biquad {
         let mut z = (0.0, 0.0);
         match edge {
             Edge::Hold => {
-                let c = if reverse { x.last() } else { x.first() };
-                let c = c.copied().unwrap_or(0.0);
                 // Steady state of a constant input c (DC gain 1, so y = c): from the DF-II-T
                 // recursions z2 = (b2 − a2)c = (b0 − a2)c and z1 = (b1 − a1)c + z2 = (1 − b0)c.
-                z = ((1.0 - self.b0) * c, (self.b0 - self.a2) * c);
+                if let Some(&c) = if reverse { x.last() } else { x.first() } {
+                    z = ((1.0 - self.b0) * c, (self.b0 - self.a2) * c);
+                }
             }
             Edge::Periodic if n > 0 => {
                 // Run from rest over the `settle` samples that precede the pass in the
@@ -190,13 +201,13 @@ impl Biquad {
                 // periods) until the transient has died out (< 1e-16 of its start); the state
                 // is then the periodic steady state. Only what the transient needs is run, not
                 // a whole period.
-                let partial = self.settle % n;
+                let partial = self.settle % n; // < n
                 let lead_in = if reverse {
-                    x.get(..partial)
+                    x.split_at(partial).0
                 } else {
-                    x.get(n - partial..)
+                    x.split_at(n - partial).1
                 };
-                self.run_state(lead_in.unwrap_or(&[]), reverse, &mut z);
+                self.run_state(lead_in, reverse, &mut z);
                 for _ in 0..self.settle / n {
                     self.run_state(x, reverse, &mut z);
                 }
@@ -358,19 +369,18 @@ impl ZeroPhaseFilter {
                     .get_mut(..n)
                     .ok_or(IlcError::LengthMismatch { expected: n, got })?;
                 src.copy_from_slice(x);
-                let w0 = self.kernel.first().copied().unwrap_or(1.0);
-                let taps = self.kernel.get(1..=self.half_taps).unwrap_or(&[]);
+                let [w0, rest @ ..] = &self.kernel;
+                let w0 = *w0;
+                let taps = rest.split_at(self.half_taps.min(rest.len())).0;
                 let h = taps.len();
                 let src = &*src;
                 // Same sum, same order, for every sample: w0·x[i] + Σ_k w_k (x[i−k] + x[i+k]).
                 let edge_sample = |i: usize| {
                     let ii = i as isize;
-                    let mut acc = w0 * src.get(i).copied().unwrap_or(0.0);
+                    let mut acc = w0 * edge.sample(src, ii);
                     for (k, &w) in taps.iter().enumerate() {
                         let k = k as isize + 1;
-                        let lo = src.get(edge.index(ii - k, n)).copied().unwrap_or(0.0);
-                        let hi = src.get(edge.index(ii + k, n)).copied().unwrap_or(0.0);
-                        acc += w * (lo + hi);
+                        acc += w * (edge.sample(src, ii - k) + edge.sample(src, ii + k));
                     }
                     acc
                 };
@@ -383,8 +393,10 @@ impl ZeroPhaseFilter {
                 let windows = src.windows(2 * h + 1);
                 for (out, win) in x.iter_mut().skip(h).take(interior).zip(windows) {
                     let (lo_side, rest) = win.split_at(h);
-                    let mut acc = w0 * rest.first().copied().unwrap_or(0.0);
-                    let hi_side = rest.get(1..).unwrap_or(&[]);
+                    let Some((&mid, hi_side)) = rest.split_first() else {
+                        continue;
+                    };
+                    let mut acc = w0 * mid;
                     for ((&w, &lo), &hi) in taps.iter().zip(lo_side.iter().rev()).zip(hi_side) {
                         acc += w * (lo + hi);
                     }
@@ -418,7 +430,8 @@ impl ZeroPhaseFilter {
                     .product()
             }
             QFilter::Gaussian { .. } => {
-                let mut q = self.kernel.first().copied().unwrap_or(1.0);
+                let [w0, ..] = self.kernel;
+                let mut q = w0;
                 for (k, &wk) in self
                     .kernel
                     .iter()

@@ -2,6 +2,7 @@
 
 use crate::Complex;
 use crate::IlcError;
+use crate::filter::Edge;
 
 /// How the error derivative ė_k of PD- and PID-type laws is formed (docs/ilc.md choice 2). At
 /// 1 kHz the divided and per-sample forms differ in gain by 1/Ts = 1000, so `kd` has
@@ -134,6 +135,67 @@ impl LawConfig {
         Ok(())
     }
 
+    /// `u += L(e, ė)`: adds the learned increment `Δ[i]` (see [`LawConfig`]) of the errors
+    /// `e` and their rates `e_rate` (read only by [`Derivative::MeasuredVelocityError`]) of
+    /// one cycle sampled at `ts_s` to `u`, with indices past the ends per `edge`. `scratch`
+    /// holds the increment before the lead shift (unused by a P-type law, which adds `kp·e`
+    /// straight from `e`). The [`crate::Learner`] and any lifted (whole-cycle) model of the
+    /// law run this.
+    ///
+    /// # Errors
+    /// [`IlcError::LengthMismatch`] when `e`, `e_rate` or `scratch` is shorter than `u`.
+    pub fn add_increment(
+        &self,
+        ts_s: f64,
+        edge: Edge,
+        e: &[f64],
+        e_rate: &[f64],
+        scratch: &mut [f64],
+        u: &mut [f64],
+    ) -> Result<(), IlcError> {
+        let n = u.len();
+        let short = |got: usize| IlcError::LengthMismatch { expected: n, got };
+        let e = e.get(..n).ok_or(short(e.len()))?;
+        let lead = self.lead_samples as usize;
+        if self.kd == 0.0 && self.ki == 0.0 {
+            add_shifted(u, self.kp, e, lead, edge);
+            return Ok(());
+        }
+        let e_rate = e_rate.get(..n).ok_or(short(e_rate.len()))?;
+        let got = scratch.len();
+        let inc = scratch.get_mut(..n).ok_or(short(got))?;
+        self.increment(ts_s, edge, e, e_rate, inc);
+        add_shifted(u, 1.0, inc, lead, edge);
+        Ok(())
+    }
+
+    /// The learned increment before the lead shift (eqs 4.1, 4.3, 1.2):
+    /// `inc[j] = kp·e[j] + kd·ė[j] + ki·∫₀^{jTs} e dt`, with e[−1] and e[n] from `edge`.
+    /// The slices have the same length.
+    fn increment(&self, ts: f64, edge: Edge, e: &[f64], e_rate: &[f64], inc: &mut [f64]) {
+        let (Some(&first), Some(&last)) = (e.first(), e.last()) else {
+            return;
+        };
+        let (before_first, after_last) = edge.outside(first, last);
+        let mut prev = before_first;
+        let mut integral = 0.0;
+        for (j, (out, (&ej, &e_rate_j))) in inc.iter_mut().zip(e.iter().zip(e_rate)).enumerate() {
+            let next = e.get(j + 1).copied().unwrap_or(after_last);
+            let d = match self.derivative {
+                Derivative::MeasuredVelocityError => e_rate_j,
+                Derivative::BackwardDifference => (ej - prev) / ts,
+                Derivative::CentralDifference => (next - prev) / (2.0 * ts),
+                Derivative::PerSampleDifference => ej - prev,
+            };
+            // Trapezoid rule from the cycle start (the integral restarts every cycle).
+            if j > 0 {
+                integral += 0.5 * ts * (ej + prev);
+            }
+            *out = self.kp * ej + self.kd * d + self.ki * integral;
+            prev = ej;
+        }
+    }
+
     /// Frequency response L(e^{jω}) of the learned part at `freq_hz` for sample period `ts_s`,
     /// ω = 2π·f·Ts, z = e^{jω}:
     ///
@@ -160,5 +222,39 @@ impl LawConfig {
             base += i * self.ki;
         }
         Complex::cis(w * f64::from(self.lead_samples)) * base
+    }
+}
+
+/// `u[i] += k·src[i + m]` for every i (indices past the end per `edge`), on the two
+/// contiguous runs the shift makes.
+fn add_shifted(u: &mut [f64], k: f64, src: &[f64], m: usize, edge: Edge) {
+    let n = u.len();
+    if n == 0 || src.len() != n {
+        return;
+    }
+    // u[..n − s] reads src[s..]; u[n − s..] reads src[..s] (periodic) or the last sample
+    // (hold).
+    let s = match edge {
+        Edge::Periodic => m % n,
+        Edge::Hold => m.min(n),
+    };
+    let (u_head, u_tail) = u.split_at_mut(n - s);
+    let (src_wrap, src_head) = src.split_at(s);
+    for (ui, &xi) in u_head.iter_mut().zip(src_head) {
+        *ui += k * xi;
+    }
+    match edge {
+        Edge::Periodic => {
+            for (ui, &xi) in u_tail.iter_mut().zip(src_wrap) {
+                *ui += k * xi;
+            }
+        }
+        Edge::Hold => {
+            if let Some(&held) = src.last() {
+                for ui in u_tail.iter_mut() {
+                    *ui += k * held;
+                }
+            }
+        }
     }
 }

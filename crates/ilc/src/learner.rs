@@ -8,7 +8,7 @@ use crate::IlcError;
 use crate::analysis::{self, FrequencyPoint};
 use crate::buffer::CycleBuffer;
 use crate::filter::{Edge, QFilter, ZeroPhaseFilter};
-use crate::law::{Derivative, LawConfig};
+use crate::law::LawConfig;
 use crate::metrics::CycleMetrics;
 use crate::watchdog::{History, LearningState, WatchdogAction, WatchdogConfig, WatchdogEvent};
 
@@ -315,9 +315,11 @@ impl<const N: usize> Learner<N> {
 
     #[inline]
     fn learned(&self, i: usize) -> f64 {
-        match self.n {
-            0 => 0.0,
-            n => self.correction.get(i.min(n - 1)),
+        let u = self.corrections();
+        // Past the end the last sample is held; an unconfigured learner has no correction.
+        match u.get(i).or(u.last()) {
+            Some(&v) => v,
+            None => 0.0,
         }
     }
 
@@ -327,10 +329,13 @@ impl<const N: usize> Learner<N> {
     pub fn correction_terms(&self, i: usize) -> CorrectionTerms {
         let learned = self.learned(i);
         let current = self.config.law.kc * self.last_error;
-        let (rate_per_s, accel_per_s2) = if i < self.n {
-            (self.correction_rate.get(i), self.correction_accel.get(i))
-        } else {
-            (0.0, 0.0)
+        let (rate_per_s, accel_per_s2) = match (
+            self.correction_rates().get(i),
+            self.correction_accels().get(i),
+        ) {
+            (Some(&rate), Some(&accel)) => (rate, accel),
+            // Past the end the held correction is constant.
+            _ => (0.0, 0.0),
         };
         CorrectionTerms {
             learned,
@@ -415,8 +420,7 @@ impl<const N: usize> Learner<N> {
         // its metrics is a new minimum (peaks can grow while the RMS still falls).
         let new_best = self.history.push(&metrics, trigger.is_none());
         let learning = trigger.is_none() && self.state == LearningState::Learning;
-        // When learning, the copy of u_k into the best buffer rides along the update pass.
-        if new_best && !learning {
+        if new_best {
             let (dst, src) = (self.best.head_mut(n), self.correction.head(n));
             dst.copy_from_slice(src);
         }
@@ -444,14 +448,8 @@ impl<const N: usize> Learner<N> {
             });
         } else if learning {
             match external {
-                Some(update) => {
-                    if new_best {
-                        let (dst, src) = (self.best.head_mut(n), self.correction.head(n));
-                        dst.copy_from_slice(src);
-                    }
-                    update(self.error.head(n), self.correction.head_mut(n))?;
-                }
-                None => self.learn(new_best)?,
+                Some(update) => update(self.error.head(n), self.correction.head_mut(n))?,
+                None => self.learn()?,
             }
             self.differentiate_correction();
         }
@@ -543,48 +541,22 @@ impl<const N: usize> Learner<N> {
         self.error.head(self.n)
     }
 
-    /// `u ← Q(u + L e)` (using `scratch` for L e unless the law is pure P-type); with
-    /// `save_best`, the old u is copied into the best-correction buffer on the way.
-    fn learn(&mut self, save_best: bool) -> Result<(), IlcError> {
+    /// `u ← Q(u + L e)` (using `scratch` for L e unless the law is pure P-type).
+    fn learn(&mut self) -> Result<(), IlcError> {
         let n = self.n;
-        let edge = self.config.edge;
-        let law = self.config.law;
-        let m = law.lead_samples as usize;
-        let best = if save_best {
-            Some(self.best.head_mut(n))
-        } else {
-            None
-        };
-        if law.kd == 0.0 && law.ki == 0.0 {
-            // P-type (the default law): u[i] += kp·e[i+m], straight from the error buffer.
-            add_shifted(
-                self.correction.head_mut(n),
-                best,
-                law.kp,
-                self.error.head(n),
-                m,
-                edge,
-            );
-        } else {
-            increment(
-                &law,
-                self.config.ts_s,
-                edge,
-                self.error.head(n),
-                self.error_rate.head(n),
-                self.scratch.head_mut(n),
-            );
-            add_shifted(
-                self.correction.head_mut(n),
-                best,
-                1.0,
-                self.scratch.head(n),
-                m,
-                edge,
-            );
-        }
-        self.filter
-            .apply(self.correction.head_mut(n), self.scratch.head_mut(n), edge)
+        self.config.law.add_increment(
+            self.config.ts_s,
+            self.config.edge,
+            self.error.head(n),
+            self.error_rate.head(n),
+            self.scratch.head_mut(n),
+            self.correction.head_mut(n),
+        )?;
+        self.filter.apply(
+            self.correction.head_mut(n),
+            self.scratch.head_mut(n),
+            self.config.edge,
+        )
     }
 
     /// Central differences of the stored correction (zero phase, consistent with `edge`):
@@ -604,12 +576,12 @@ impl<const N: usize> Learner<N> {
         let accels = self.correction_accel.head_mut(n);
         let diff =
             |lo: f64, mid: f64, hi: f64| ((hi - lo) * inv_2ts, (hi - 2.0 * mid + lo) * inv_ts2);
-        if n == 1 {
-            if let (Some(r), Some(a)) = (rates.first_mut(), accels.first_mut()) {
-                (*r, *a) = diff(before_first, first, after_last);
-            }
-            return;
-        }
+        // The end samples' other neighbours: the second and the penultimate sample, or, for a
+        // one-sample cycle, the edge extension on both sides.
+        let (second, penultimate) = match u.get(1).zip(n.checked_sub(2).and_then(|k| u.get(k))) {
+            Some((&second, &penultimate)) => (second, penultimate),
+            None => (after_last, before_first),
+        };
         // Interior: every window of three samples.
         let inner = rates.iter_mut().zip(accels.iter_mut()).skip(1);
         for ((r, a), w) in inner.zip(u.windows(3)) {
@@ -617,99 +589,11 @@ impl<const N: usize> Learner<N> {
                 (*r, *a) = diff(lo, mid, hi);
             }
         }
-        let second = u.get(1).copied().unwrap_or(first);
-        let penultimate = u.get(n - 2).copied().unwrap_or(last);
-        if let (Some(r), Some(a)) = (rates.first_mut(), accels.first_mut()) {
-            (*r, *a) = diff(before_first, first, second);
-        }
         if let (Some(r), Some(a)) = (rates.last_mut(), accels.last_mut()) {
             (*r, *a) = diff(penultimate, last, after_last);
         }
-    }
-}
-
-/// The learned increment before the lead shift (eqs 4.1, 4.3, 1.2):
-/// `inc[j] = kp·e[j] + kd·ė[j] + ki·∫₀^{jTs} e dt`, with e[−1] and e[n] from `edge`.
-fn increment(law: &LawConfig, ts: f64, edge: Edge, e: &[f64], ed: &[f64], inc: &mut [f64]) {
-    let (Some(&first), Some(&last)) = (e.first(), e.last()) else {
-        return;
-    };
-    let (before_first, after_last) = edge.outside(first, last);
-    // e[j−1], e[j], e[j+1] for every j.
-    let prevs = core::iter::once(before_first).chain(e.iter().copied());
-    let nexts = e
-        .iter()
-        .copied()
-        .skip(1)
-        .chain(core::iter::once(after_last));
-    let mut integral = 0.0;
-    for (j, ((((out, &ej), prev), next), &edj)) in inc
-        .iter_mut()
-        .zip(e)
-        .zip(prevs)
-        .zip(nexts)
-        .zip(ed)
-        .enumerate()
-    {
-        let d = match law.derivative {
-            Derivative::MeasuredVelocityError => edj,
-            Derivative::BackwardDifference => (ej - prev) / ts,
-            Derivative::CentralDifference => (next - prev) / (2.0 * ts),
-            Derivative::PerSampleDifference => ej - prev,
-        };
-        // Trapezoid rule from the cycle start (the integral restarts every cycle).
-        if j > 0 {
-            integral += 0.5 * ts * (ej + prev);
-        }
-        *out = law.kp * ej + law.kd * d + law.ki * integral;
-    }
-}
-
-/// `u[i] += k·src[i + m]` for every i (indices past the end per `edge`), copying the old
-/// `u` into `best` if given. Works on contiguous runs, so no per-sample index arithmetic.
-fn add_shifted(u: &mut [f64], best: Option<&mut [f64]>, k: f64, src: &[f64], m: usize, edge: Edge) {
-    let n = u.len();
-    if n == 0 || src.len() != n {
-        return;
-    }
-    // u[..n − s] reads src[s..]; u[n − s..] reads src[..s] (periodic) or the last sample
-    // (hold).
-    let s = match edge {
-        Edge::Periodic => m % n,
-        Edge::Hold => m.min(n),
-    };
-    let Some((u_head, u_tail)) = u.split_at_mut_checked(n - s) else {
-        return;
-    };
-    let (src_wrap, src_head) = src.split_at(s.min(n));
-    let (b_head, b_tail) = match best.and_then(|b| b.split_at_mut_checked(n - s)) {
-        Some((h, t)) => (Some(h), Some(t)),
-        None => (None, None),
-    };
-    axpy(u_head, b_head, k, src_head.iter().copied());
-    match edge {
-        Edge::Periodic => axpy(u_tail, b_tail, k, src_wrap.iter().copied()),
-        Edge::Hold => {
-            let held = src.last().copied().unwrap_or(0.0);
-            axpy(u_tail, b_tail, k, core::iter::repeat(held));
-        }
-    }
-}
-
-/// `u += k·x` element-wise, saving the old `u` into `best` if given.
-#[inline(always)]
-fn axpy(u: &mut [f64], best: Option<&mut [f64]>, k: f64, x: impl Iterator<Item = f64>) {
-    match best {
-        Some(best) => {
-            for ((ui, bi), xi) in u.iter_mut().zip(best.iter_mut()).zip(x) {
-                *bi = *ui;
-                *ui += k * xi;
-            }
-        }
-        None => {
-            for (ui, xi) in u.iter_mut().zip(x) {
-                *ui += k * xi;
-            }
+        if let (Some(r), Some(a)) = (rates.first_mut(), accels.first_mut()) {
+            (*r, *a) = diff(before_first, first, second);
         }
     }
 }

@@ -21,8 +21,8 @@ static LEARNER: Learner<16> = Learner::empty();
 #[test]
 fn const_constructors_work_in_statics() {
     assert_eq!(BUFFER.capacity(), 16);
-    assert_eq!(BUFFER.get(3), 0.0);
-    assert_eq!(BUFFER.get(99), 0.0);
+    assert_eq!(BUFFER.get(3), Some(0.0));
+    assert_eq!(BUFFER.get(99), None);
     assert_eq!(LEARNER.correction(3), 0.0);
     assert_eq!(LEARNER.cycle_samples(), 0);
     let mut l = LEARNER.clone();

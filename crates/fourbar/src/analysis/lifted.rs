@@ -53,38 +53,18 @@ impl LawOperator {
     }
 
     fn idx(&self, i: isize) -> usize {
-        let n = self.n as isize;
-        match self.edge {
-            Edge::Periodic => i.rem_euclid(n) as usize,
-            Edge::Hold => i.clamp(0, n - 1) as usize,
-        }
+        self.edge.index(i, self.n)
     }
 
-    /// `out = L(e, ė)`: the learned increment `Δ[i] = kp e[i+m] + kd ė[i+m] + ki ∫e` with the
-    /// learner's derivative, integral (trapezoid from the cycle start) and edge rules.
+    /// `out = L(e, ė)`: the learned increment `Δ[i] = kp e[i+m] + kd ė[i+m] + ki ∫e`, the
+    /// learner's own law ([`LawConfig::add_increment`]) added to zero.
     pub fn apply(&self, e: &[f64], e_rate: &[f64], out: &mut [f64]) {
-        let (n, ts, l) = (self.n, self.ts_s, &self.law);
-        let mut inc = vec![0.0; n];
-        let mut integral = 0.0;
-        for (j, v) in inc.iter_mut().enumerate() {
-            let ji = j as isize;
-            let ej = e[j];
-            let prev = e[self.idx(ji - 1)];
-            let d = match l.derivative {
-                Derivative::MeasuredVelocityError => e_rate[j],
-                Derivative::BackwardDifference => (ej - prev) / ts,
-                Derivative::CentralDifference => (e[self.idx(ji + 1)] - prev) / (2.0 * ts),
-                Derivative::PerSampleDifference => ej - prev,
-            };
-            if j > 0 {
-                integral += 0.5 * ts * (ej + prev);
-            }
-            *v = l.kp * ej + l.kd * d + l.ki * integral;
-        }
-        let m = l.lead_samples as isize;
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = inc[self.idx(i as isize + m)];
-        }
+        out.fill(0.0);
+        let mut scratch = vec![0.0; out.len()];
+        // Lengths match by construction (cycles of n samples); a mismatch would leave out zero.
+        let _ = self
+            .law
+            .add_increment(self.ts_s, self.edge, e, e_rate, &mut scratch, out);
     }
 
     /// The transpose of [`LawOperator::apply`]: `(g_e, g_ė) = Lᵀ g`.

@@ -483,11 +483,7 @@ impl LinearCycle {
 
     /// Index of sample `i` after the correction's edge extension (as the learner does it).
     fn edge_index(&self, i: isize) -> usize {
-        let n = self.samples as isize;
-        match self.edge {
-            Edge::Periodic => i.rem_euclid(n) as usize,
-            Edge::Hold => i.clamp(0, n - 1) as usize,
-        }
+        self.edge.index(i, self.samples)
     }
 
     /// The input channels at sample `i` for a correction `a` (the learner's central

@@ -239,14 +239,10 @@ pub struct Analysis {
     pub verdict: String,
 }
 
+/// (RMS, max |e|) of a cycle, as the learner's metrics compute them.
 fn rms_max(e: &[f64]) -> (f64, f64) {
-    #[allow(clippy::cast_precision_loss)]
-    let n = e.len().max(1) as f64;
-    let ss: f64 = e.iter().map(|v| v * v).sum();
-    (
-        (ss / n).sqrt(),
-        e.iter().fold(0.0, |m: f64, v| m.max(v.abs())),
-    )
+    let (rms, max, _) = ilc::rms_and_peak(e);
+    (rms, max)
 }
 
 /// One-sided DFT of a real cycle at bins 0..=n/2 (`realfft`, O(N log N)).
