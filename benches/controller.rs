@@ -24,7 +24,6 @@ fn controller_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     let meas: Vec<(f64, f64)> = (0..n)
         .map(|i| {
             let d = ctrl.desired(i);
-            #[allow(clippy::cast_precision_loss)]
             let e = 1e-3 * (i as f64 * 0.01).sin();
             (d.pos_rad + e, d.vel_rad_s - 10.0 * e)
         })

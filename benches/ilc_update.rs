@@ -25,7 +25,6 @@ fn learner(law: LawConfig, q: QFilter) -> Box<Learner<N>> {
     };
     l.configure(cfg, N).unwrap();
     for i in 0..N {
-        #[allow(clippy::cast_precision_loss)]
         let w = TAU * 3.0 * i as f64 / N as f64;
         l.record(i, 2e-3 * w.sin(), 2e-3 * TAU * w.cos()).unwrap();
     }

@@ -74,7 +74,6 @@ fn main() -> ExitCode {
         }
         "ct" => {
             let cycle = IlcCycle::THESIS;
-            #[allow(clippy::cast_precision_loss)]
             let refs: Vec<_> = (0..STATES)
                 .map(|j| cycle.sample(cycle.period_s() * j as f64 / STATES as f64))
                 .collect();

@@ -78,7 +78,6 @@ fn model<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
 fn computed_torque<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     let states = cycle_states();
     let cycle = IlcCycle::THESIS;
-    #[allow(clippy::cast_precision_loss)]
     let refs: Vec<Setpoint> = (0..STATES)
         .map(|j| cycle.sample(cycle.period_s() * j as f64 / STATES as f64))
         .collect();

@@ -26,7 +26,6 @@ pub fn install_sigint_flag() -> Result<Arc<AtomicBool>, LogError> {
                 Arc::clone(flag),
             )
             .and_then(|_| {
-                #[allow(clippy::cast_sign_loss)]
                 let number = signal as usize;
                 signal_hook::flag::register_usize(
                     signal,

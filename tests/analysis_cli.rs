@@ -1,6 +1,7 @@
 //! `fourbar analyze` as a command: text and JSON reports, flags shared with `simulate`, and a
 //! bad value giving one error line and exit code 2.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::process::Command;
 

@@ -1,13 +1,8 @@
 //! The lifted operators of `fourbar::analysis` against independent formulations: adjoints by
 //! the inner-product identity, the law operator against the `ilc` learner itself, and the
 //! linearised loop against finite differences of the nonlinear runner.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::needless_range_loop,
-    missing_docs
-)]
+#![allow(clippy::needless_range_loop, missing_docs)]
+#![cfg(test)]
 
 use fourbar::analysis::lifted::{LawOperator, LearningMap, LiftedPlant};
 use fourbar::analysis::linear::{DIM, LinearCycle, S_PREV_OUTPUT};

@@ -2,13 +2,8 @@
 //! computed torque on the perturbed model). A shortened cycle (0.2-s dwells, 0.3-s moves:
 //! 1400 samples) keeps the debug build fast; every other choice is the thesis's or the
 //! default configuration's.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::needless_range_loop,
-    missing_docs
-)]
+#![allow(clippy::needless_range_loop, missing_docs)]
+#![cfg(test)]
 
 use fourbar::analysis::{Analysis, AnalysisOptions, analyze};
 use fourbar::config::{Config, Injection, LawKind, QFilter};

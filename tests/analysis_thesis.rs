@@ -2,7 +2,8 @@
 //! stated choices): what `fourbar analyze` predicts next to what the runner simulates. Slow in
 //! a debug build, so ignored by default; run it with
 //! `cargo test --release --test analysis_thesis -- --ignored --nocapture` for the table.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use fourbar::analysis::{AnalysisOptions, analyze};
 use fourbar::config::{Config, LawKind};

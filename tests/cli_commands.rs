@@ -1,6 +1,7 @@
 //! The `fourbar` binary's commands end to end: `config` round trip, `inverse-dynamics` CSV,
 //! `simulate` table, metrics CSV and log, `reproduce` table.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

@@ -1,6 +1,7 @@
 //! Bad input to the `fourbar` binary: every case exits with code 2 and prints exactly one line
 //! that names the file (or flag), the field and the reason, and never a panic or backtrace.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::path::PathBuf;
 use std::process::Command;

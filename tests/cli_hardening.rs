@@ -1,7 +1,8 @@
 //! Hostile input to the `fourbar` binary: devices and huge files as inputs, a stdout that cannot
 //! be written, sizes that would exhaust memory or time, signals, values that make a result
 //! meaningless. Each is refused with one line and the documented exit code, never a panic.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};

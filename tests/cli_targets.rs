@@ -11,7 +11,8 @@
 //! - exact model, computed torque alone, continuous timing with RK8: the error stays at
 //!   round-off (thesis Fig 5.5: 1e-14), while sampled timing leaves a ZOH error (docs/ilc.md
 //!   choice 3).
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use fourbar::config::{Config, Integrator, LawKind, Timing};
 use fourbar::runner::{IterationMetrics, RunOptions, run};

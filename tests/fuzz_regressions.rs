@@ -2,7 +2,7 @@
 //! stable toolchain: fuzz/regressions/<target>/* (inputs that once crashed, kept so they
 //! stay fixed) and fuzz/seeds/<target>/* (the real frames and files the corpora grow
 //! from). `scripts/fuzz` runs the fuzzers themselves.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 #[path = "../fuzz/src/entry.rs"]
 #[allow(dead_code)]

@@ -3,7 +3,8 @@
 //!
 //! The child is the `fourbar` binary's hidden `__log-selftest` subcommand, which logs the paced
 //! 1 kHz load of `fourbar::log::selftest`.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

@@ -5,7 +5,8 @@
 //! library's seeking and non-seeking readers.
 //!
 //! Needs root (to mount the tmpfs); otherwise it prints SKIPPED and why.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -12,7 +12,8 @@
 //!
 //! `FOURBAR_KILL_RUNS` sets the number of kills (default 160). The Python check needs `python3`
 //! with `mcap` on PATH (`scripts/test` provides it); without it that part prints SKIPPED.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

@@ -2,7 +2,8 @@
 //! another MCAP writer: a damaged log is exit code 2 (what precedes the damage still printed,
 //! with the warning), an LZ4-compressed log is read, a log claiming an unknown `log_format` is
 //! refused with one line.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;

@@ -1,6 +1,7 @@
 //! Run-log writer and reader: exact round trips, drop counting, files that are complete while
 //! being written, and damaged files that give errors instead of panics.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::collections::BTreeSet;
 use std::path::PathBuf;

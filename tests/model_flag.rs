@@ -2,7 +2,8 @@
 //! robot gives the hand-derived model's results (both agree to round-off, issue 6), a mechanism
 //! the hand model cannot describe (the slider-crank) runs and learns, and a bad file is refused
 //! with its line and reason (exit code 2).
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

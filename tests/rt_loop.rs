@@ -1,6 +1,6 @@
 //! The real-time loop (`fourbar run`): against the offline simulation, through EtherCAT to the
 //! in-process virtual drive, faults and Ctrl-C ending in an orderly stop with a complete log.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 use std::sync::atomic::{AtomicBool, Ordering};
 

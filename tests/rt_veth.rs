@@ -5,7 +5,7 @@
 //! commands with their defaults through a fault-injecting relay (loss, delay with jitter,
 //! duplicates, reordering, corruption, a 50-ms blackout, link loss). Needs root and `ip`;
 //! otherwise the tests print why they are skipped.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 #[path = "../crates/virtual-drive/tests/slave_common/net.rs"]
 mod net;

@@ -1,5 +1,6 @@
 //! `fourbar validate-model` end to end: exit status, summary and CSV of the real binary.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::process::Command;
 

@@ -1,7 +1,8 @@
 //! `validate-model` through its entry point (`fourbar_cli::cli::validate_model_cmd::run`):
 //! passes on the thesis files, fails loudly (exit code 1, clear message) on a model that
 //! differs, exit code 2 on a bad file or option.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use std::path::PathBuf;
 

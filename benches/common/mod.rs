@@ -43,7 +43,6 @@ pub fn cycle_states() -> Vec<(f64, f64, f64)> {
     let period = cycle.period_s();
     (0..STATES)
         .map(|j| {
-            #[allow(clippy::cast_precision_loss)]
             let s = cycle.sample(period * j as f64 / STATES as f64);
             // A small tracking error so the measured state is not exactly the reference.
             (s.pos_rad + 1e-3, s.vel_rad_s - 2e-3, s.acc_rad_s2)
@@ -72,10 +71,7 @@ fn thread_cpu_ns() -> f64 {
     // SAFETY: `ts` is a valid, writable timespec; CLOCK_THREAD_CPUTIME_ID exists on Linux.
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &raw mut ts) };
     assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    #[allow(clippy::cast_precision_loss)]
-    {
-        ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64
-    }
+    { ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64 }
 }
 
 /// Formats nanoseconds as criterion's wall-clock formatter does.

@@ -79,7 +79,6 @@ pub fn inverse_dynamics(cfg: &Config, period_s: f64) -> Result<Vec<InverseDynami
     }
     // The bound of a simulated cycle applies: a tiny period would allocate without bound.
     let max = fourbar::controller::MAX_CYCLE_SAMPLES;
-    #[allow(clippy::cast_precision_loss)]
     if cfg.trajectory.period_s() / period_s > max as f64 {
         return Err(bad(format!(
             "{period_s} s gives {:.3e} samples along the {} s cycle; at most {max}",
@@ -95,7 +94,6 @@ pub fn inverse_dynamics(cfg: &Config, period_s: f64) -> Result<Vec<InverseDynami
     };
     let mut rows = Vec::with_capacity(n + 1);
     for i in 0..=n {
-        #[allow(clippy::cast_precision_loss)]
         let t_s = i as f64 * period_s;
         let fail = |source| Error::Simulation {
             iteration: 0,

@@ -25,7 +25,6 @@ use fourbar_core::{Integrator, Model};
 /// Arguments of `fourbar simulate`: every field of the configuration that an experiment varies,
 /// as a flag that overrides the file (or the default).
 #[derive(Debug, Default, Args)]
-#[allow(clippy::struct_excessive_bools)]
 pub struct SimulateArgs {
     /// Configuration file; flags override its values.
     #[arg(long, value_name = "FILE")]
@@ -466,7 +465,6 @@ impl RunSink for Progress {
                 Some(WatchdogAction::Freeze) => LogWatchdog::Frozen,
                 None => LogWatchdog::None,
             };
-            #[allow(clippy::cast_precision_loss)]
             let t_s = m.iteration as f64 * self.cycle_s;
             tx.send_wait(IterationRecord {
                 t_s,
@@ -712,7 +710,6 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
     }
     if let Some((path, stats)) = log_stats {
         // Display only: precision loss above 2^52 bytes is irrelevant.
-        #[allow(clippy::cast_precision_loss)]
         let mb = stats.bytes as f64 / 1e6;
         super::out(format_args!(
             "log: {} ({} messages, {} dropped, {mb:.1} MB)\n",

@@ -160,7 +160,6 @@ pub fn run(args: &ValidateModelArgs) -> Result<ValidationReport, CliError> {
         ..ValidateOptions::default()
     };
     let samples = options.cycle.period_s() / args.period_s;
-    #[allow(clippy::cast_precision_loss)]
     if samples > prototype::validate::MAX_SAMPLES as f64 {
         return Err(CliError::BadOption {
             flag: "period-s",

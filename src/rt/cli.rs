@@ -29,7 +29,6 @@ pub enum DriveKind {
 
 /// Arguments of `fourbar run`.
 #[derive(Debug, Default, Args)]
-#[allow(clippy::struct_excessive_bools)]
 pub struct RunArgs {
     /// Drive: sim, ethercat or virtual.
     #[arg(long, value_enum, default_value_t = DriveKind::Sim)]
@@ -200,7 +199,6 @@ pub fn start_virtual(
     let plant = Plant::new(model, cfg.trajectory.theta0_rad, cfg.simulation.integrator);
     let u = master_cfg.units;
     let drive_cfg = DriveConfig {
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         counts_per_motor_turn: u.counts_per_motor_turn.round() as u32,
         zero_offset_counts: u.zero_offset_counts,
         clock: PlantClock::Lockstep {

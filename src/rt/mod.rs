@@ -404,7 +404,7 @@ fn watchdog_event(s: &fourbar::controller::CycleSummary) -> WatchdogEvent {
 /// stopped first). A drive stop is not an error here: it is in [`RtSummary::stop_reason`].
 // The loop takes the controller over (it runs it until the drive stops); boxed because it is
 // 1.3 MB, which must not be moved through the stack.
-#[allow(clippy::too_many_lines, clippy::boxed_local)]
+#[allow(clippy::boxed_local)]
 pub fn run_loop<M: fourbar_core::Model, D: Drive>(
     cfg: &Config,
     mut ctrl: Box<Controller<M>>,
@@ -414,7 +414,6 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
     cancel: Option<&AtomicBool>,
 ) -> Result<RtSummary, Error> {
     let period_s = ctrl.period_s();
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let period_ns = (period_s * 1e9).round() as u64;
     let n = ctrl.samples_per_cycle();
     let iterations = cfg.simulation.iterations as usize;
@@ -446,9 +445,7 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
             }
             let latency_ns = if opts.realtime {
                 sleep_until(deadline);
-                #[allow(clippy::cast_possible_wrap)]
-                let l = now_ns() as i64 - deadline as i64;
-                l
+                now_ns() as i64 - deadline as i64
             } else {
                 0
             };
@@ -490,7 +487,6 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
             let t_ns = deadline.saturating_sub(t0);
             if let Some(tx) = log.as_deref_mut() {
                 if opts.log_samples {
-                    #[allow(clippy::cast_precision_loss, clippy::cast_possible_truncation)]
                     tx.send(SampleRecord {
                         t_s: cycle as f64 * period_s,
                         iteration: k as u32,
@@ -563,7 +559,6 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
             saturated_samples: summary.saturated_samples,
         });
         if let Some(tx) = log.as_deref_mut() {
-            #[allow(clippy::cast_precision_loss, clippy::cast_possible_truncation)]
             tx.send(IterationRecord {
                 t_s: cycle as f64 * period_s,
                 iteration: summary.iteration as u32,

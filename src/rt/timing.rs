@@ -18,7 +18,6 @@ pub const NS_PER_S: u64 = 1_000_000_000;
 pub fn now_ns() -> u64 {
     let ts = clock_gettime(ClockId::Monotonic);
     // Monotonic time is non-negative.
-    #[allow(clippy::cast_sign_loss)]
     let (s, ns) = (ts.tv_sec as u64, ts.tv_nsec as u64);
     s * NS_PER_S + ns
 }
@@ -26,7 +25,6 @@ pub fn now_ns() -> u64 {
 /// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` (returns at once if it has passed).
 /// Interrupted sleeps (EINTR, e.g. by Ctrl-C) are resumed: the caller checks its stop flag.
 pub fn sleep_until(deadline_ns: u64) {
-    #[allow(clippy::cast_possible_wrap)]
     let ts = Timespec {
         tv_sec: (deadline_ns / NS_PER_S) as i64,
         tv_nsec: (deadline_ns % NS_PER_S) as i64,
@@ -153,7 +151,6 @@ pub struct LatencySummary {
 }
 
 /// Nanoseconds as microseconds, for printing.
-#[allow(clippy::cast_precision_loss)]
 pub(crate) fn us(ns: i64) -> f64 {
     ns as f64 / 1000.0
 }
@@ -202,7 +199,6 @@ impl LatencyStats {
         self.min_ns = self.min_ns.min(latency_ns);
         self.overruns += u64::from(overrun);
         // Early wake-ups (negative) count in bucket 0.
-        #[allow(clippy::cast_sign_loss, clippy::cast_possible_truncation)]
         let k = (latency_ns.max(0) / BUCKET_NS) as usize;
         match self.counts.get_mut(k) {
             Some(c) => *c = c.saturating_add(1),
@@ -216,17 +212,11 @@ impl LatencyStats {
         if self.cycles == 0 {
             return 0;
         }
-        #[allow(
-            clippy::cast_precision_loss,
-            clippy::cast_sign_loss,
-            clippy::cast_possible_truncation
-        )]
         let rank = ((q.clamp(0.0, 1.0) * self.cycles as f64).ceil() as u64).max(1);
         let mut seen = 0u64;
         for (k, &c) in self.counts.iter().enumerate() {
             seen += u64::from(c);
             if seen >= rank {
-                #[allow(clippy::cast_possible_wrap)]
                 return ((k as i64 + 1) * BUCKET_NS).min(self.max_ns.max(0));
             }
         }

@@ -55,7 +55,6 @@ impl PacketSocket {
         }
         // SAFETY: `raw` is a fresh, valid descriptor that nothing else owns.
         let fd = unsafe { OwnedFd::from_raw_fd(raw) };
-        #[allow(clippy::cast_possible_wrap)]
         let ifindex = ifindex as i32;
         // SAFETY: sockaddr_ll is plain data; all-zero is a valid starting value.
         let mut addr: libc::sockaddr_ll = unsafe { std::mem::zeroed() };
@@ -110,7 +109,6 @@ impl PacketSocket {
         if from.sll_pkttype == libc::PACKET_OUTGOING {
             return Ok(Received::Own);
         }
-        #[allow(clippy::cast_sign_loss)]
         Ok(Received::Frame(got as usize))
     }
 

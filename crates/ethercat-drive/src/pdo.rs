@@ -81,10 +81,10 @@ impl Pdo {
     /// Total length in bits.
     pub const fn bits(&self) -> u32 {
         let mut sum = 0u32;
-        let mut i = 0;
-        while i < self.entries.len() {
-            sum += self.entries[i].bits as u32;
-            i += 1;
+        let mut rest = self.entries;
+        while let [entry, tail @ ..] = rest {
+            sum += entry.bits as u32;
+            rest = tail;
         }
         sum
     }

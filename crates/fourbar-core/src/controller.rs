@@ -214,7 +214,6 @@ pub fn samples_per_cycle(cycle_s: f64, period_s: f64) -> Result<usize, ControlEr
         return Err(ControlError::CycleNotWhole { cycle_s, period_s });
     }
     // `rounded` is finite, >= 2 and far below usize::MAX for any real experiment.
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     Ok(rounded as usize)
 }
 
@@ -289,7 +288,6 @@ impl<const N: usize> ReferenceTable<N> {
         self.period_s = period_s;
         self.samples = samples.min(N);
         for j in 0..self.samples {
-            #[allow(clippy::cast_precision_loss)]
             let s = trajectory.sample(j as f64 * period_s);
             self.pos_rad.set(j, s.pos_rad);
             self.vel_rad_s.set(j, s.vel_rad_s);
@@ -312,7 +310,6 @@ impl<const N: usize> ReferenceTable<N> {
                 acc_rad_s2,
                 jerk_rad_s3: 0.0,
             },
-            #[allow(clippy::cast_precision_loss)]
             _ => self.trajectory.sample(i as f64 * self.period_s),
         }
     }
@@ -327,10 +324,8 @@ impl<const N: usize> ReferenceTable<N> {
         let f = offset_s / self.period_s;
         let r = libm::round(f);
         if libm::fabs(f - r) < 1e-9 && r >= 0.0 {
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
             return self.at_sample(i + r as usize);
         }
-        #[allow(clippy::cast_precision_loss)]
         self.trajectory.sample(i as f64 * self.period_s + offset_s)
     }
 }
@@ -505,33 +500,33 @@ impl<M: Model, const N: usize> Controller<M, N> {
                 .mass_kgm2;
             peak_mass = peak_mass.max(mass);
             let mut sample = LoopSample::ZERO;
-            for j in 0..3 {
-                let h = fd_step(x0[j]);
-                let (mut lo, mut hi) = (x0, x0);
-                lo[j] -= h;
-                hi[j] += h;
-                let a = self.model_period(&d, [0.0; 4], &lo).map_err(model_error)?;
-                let b = self.model_period(&d, [0.0; 4], &hi).map_err(model_error)?;
-                for i in 0..3 {
-                    sample.a[i][j] = (b[i] - a[i]) / (2.0 * h);
+            // Column j of A: the period's response to a nudge of state j.
+            for (j, &x0j) in x0.iter().enumerate() {
+                let h = fd_step(x0j);
+                let a = self.model_period(&d, [0.0; 4], &nudged(x0, j, -h));
+                let b = self.model_period(&d, [0.0; 4], &nudged(x0, j, h));
+                let column =
+                    central_difference(a.map_err(model_error)?, b.map_err(model_error)?, h);
+                for (row, &v) in sample.a.iter_mut().zip(&column) {
+                    *row = nudged(*row, j, v);
                 }
             }
+            // Column c of B: the response to a nudge of input channel c.
             let scales = [d.pos_rad, d.vel_rad_s, d.acc_rad_s2, 0.0];
-            for c in 0..4 {
-                let h = fd_step(scales[c]);
-                let (mut lo, mut hi) = ([0.0; 4], [0.0; 4]);
-                lo[c] = -h;
-                hi[c] = h;
-                let a = self.model_period(&d, lo, &x0).map_err(model_error)?;
-                let b = self.model_period(&d, hi, &x0).map_err(model_error)?;
-                for i in 0..3 {
-                    sample.b[c][i] = (b[i] - a[i]) / (2.0 * h);
-                }
+            for (c, (column, &scale)) in sample.b.iter_mut().zip(&scales).enumerate() {
+                let h = fd_step(scale);
+                let a = self.model_period(&d, nudged([0.0; 4], c, -h), &x0);
+                let b = self.model_period(&d, nudged([0.0; 4], c, h), &x0);
+                *column = central_difference(a.map_err(model_error)?, b.map_err(model_error)?, h);
             }
             if !sample.is_finite() {
                 return Err(model_error(ModelError::NonFinite));
             }
-            self.norm.model[t] = sample;
+            let slot = self.norm.model.get_mut(t);
+            // t < samples <= N: every sample has its slot.
+            if let Some(slot) = slot {
+                *slot = sample;
+            }
         }
         self.norm.peak_mass_kgm2 = peak_mass;
         Ok(())
@@ -976,6 +971,25 @@ fn fd_step(x: f64) -> f64 {
     1e-6 * libm::fabs(x).max(1.0)
 }
 
+/// `x` with `delta` added to its component `j` (`x` itself if there is none).
+fn nudged<const K: usize>(mut x: [f64; K], j: usize, delta: f64) -> [f64; K] {
+    for (i, v) in x.iter_mut().enumerate() {
+        if i == j {
+            *v += delta;
+        }
+    }
+    x
+}
+
+/// (b − a) / 2h element-wise: the central difference of two responses.
+fn central_difference<const K: usize>(a: [f64; K], b: [f64; K], h: f64) -> [f64; K] {
+    let mut out = b;
+    for (o, ai) in out.iter_mut().zip(a) {
+        *o = (*o - ai) / (2.0 * h);
+    }
+    out
+}
+
 /// The controller's loop over one control period, linearised at one sample of the desired
 /// cycle: `δx⁺ = a δx + Σ_c b[c] δu_c` with `δx = (δθ, δθ̇, δ∫e)` and the four places a
 /// correction enters, `δu = (δpos, δvel, δacc, δτ_ff)` (rad, rad/s, rad/s², N·m).
@@ -1026,8 +1040,10 @@ impl LtvSystem<NORM_OPTIMAL_STATES> for LoopView<'_> {
     fn sample(&self, t: usize) -> Option<LtvSample<NORM_OPTIMAL_STATES>> {
         let s = self.samples.get(t)?;
         let mut m = LtvSample::<NORM_OPTIMAL_STATES>::ZERO;
-        for i in 0..3 {
-            m.a[i][..3].copy_from_slice(&s.a[i]);
+        for (row, s_row) in m.a.iter_mut().zip(&s.a) {
+            for (dst, &v) in row.iter_mut().zip(s_row) {
+                *dst = v;
+            }
         }
         m.c[0] = 1.0;
         let [pos, vel, acc, tau] = s.b;
@@ -1036,10 +1052,15 @@ impl LtvSystem<NORM_OPTIMAL_STATES> for LoopView<'_> {
             Injection::ParallelTorque => m.b[..3].copy_from_slice(&tau),
             Injection::SerialFull => {
                 let (k_vel, k_acc) = (0.5 / self.period_s, 1.0 / (self.period_s * self.period_s));
-                for i in 0..3 {
-                    m.b[i] = k_vel * vel[i] + k_acc * acc[i];
-                    m.a[i][3] = pos[i] - 2.0 * k_acc * acc[i];
-                    m.a[i][4] = -k_vel * vel[i] + k_acc * acc[i];
+                // Rows 0–2: w_t = u[t+1] enters through b, u[t] and u[t−1] through columns 3, 4.
+                let rows = m.b.iter_mut().zip(m.a.iter_mut());
+                for ((b_i, a_row), ((&pos_i, &vel_i), &acc_i)) in
+                    rows.zip(pos.iter().zip(&vel).zip(&acc))
+                {
+                    let [_, _, _, a_i3, a_i4] = a_row;
+                    *b_i = k_vel * vel_i + k_acc * acc_i;
+                    *a_i3 = pos_i - 2.0 * k_acc * acc_i;
+                    *a_i4 = -k_vel * vel_i + k_acc * acc_i;
                 }
                 m.b[3] = 1.0;
                 m.a[4][3] = 1.0;

@@ -279,9 +279,13 @@ impl Integrator {
             }
             Self::Rk8 => {
                 let mut k = [[0.0; N]; 12];
-                for i in 0..12 {
-                    let xi = combine(x, h, &A8[i][..i], &k[..i]);
-                    k[i] = f(t + C8[i] * h, &xi)?;
+                for (i, (a_row, &c)) in A8.iter().zip(&C8).enumerate() {
+                    // Stage i from the stages before it (row i of A is zero from i on).
+                    let (done, rest) = k.split_at_mut(i);
+                    let xi = combine(x, h, a_row, done);
+                    if let Some(ki) = rest.first_mut() {
+                        *ki = f(t + c * h, &xi)?;
+                    }
                 }
                 Ok(combine(x, h, &B8, &k))
             }

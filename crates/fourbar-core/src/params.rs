@@ -328,18 +328,19 @@ impl RobotParams {
     #[must_use]
     pub fn grashof(&self) -> Grashof {
         let links = [self.d1_m, self.d2_m, self.d3_m, self.l_m];
-        let mut shortest = 0;
-        let mut longest = 0;
-        for (i, &len) in links.iter().enumerate() {
-            if len < links[shortest] {
-                shortest = i;
+        let [first, ..] = links;
+        // (index, length) of the first shortest and the first longest link.
+        let (mut shortest, mut longest) = ((0, first), (0, first));
+        for (i, len) in links.into_iter().enumerate() {
+            if len < shortest.1 {
+                shortest = (i, len);
             }
-            if len > links[longest] {
-                longest = i;
+            if len > longest.1 {
+                longest = (i, len);
             }
         }
         let total: f64 = links.iter().sum();
-        let s_plus_l = links[shortest] + links[longest];
+        let s_plus_l = shortest.1 + longest.1;
         let p_plus_q = total - s_plus_l;
         // Relative tolerance for the change-point equality: the sums are of 4 lengths.
         let tol = 8.0 * f64::EPSILON * total;
@@ -348,7 +349,7 @@ impl RobotParams {
         } else if s_plus_l > p_plus_q {
             Grashof::NonGrashof
         } else {
-            match shortest {
+            match shortest.0 {
                 0 => Grashof::CrankRocker,
                 1 => Grashof::DoubleRocker,
                 2 => Grashof::RockerCrank,

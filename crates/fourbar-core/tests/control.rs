@@ -1,7 +1,7 @@
 //! The computed-torque law: gains of thesis 5.1.2, the terms it reports, and closed-loop
 //! tracking on the simulated plant. The sampled controller around it (integral, saturation,
 //! learning) is tested in `controller.rs`.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 use fourbar_core::{
     ComputedTorque, FourBarModel, IlcCycle, Integrator, Model, ModelError, PidGains, Plant,

@@ -1,6 +1,6 @@
 //! The controller that runs: injection of the learned correction, saturation with
 //! anti-windup, the sampled integral, the reference table, construction in place, errors.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 use fourbar_core::controller::{
     AntiWindup, ControlError, Controller, ControllerSettings, Saturation,

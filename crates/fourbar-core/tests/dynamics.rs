@@ -1,6 +1,6 @@
 //! The reduced dynamics against the independent 9-coordinate formulation (tests/common), and
 //! the identities every correct reduced model satisfies.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod common;
 

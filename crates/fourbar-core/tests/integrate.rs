@@ -1,5 +1,5 @@
 //! Empirical convergence order of the fixed-step integrators on ODEs with known solutions.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 use fourbar_core::Integrator;
 

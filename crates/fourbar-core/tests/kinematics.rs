@@ -1,6 +1,6 @@
 //! Position and ratio checks against independent computations: Newton's method on the loop
 //! closure, the law of cosines, and finite differences.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod common;
 

@@ -1,5 +1,5 @@
 //! Parameter validation: every field named in its error, closure checks, Grashof classes.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 use core::f64::consts::PI;
 

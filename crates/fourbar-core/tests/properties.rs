@@ -1,7 +1,7 @@
 //! Property tests over random states and random valid crank-rocker geometries: closure at
 //! round-off, M̄ > 0, inverse dynamics equal to the independent constrained open chain,
 //! F̄ = ½ dM̄/dθ1 θ̇1², and the branch rule.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod common;
 

@@ -1,6 +1,6 @@
 //! Poly7 and the ILC cycle: boundary conditions, symmetry, agreement with the coefficient
 //! form of eq 2.65–2.74 (a5 corrected), continuity at the joins, periodic wrapping.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 use core::f64::consts::PI;
 

@@ -397,7 +397,6 @@ impl Stats {
     }
 
     fn metrics(&self, s: &CycleSummary) -> IterationMetrics {
-        #[allow(clippy::cast_precision_loss)]
         let n = self.samples.max(1) as f64;
         let m = &s.report.metrics;
         IterationMetrics {
@@ -455,7 +454,6 @@ fn check_kept_memory(options: &RunOptions<'_>, iterations: usize, n: usize) -> R
         return Ok(());
     };
     if bytes > u128::from(memory) {
-        #[allow(clippy::cast_precision_loss)]
         let gb = |b: u128| b as f64 / 1e9;
         return Err(Error::field(
             "simulation.iterations",
@@ -482,7 +480,6 @@ impl Recorder {
         for v in series.matrices() {
             v.reserve_exact(cap);
         }
-        #[allow(clippy::cast_precision_loss)]
         {
             series.t_s = (0..samples).map(|i| i as f64 * period_s).collect();
         }
@@ -748,7 +745,6 @@ fn run_loop<P: Model, C: Model, T: Period<P, C>, S: RunSink>(
             sensor.restart(theta0);
         }
         let mut stats = Stats::default();
-        #[allow(clippy::cast_precision_loss)]
         let t_cycle0 = (k - 1) as f64 * n as f64 * period_s;
         for i in 0..n {
             // At every sample, not only between cycles: a cycle can take long (many substeps,
@@ -776,7 +772,6 @@ fn run_loop<P: Model, C: Model, T: Period<P, C>, S: RunSink>(
                 out.saturated || tau != out.tau_link_nm,
             );
             if wants_samples || recorder.is_some() {
-                #[allow(clippy::cast_precision_loss)]
                 let record = SampleRecord {
                     iteration: k,
                     t_s: t_cycle0 + i as f64 * period_s,

@@ -9,7 +9,8 @@
 //! - the plant-effects example (friction, encoder, noise) with the default weights: the
 //!   measured error within 2× of the sensor's noise floor from iteration 5 to 1 000;
 //! - the torque limit mapped to correction units bounds every learned correction.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use fourbar::config::{Config, Injection, LawKind};
 use fourbar::runner::{IterationMetrics, RunOptions, run};

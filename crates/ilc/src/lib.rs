@@ -1,5 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![no_std]
+// No panics on the control path: no indexing that can fail (tests may index).
+#![deny(clippy::indexing_slicing)]
 
 pub mod analysis;
 mod buffer;

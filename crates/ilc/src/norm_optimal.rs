@@ -105,9 +105,6 @@
 //! # Ok::<(), ilc::IlcError>(())
 //! ```
 
-// Indexed loops read as the matrix formulas they implement.
-#![allow(clippy::needless_range_loop)]
-
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
 
@@ -387,35 +384,40 @@ impl<const N: usize, const NX: usize> NormOptimal<N, NX> {
         let mut sum_pred2 = 0.0;
         let mut sum_change2 = 0.0;
         let mut clipped_samples = 0;
-        for t in 0..n {
+        let stored = self.gain.iter().zip(&self.feedforward);
+        let samples = error
+            .iter()
+            .zip(correction.iter())
+            .zip(self.change.iter_mut());
+        for (t, ((gain, &feedforward), ((&e, &u_k), change))) in stored.zip(samples).enumerate() {
             let m = system
                 .sample(t)
                 .ok_or(IlcError::ModelUnavailable { sample: t })?;
-            let optimal = self.feedforward[t] - dot(&self.gain[t], &z);
+            let optimal = feedforward - dot(gain, &z);
             // Unclipped samples keep Δ as computed, so they get exactly u_k + Δ as without a
             // limit; clipped ones store the step to the bound.
             let applied = match limit {
                 Some(l) => {
-                    let target = correction[t] + optimal;
+                    let target = u_k + optimal;
                     let projected = target.clamp(-l, l);
                     if projected == target {
                         optimal
                     } else {
                         clipped_samples += 1;
-                        projected - correction[t]
+                        projected - u_k
                     }
                 }
                 None => optimal,
             };
-            let predicted = error[t] - dot(&m.c, &z_applied) - m.d * applied;
+            let predicted = e - dot(&m.c, &z_applied) - m.d * applied;
             if !(optimal.is_finite() && predicted.is_finite()) {
                 return Err(IlcError::NonFiniteUpdate { sample: t });
             }
-            if let Some(p) = predicted_error.as_deref_mut() {
-                p[t] = predicted;
+            if let Some(slot) = predicted_error.as_deref_mut().and_then(|p| p.get_mut(t)) {
+                *slot = predicted;
             }
-            self.change[t] = applied;
-            sum_e2 += error[t] * error[t];
+            *change = applied;
+            sum_e2 += e * e;
             sum_pred2 += predicted * predicted;
             sum_change2 += applied * applied;
             z = add(&mat_vec(&m.a, &z), &scale(&m.b, optimal));
@@ -462,45 +464,48 @@ impl<const N: usize, const NX: usize> NormOptimal<N, NX> {
 
         let mut p = [[0.0; NX]; NX]; // P_{t+1}
         let mut xi = [0.0; NX]; // ξ_{t+1}
-        for t in (0..n).rev() {
+        let samples = error.iter().zip(correction);
+        let stored = self.gain.iter_mut().zip(self.feedforward.iter_mut());
+        for (t, ((&e, &u), (gain, feedforward))) in samples.zip(stored).enumerate().rev() {
             let m = system
                 .sample(t)
                 .ok_or(IlcError::ModelUnavailable { sample: t })?;
-            let (e, u) = (error[t], correction[t]);
             if !(m.is_finite() && e.is_finite() && u.is_finite()) {
                 return Err(IlcError::NonFiniteUpdate { sample: t });
             }
             let pb = mat_vec(&p, &m.b);
             let h = q * m.d * m.d + r + s + dot(&m.b, &pb);
-            let at_pb = mat_t_vec(&m.a, &pb);
-            let mut k = [0.0; NX];
-            for i in 0..NX {
-                k[i] = (q * m.d * m.c[i] + at_pb[i]) / h;
+            // k = (q d c + Aᵀ P b) / h
+            let mut k = mat_t_vec(&m.a, &pb);
+            for (ki, &ci) in k.iter_mut().zip(&m.c) {
+                *ki = (q * m.d * ci + *ki) / h;
             }
             let v = (q * m.d * e - s * u + dot(&m.b, &xi)) / h;
             if !(h.is_finite() && h > 0.0 && v.is_finite() && k.iter().all(|x| x.is_finite())) {
                 return Err(IlcError::NonFiniteUpdate { sample: t });
             }
 
-            let at_p_a = mat_t_mul(&m.a, &mat_mul(&p, &m.a));
-            let at_xi = mat_t_vec(&m.a, &xi);
-            for i in 0..NX {
-                for j in 0..NX {
-                    p[i][j] = q * m.c[i] * m.c[j] + at_p_a[i][j] - h * k[i] * k[j];
+            // P_t = q c cᵀ + Aᵀ P A − h k kᵀ,  ξ_t = q e c + Aᵀ ξ − h v k.
+            p = mat_t_mul(&m.a, &mat_mul(&p, &m.a));
+            for (p_row, (&ci, &ki)) in p.iter_mut().zip(m.c.iter().zip(&k)) {
+                for (pij, (&cj, &kj)) in p_row.iter_mut().zip(m.c.iter().zip(&k)) {
+                    *pij = q * ci * cj + *pij - h * ki * kj;
                 }
-                xi[i] = q * e * m.c[i] + at_xi[i] - h * v * k[i];
+            }
+            xi = mat_t_vec(&m.a, &xi);
+            for (xi_i, (&ci, &ki)) in xi.iter_mut().zip(m.c.iter().zip(&k)) {
+                *xi_i = q * e * ci + *xi_i - h * v * ki;
             }
             // P is symmetric in exact arithmetic; keeping it so stops round-off from feeding
             // an antisymmetric part back through N samples.
-            for i in 0..NX {
-                for j in 0..i {
-                    let mean = 0.5 * (p[i][j] + p[j][i]);
-                    p[i][j] = mean;
-                    p[j][i] = mean;
+            let p_t = transpose(&p);
+            for (p_row, p_t_row) in p.iter_mut().zip(&p_t) {
+                for (pij, &pji) in p_row.iter_mut().zip(p_t_row) {
+                    *pij = 0.5 * (*pij + pji);
                 }
             }
-            self.gain[t] = k;
-            self.feedforward[t] = v;
+            *gain = k;
+            *feedforward = v;
         }
         Ok(())
     }
@@ -541,32 +546,32 @@ fn check_length(expected: usize, got: usize) -> Result<(), IlcError> {
 }
 
 fn dot<const NX: usize>(x: &[f64; NX], y: &[f64; NX]) -> f64 {
-    let mut acc = 0.0;
-    for i in 0..NX {
-        acc += x[i] * y[i];
-    }
-    acc
+    x.iter().zip(y).fold(0.0, |acc, (a, b)| acc + a * b)
 }
 
 fn add<const NX: usize>(x: &[f64; NX], y: &[f64; NX]) -> [f64; NX] {
-    core::array::from_fn(|i| x[i] + y[i])
+    let mut out = *x;
+    for (o, &b) in out.iter_mut().zip(y) {
+        *o += b;
+    }
+    out
 }
 
 fn scale<const NX: usize>(x: &[f64; NX], factor: f64) -> [f64; NX] {
-    core::array::from_fn(|i| x[i] * factor)
+    x.map(|v| v * factor)
 }
 
 /// M x.
 fn mat_vec<const NX: usize>(m: &[[f64; NX]; NX], x: &[f64; NX]) -> [f64; NX] {
-    core::array::from_fn(|i| dot(&m[i], x))
+    m.map(|row| dot(&row, x))
 }
 
 /// Mᵀ x.
 fn mat_t_vec<const NX: usize>(m: &[[f64; NX]; NX], x: &[f64; NX]) -> [f64; NX] {
     let mut out = [0.0; NX];
     for (row, &xi) in m.iter().zip(x) {
-        for j in 0..NX {
-            out[j] += row[j] * xi;
+        for (o, &mij) in out.iter_mut().zip(row) {
+            *o += mij * xi;
         }
     }
     out
@@ -575,10 +580,10 @@ fn mat_t_vec<const NX: usize>(m: &[[f64; NX]; NX], x: &[f64; NX]) -> [f64; NX] {
 /// L R.
 fn mat_mul<const NX: usize>(l: &[[f64; NX]; NX], r: &[[f64; NX]; NX]) -> [[f64; NX]; NX] {
     let mut out = [[0.0; NX]; NX];
-    for i in 0..NX {
-        for k in 0..NX {
-            for j in 0..NX {
-                out[i][j] += l[i][k] * r[k][j];
+    for (out_row, l_row) in out.iter_mut().zip(l) {
+        for (&lik, r_row) in l_row.iter().zip(r) {
+            for (o, &rkj) in out_row.iter_mut().zip(r_row) {
+                *o += lik * rkj;
             }
         }
     }
@@ -588,10 +593,23 @@ fn mat_mul<const NX: usize>(l: &[[f64; NX]; NX], r: &[[f64; NX]; NX]) -> [[f64; 
 /// Lᵀ R.
 fn mat_t_mul<const NX: usize>(l: &[[f64; NX]; NX], r: &[[f64; NX]; NX]) -> [[f64; NX]; NX] {
     let mut out = [[0.0; NX]; NX];
-    for k in 0..NX {
-        for i in 0..NX {
-            for j in 0..NX {
-                out[i][j] += l[k][i] * r[k][j];
+    for (l_row, r_row) in l.iter().zip(r) {
+        for (out_row, &lki) in out.iter_mut().zip(l_row) {
+            for (o, &rkj) in out_row.iter_mut().zip(r_row) {
+                *o += lki * rkj;
+            }
+        }
+    }
+    out
+}
+
+/// Mᵀ.
+fn transpose<const NX: usize>(m: &[[f64; NX]; NX]) -> [[f64; NX]; NX] {
+    let mut out = *m;
+    for (j, out_row) in out.iter_mut().enumerate() {
+        for (o, row) in out_row.iter_mut().zip(m) {
+            if let Some(&v) = row.get(j) {
+                *o = v;
             }
         }
     }

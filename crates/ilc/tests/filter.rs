@@ -1,12 +1,7 @@
 //! Zero-phase Q filters: symmetry, gain at the cutoff, agreement with the analytic Butterworth
 //! and Gaussian responses, edges, and properties (constants pass, linearity).
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::needless_range_loop,
-    missing_docs
-)]
+#![allow(clippy::needless_range_loop, missing_docs)]
+#![cfg(test)]
 
 mod common;
 

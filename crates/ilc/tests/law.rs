@@ -1,12 +1,7 @@
 //! Learning laws: each term against hand-computed increments, kd units per derivative form,
 //! lead, integral, current-cycle term, and the frequency responses.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::needless_range_loop,
-    missing_docs
-)]
+#![allow(clippy::needless_range_loop, missing_docs)]
+#![cfg(test)]
 
 use core::f64::consts::PI;
 use ilc::{Complex, Derivative, Edge, IlcConfig, LawConfig, Learner};

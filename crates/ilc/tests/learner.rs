@@ -1,12 +1,7 @@
 //! Learner API: sample-count checks, reads and records at the edges, metrics, watchdog rules,
 //! freeze/rollback/resume, correction derivatives for serial full-reference injection.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::needless_range_loop,
-    missing_docs
-)]
+#![allow(clippy::needless_range_loop, missing_docs)]
+#![cfg(test)]
 
 use core::f64::consts::PI;
 use ilc::{

@@ -1,13 +1,8 @@
 //! Norm-optimal ILC against the lifted dense solution (nalgebra), convergence on exact and
 //! mismatched models, the projection onto a correction limit, the current-cycle form, errors,
 //! memory and in-place construction.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::needless_range_loop,
-    missing_docs
-)]
+#![allow(clippy::needless_range_loop, missing_docs)]
+#![cfg(test)]
 
 use core::f64::consts::PI;
 use core::mem::size_of;

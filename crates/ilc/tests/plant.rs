@@ -1,13 +1,8 @@
 //! Closed-loop learning against simulated plants: convergence, divergence caught by the
 //! watchdog, and a Q-filtered phase-lead law whose error floor matches the frequency-domain
 //! prediction computed independently here.
-#![allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::needless_range_loop,
-    missing_docs
-)]
+#![allow(clippy::needless_range_loop, missing_docs)]
+#![cfg(test)]
 
 mod common;
 

@@ -4,7 +4,8 @@
 //! constant prefix, the Gaussian Q as a direct convolution, u̇ and ü by central differences.
 //! The crate's optimised paths (fused passes, short periodic warm-up, slice-based edges) must
 //! agree to round-off.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use core::f64::consts::PI;
 use ilc::{Derivative, Edge, IlcConfig, Injection, LawConfig, Learner, QFilter, WatchdogConfig};

@@ -1,5 +1,6 @@
 //! Config round trip through TOML, the application's config format (feature `serde`).
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use ilc::{Derivative, Edge, IlcConfig, Injection, LawConfig, QFilter, WatchdogAction};
 

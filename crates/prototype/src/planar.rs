@@ -252,7 +252,6 @@ impl PlanarModel {
     /// # Errors
     /// Every reason a file cannot give a planar one-DOF model, located at the element
     /// concerned (see [`ErrorKind`]).
-    #[allow(clippy::too_many_lines)]
     pub fn from_description(desc: &Description) -> Result<Self, ImportError> {
         // 1. Fixed joints weld links into groups (union–find, ground = group of link 0).
         let nl = desc.links.len();

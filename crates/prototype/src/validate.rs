@@ -155,7 +155,6 @@ pub fn compare<A: Model, B: Model>(
     } else {
         1e-3
     };
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let n = (period / dt).round().max(1.0) as usize;
     let mut samples = Vec::with_capacity(n + 1);
     let mut report = ValidationReport {
@@ -169,7 +168,6 @@ pub fn compare<A: Model, B: Model>(
         hand_ratio: hand.transmission_ratio(),
     };
     for i in 0..=n {
-        #[allow(clippy::cast_precision_loss)]
         let t_s = (i as f64 * dt).min(period);
         // t = T is the start of the next cycle.
         let sp = options.cycle.sample(if i == n { 0.0 } else { t_s });

@@ -1,6 +1,7 @@
 //! Bad mechanism files: each refused with the file, the element, its line and the reason, and
 //! never a panic.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 mod common;
 

@@ -1,6 +1,7 @@
 //! The offset slider-crank (examples/slider_crank.urdf, .xml): a prismatic joint, which the
 //! hand-derived four-bar cannot model, checked against its own closed form.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 mod common;
 

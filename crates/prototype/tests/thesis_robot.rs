@@ -1,7 +1,8 @@
 //! The imported thesis robot (examples/fourbar.urdf, .xml) against two independent models:
 //! the closed-form absolute-angle model of `common` and fourbar-core's hand-derived
 //! `FourBarModel` (relative angles, eq 2.50–2.64 corrected).
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+#![allow(missing_docs)]
+#![cfg(test)]
 
 mod common;
 

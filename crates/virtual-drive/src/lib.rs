@@ -472,13 +472,7 @@ impl VirtualDrive {
         if self.clock_drift == 0.0 {
             return now_ns;
         }
-        #[allow(
-            clippy::cast_precision_loss,
-            clippy::cast_possible_truncation,
-            clippy::cast_sign_loss
-        )]
-        let t = (now_ns as f64 * (1.0 + self.clock_drift)) as u64;
-        t
+        (now_ns as f64 * (1.0 + self.clock_drift)) as u64
     }
 
     /// Processes one Ethernet frame in place at local time `now_ns` (monotonic ns, any

@@ -1,7 +1,7 @@
 //! The master against the virtual drive, in process (no socket, no privileges): bring-up to
 //! OP + operation enabled, cyclic exchange checked against hand-derived motion, and every
 //! fault the policy handles, each ending in the stated safe state with a readable reason.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 use ethercat_drive::cia402::{ModeOfOperation, PowerState};
 use ethercat_drive::error::{AlState, Error};

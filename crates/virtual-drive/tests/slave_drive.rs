@@ -1,7 +1,7 @@
 //! The CiA 402 drive inside the virtual servo: CST torque chain and limit, encoder counts,
 //! quick stop, fault and fault reset, unsupported modes, fault injection, and the four-bar
 //! plant from fourbar-core. Expected numbers are derived by hand in the comments.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod slave_common;
 use ethercat_drive::cia402::PowerState;

@@ -1,7 +1,7 @@
 //! The virtual drive's ESC layer against hand-built frames: golden bytes, working counter
 //! per command (ETG.1000.4 §5.4), FMMUs, SII EEPROM, AL state machine and refusal codes,
 //! SM watchdog.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod slave_common;
 use slave_common::*;

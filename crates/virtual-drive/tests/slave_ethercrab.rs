@@ -2,7 +2,7 @@
 //! master loop written here with `PduStorage`/`PduTx`/`PduRx` directly — init, identity,
 //! SDO reads, PDO assignment subindex by subindex in PRE-OP, OP, process data, CiA 402
 //! enable and torque in CST.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 use ethercrab::std::ethercat_now;
 use ethercrab::{MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, Timeouts};

@@ -3,7 +3,7 @@
 //! AL control INIT + acknowledge, FMMUs, SMs and DC blanked, then the usual bring-up) brings
 //! the drive to OP and cyclic process data again, in process; and SOEM's init over a veth
 //! pair (skipped, saying why, without root, `ip` or `pysoem`).
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod slave_common;
 use ethercat_drive::error::AlState;

@@ -1,7 +1,7 @@
 //! CoE SDO server of the virtual drive through its mailbox SyncManagers, with requests built
 //! byte by byte from ETG.1000.6 §5.6.2: expedited, normal and segmented transfers, complete
 //! access, PDO assignment rules and abort codes.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod slave_common;
 use slave_common::*;

@@ -1,7 +1,7 @@
 //! CoE SDO Information (ETG.1000.6 §5.6.3) through the mailbox, byte by byte: OD list
 //! (with fragments), object description, entry description, SDO Information errors, and
 //! the SII CoE details that advertise it.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod slave_common;
 use slave_common::*;

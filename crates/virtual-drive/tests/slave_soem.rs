@@ -3,7 +3,7 @@
 //! and runs CST. The drive's end of the pair lives in a network namespace the test makes
 //! (and removes). Needs root, `ip` and `pysoem`; otherwise the test prints why it is
 //! skipped and passes.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod slave_common;
 use slave_common::net::{Veth, serve_in_namespace, sh, veth_skip_reason};

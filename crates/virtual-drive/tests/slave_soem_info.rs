@@ -3,7 +3,7 @@
 //! descriptions) and KickCAT (its Python wheel `kickcat`, the master that asks for SDO
 //! Information). Needs root, `ip` and the Python package; otherwise a test prints why it is
 //! skipped and passes.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod slave_common;
 use slave_common::net::{Veth, serve_in_namespace, sh, veth_skip_reason};

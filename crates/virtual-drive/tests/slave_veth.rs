@@ -2,7 +2,7 @@
 //! the virtual drive (AF_PACKET transport) on the other end inside a namespace made by the
 //! test. Brings the drive to OP and runs 1000 CST cycles at 1 kHz, reporting round-trip
 //! times. Needs root and `ip`; otherwise the test says why it is skipped and passes.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg(test)]
 
 mod slave_common;
 use ethercrab::std::ethercat_now;

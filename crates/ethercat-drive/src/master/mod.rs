@@ -784,7 +784,6 @@ impl Master {
                         .map_err(sdo(object::MAX_TORQUE, 0))?;
                 }
                 // SM watchdog: divider 2498 → (2498 + 2) × 40 ns = 100 µs per count.
-                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
                 let counts = (cfg.sm_watchdog_s * 1e4).round().clamp(1.0, 65535.0) as u16;
                 ethercrab::Command::fpwr(station, 0x0400)
                     .send(md, 2498u16)
@@ -1025,7 +1024,6 @@ impl Master {
 
     fn frame_timeout(&self) -> Error {
         Error::FrameTimeout {
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
             timeout_us: (self.config.cycle_timeout_s * 1e6) as u32,
         }
     }

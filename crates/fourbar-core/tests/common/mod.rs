@@ -6,7 +6,7 @@
 //! come from Newton's method on the loop closure, velocities and accelerations from the
 //! constraint Jacobian, and the actuator torque from the Lagrange multipliers of
 //! M q̈ = Φ_qᵀ λ + τ e_φ1, solved by LU (nalgebra).
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 use fourbar_core::RobotParams;
 use nalgebra::{SMatrix, SVector};

@@ -224,7 +224,6 @@ fn start_vector(n: usize) -> Vec<f64> {
     // Weyl sequence: no dependence on a random generator, content at every frequency.
     let mut x: Vec<f64> = (0..n)
         .map(|i| {
-            #[allow(clippy::cast_precision_loss)]
             let t = (i as f64 * 0.618_033_988_749_895).fract();
             t - 0.5
         })
@@ -297,9 +296,7 @@ pub fn spectral_radius_estimate(
         }
         v.iter_mut().zip(&w).for_each(|(vi, wi)| *vi = wi / s);
     }
-    #[allow(clippy::cast_precision_loss)]
     let estimate = ((first_half + second_half) / tail as f64).exp();
-    #[allow(clippy::cast_precision_loss)]
     let change = if half == 0 {
         f64::INFINITY
     } else {

@@ -256,7 +256,6 @@ impl LinearCycle {
         // The current-cycle term acts in the nominal cycle too: kc × the last recorded error.
         let mut last_error = 0.0;
         for i in 0..n {
-            #[allow(clippy::cast_precision_loss)]
             let t_i = i as f64 * ts;
             let desired = traj.sample(t_i);
             let current = kc * last_error;

@@ -302,7 +302,6 @@ fn iterations_to_divergence(
     n: usize,
     rms1: f64,
 ) -> Option<u64> {
-    #[allow(clippy::cast_precision_loss)]
     let nf = n as f64;
     let grow: Vec<(f64, f64)> = spectrum
         .iter()
@@ -317,7 +316,6 @@ fn iterations_to_divergence(
     }
     // log of Σ p·g^{2(k−1)}, evaluated stably.
     let log_power = |k: u64| -> f64 {
-        #[allow(clippy::cast_precision_loss)]
         let m = 2.0 * (k - 1) as f64;
         let terms: Vec<f64> = grow.iter().map(|(p, lg)| p.ln() + m * lg).collect();
         let top = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -361,7 +359,6 @@ pub fn analyze(cfg: &Config, options: &AnalysisOptions) -> Result<Analysis, Erro
 ///
 /// # Errors
 /// As [`analyze`]; [`Error::Config`] also for options that make an estimate meaningless.
-#[allow(clippy::too_many_lines)]
 pub fn analyze_cancellable(
     cfg: &Config,
     options: &AnalysisOptions,
@@ -429,7 +426,6 @@ pub fn analyze_cancellable(
     // --- Frequency domain: frozen-coefficient T_i at points of the cycle, DFT bins.
     let stride = options.stride_samples.max(1);
     let points: Vec<usize> = (0..n).step_by(stride).collect();
-    #[allow(clippy::cast_precision_loss)]
     let bin_hz = 1.0 / (n as f64 * ts);
     let spectrum = dft(e1);
     let filter = law_op.filter();
@@ -440,7 +436,6 @@ pub fn analyze_cancellable(
         if stop() {
             return Err(Error::Cancelled { completed: 0 });
         }
-        #[allow(clippy::cast_precision_loss)]
         let f = k as f64 * bin_hz;
         let (mut sum, mut g_worst, mut at, mut growing) = (Complex::ZERO, 0.0_f64, 0usize, 0usize);
         for &i in &points {
@@ -453,10 +448,8 @@ pub fn analyze_cancellable(
             }
             growing += usize::from(g > 1.0);
         }
-        #[allow(clippy::cast_precision_loss)]
         let t_mean = sum * (1.0 / points.len() as f64);
         let g_mean = gain_of(f, t_mean);
-        #[allow(clippy::cast_precision_loss)]
         let row = FrequencyRow {
             freq_hz: f,
             gain_mean: g_mean,
@@ -491,7 +484,6 @@ pub fn analyze_cancellable(
     };
     let steady_spectrum = dft(&steady_error);
     let converged_rms_rad = (learning && mean_max < 1.0).then(|| {
-        #[allow(clippy::cast_precision_loss)]
         let nf = n as f64;
         let mut ss = 0.0;
         for (k, e1k) in steady_spectrum.iter().enumerate() {
@@ -1150,7 +1142,6 @@ mod tests {
         (0..=n / 2)
             .map(|k| {
                 x.iter().enumerate().fold(Complex::ZERO, |acc, (i, v)| {
-                    #[allow(clippy::cast_precision_loss)]
                     let ang = -2.0 * core::f64::consts::PI * ((k * i) % n) as f64 / n as f64;
                     acc + Complex::cis(ang) * *v
                 })
@@ -1163,7 +1154,6 @@ mod tests {
         // Cycle lengths as configured (3000 = 2³·3·5³, odd, prime), a tracking-error-like
         // signal: a few harmonics, a ramp and a deterministic pseudo-random part.
         for n in [3000_usize, 1001, 257, 16, 1] {
-            #[allow(clippy::cast_precision_loss)]
             let x: Vec<f64> = (0..n)
                 .map(|i| {
                     let t = i as f64 / n as f64;

@@ -292,14 +292,12 @@ pub fn rms_plot(rms_rad: &[f64], width: usize, height: usize) -> String {
             .filter(|v| v.is_finite())
             .fold(f64::NEG_INFINITY, f64::max);
         if v.is_finite() {
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
             let row = (((hi - v) / (hi - lo)) * (height - 1) as f64).round() as usize;
             grid[row.min(height - 1)][c] = '*';
         }
     }
     let mut out = String::new();
     for (r, line) in grid.iter().enumerate() {
-        #[allow(clippy::cast_precision_loss)]
         let decade = hi - (hi - lo) * r as f64 / (height - 1) as f64;
         let label = if r == 0 || r == height - 1 || (decade - decade.round()).abs() < 1e-9 {
             format!("1e{:<3}", decade.round() as i64)

@@ -1,5 +1,5 @@
 //! Test-only plant and signal helpers, written independently of the crate's code.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 use core::f64::consts::PI;
 use ilc::{Complex, Learner};

@@ -1,13 +1,7 @@
 //! Shared by the integration tests: an independent closed-form model of the thesis four-bar
 //! in absolute link angles (circle intersection for C, Cramer's rule for velocities and
 //! accelerations), written from docs/model.md's conventions without using the crate's code.
-#![allow(
-    dead_code,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    missing_docs
-)]
+#![allow(dead_code, missing_docs)]
 
 /// Table 2.1 in SI (docs/model.md).
 pub const D1: f64 = 0.06858;

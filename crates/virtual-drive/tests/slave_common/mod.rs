@@ -1,6 +1,6 @@
 //! A hand-written EtherCAT test master for the virtual drive's unit tests: builds frames
 //! byte by byte from ETG.1000.4 (independently of the drive's parser) and reads replies.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 pub mod net;
 

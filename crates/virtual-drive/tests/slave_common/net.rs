@@ -1,6 +1,6 @@
 //! A veth pair with one end in a network namespace made by the test, and the virtual drive
 //! served on that end from a thread that joined the namespace.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 use std::process::Command;
 use virtual_drive::{DriveHandle, raw};

@@ -3,7 +3,7 @@
 //! the test and removed on drop. Frames from the master pass to the drive unchanged; the
 //! drive's replies go through an [`Injector`] (the in-process bus's fault plan: loss, delay
 //! with jitter, duplicates, reordering, corruption, blackouts) before they reach the master.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(dead_code)]
 
 use super::net::sh;
 use std::sync::Arc;
