@@ -71,7 +71,7 @@ fn thread_cpu_ns() -> f64 {
     // SAFETY: `ts` is a valid, writable timespec; CLOCK_THREAD_CPUTIME_ID exists on Linux.
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &raw mut ts) };
     assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    { ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64 }
+    ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64
 }
 
 /// Formats nanoseconds as criterion's wall-clock formatter does.
