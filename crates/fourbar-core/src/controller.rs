@@ -59,7 +59,6 @@ use ilc::{
 
 use crate::control::{ComputedTorque, CtTerms, PidGains};
 use crate::error::ModelError;
-use crate::integrate::Integrator;
 use crate::model::Model;
 use crate::trajectory::{IlcCycle, Setpoint, Trajectory};
 
@@ -545,13 +544,10 @@ impl<M: Model, const N: usize> Controller<M, N> {
         r.vel_rad_s += channels[1];
         r.acc_rad_s2 += channels[2];
         let cmd = self.command(&r, channels[3], x[0], x[1], x[2])?;
-        let [theta, theta_d] = crate::plant::step(
-            self.law.model(),
-            Integrator::Rk4,
-            [x[0], x[1]],
-            cmd.tau_link_nm,
-            self.period_s,
-        )?;
+        let [theta, theta_d] =
+            self.law
+                .model()
+                .step_rk4(x[0], x[1], cmd.tau_link_nm, self.period_s)?;
         Ok([theta, theta_d, x[2] + cmd.integral_rate_rad * self.period_s])
     }
 

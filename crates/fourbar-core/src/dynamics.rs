@@ -144,6 +144,24 @@ impl FourBarModel {
         Ok(self.mass_and_bias_of(&ch))
     }
 
+    /// M̄ and F̄/θ̇1² from (sin θ1, cos θ1); `theta1_rad` only names the angle in errors.
+    #[inline]
+    fn mass_and_bias_sc(
+        &self,
+        s1: f64,
+        c1: f64,
+        theta1_rad: f64,
+    ) -> Result<(f64, f64), ModelError> {
+        let ch = self.chain_sc(s1, c1, theta1_rad)?;
+        Ok(self.mass_and_bias_of(&ch))
+    }
+
+    /// θ̈1 under the link torque `tau` at velocity `theta1d_rad_s`, from M̄ and F̄/θ̇1².
+    #[inline]
+    fn acceleration(&self, (mass, bias_coef): (f64, f64), theta1d_rad_s: f64, tau: f64) -> f64 {
+        (tau - bias_coef * theta1d_rad_s * theta1d_rad_s - self.friction_nm(theta1d_rad_s)) / mass
+    }
+
     /// M̄ and F̄/θ̇1² of the assembled chain.
     #[inline]
     fn mass_and_bias_of(&self, ch: &Chain) -> (f64, f64) {
@@ -197,4 +215,74 @@ impl Model for FourBarModel {
     fn transmission_ratio(&self) -> f64 {
         self.params.transmission_ratio
     }
+
+    /// One classical RK4 step with the four stages evaluated together: one `sincos` of θ1,
+    /// the stage angles θ + δ (δ = h/2·θ̇1, h/2·θ̇2, h·θ̇3, all small at 1 ms) by angle addition
+    /// ([`rotate`]). Otherwise the arithmetic of [`crate::Integrator::step`]; a property test
+    /// holds the two to round-off.
+    #[inline]
+    fn step_rk4(
+        &self,
+        theta1_rad: f64,
+        theta1d_rad_s: f64,
+        tau: f64,
+        h_s: f64,
+    ) -> Result<[f64; 2], ModelError> {
+        if !(theta1_rad.is_finite() && theta1d_rad_s.is_finite() && tau.is_finite()) {
+            return Err(ModelError::NonFinite);
+        }
+        let (theta, v1, h) = (theta1_rad, theta1d_rad_s, h_s);
+        let (s0, c0) = libm::sincos(theta);
+        // Stage k at θ + δ_k: θ̈_k from M̄ and F̄ there.
+        let stage = |delta: f64, v: f64| -> Result<f64, ModelError> {
+            let (s, c) = rotate(s0, c0, theta, delta);
+            Ok(self.acceleration(self.mass_and_bias_sc(s, c, theta + delta)?, v, tau))
+        };
+        let a1 = stage(0.0, v1)?;
+        let v2 = v1 + 0.5 * h * a1;
+        let a2 = stage(0.5 * h * v1, v2)?;
+        let v3 = v1 + 0.5 * h * a2;
+        let a3 = stage(0.5 * h * v2, v3)?;
+        let v4 = v1 + h * a3;
+        let a4 = stage(h * v3, v4)?;
+        let (h6, h3) = (h * (1.0 / 6.0), h * (1.0 / 3.0));
+        Ok([
+            theta + h6 * v1 + h3 * v2 + h3 * v3 + h6 * v4,
+            v1 + h6 * a1 + h3 * a2 + h3 * a3 + h6 * a4,
+        ])
+    }
+}
+
+/// Offsets up to this use the series in [`rotate`]; its first omitted terms (δ¹¹/11!,
+/// δ¹²/12!) are below 2e-22 there, far under one ulp of sin and cos.
+const SERIES_ANGLE_RAD: f64 = 0.05;
+
+/// Below this offset sin δ = δ and cos δ = 1 to far under one ulp; the series is skipped so
+/// that its powers never go subnormal (slow) as a plant comes to rest.
+const NEGLIGIBLE_ANGLE_RAD: f64 = 1e-30;
+
+/// (sin(θ + δ), cos(θ + δ)) from s = sin θ and c = cos θ by angle addition, with sin δ and
+/// cos δ − 1 from their Taylor series up to δ¹⁰; `sincos` for offsets past
+/// [`SERIES_ANGLE_RAD`].
+#[inline]
+fn rotate(s: f64, c: f64, theta_rad: f64, delta: f64) -> (f64, f64) {
+    if delta.abs() > SERIES_ANGLE_RAD || delta.is_nan() {
+        return libm::sincos(theta_rad + delta);
+    }
+    if delta.abs() < NEGLIGIBLE_ANGLE_RAD {
+        return (s + c * delta, c - s * delta);
+    }
+    let d2 = delta * delta;
+    let sin_d = delta
+        * (1.0
+            + d2 * (-1.0 / 6.0
+                + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 + d2 * (1.0 / 362_880.0)))));
+    let cos_d_minus_1 = d2
+        * (-0.5
+            + d2 * (1.0 / 24.0
+                + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40_320.0 + d2 * (-1.0 / 3_628_800.0)))));
+    (
+        s + (s * cos_d_minus_1 + c * sin_d),
+        c + (c * cos_d_minus_1 - s * sin_d),
+    )
 }

@@ -137,6 +137,18 @@ impl FourBarModel {
             return Err(ModelError::NonFinite);
         }
         let (sin_theta1, cos_theta1) = libm::sincos(theta1_rad);
+        self.chain_sc(sin_theta1, cos_theta1, theta1_rad)
+    }
+
+    /// [`FourBarModel::chain`] from sin θ1 and cos θ1 computed by the caller (the fused RK4
+    /// step rotates them from the step's start); `theta1_rad` only names the angle in errors.
+    #[inline]
+    pub(crate) fn chain_sc(
+        &self,
+        sin_theta1: f64,
+        cos_theta1: f64,
+        theta1_rad: f64,
+    ) -> Result<Chain, ModelError> {
         let p = &self.params;
         let rho2 = self.rho2_const + self.two_l_d1 * cos_theta1;
         let a = self.a_const + self.l_d1 * cos_theta1;

@@ -58,13 +58,19 @@ impl<M: Model> Plant<M> {
         if !tau_link_nm.is_finite() || !dt_s.is_finite() {
             return Err(ModelError::NonFinite);
         }
-        let x = step(
-            &self.model,
-            self.integrator,
-            self.state(),
-            tau_link_nm,
-            dt_s,
-        )?;
+        let x = match self.integrator {
+            Integrator::Rk4 => {
+                self.model
+                    .step_rk4(self.theta1_rad, self.theta1d_rad_s, tau_link_nm, dt_s)?
+            }
+            Integrator::Rk8 => step(
+                &self.model,
+                Integrator::Rk8,
+                self.state(),
+                tau_link_nm,
+                dt_s,
+            )?,
+        };
         if !(x[0].is_finite() && x[1].is_finite()) {
             return Err(ModelError::NonFinite);
         }

@@ -117,3 +117,47 @@ proptest! {
         prop_assert!((rm.bias_nm + red.bias_nm).abs() < 1e-10 * scale + 1e-300);
     }
 }
+
+/// One RK4 step by the generic integrator ([`fourbar_core::plant::step`]), to hold the
+/// four-bar's fused `Model::step_rk4` against.
+fn generic_rk4(m: &FourBarModel, x: [f64; 2], tau: f64, h: f64) -> [f64; 2] {
+    fourbar_core::plant::step(m, fourbar_core::Integrator::Rk4, x, tau, h).unwrap()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    /// The fused RK4 step (one sincos, angle addition at the stages) is the generic RK4 step
+    /// to round-off, for random robots with friction and rotor inertia, on both sides of the
+    /// series threshold (|θ̇|·h up to 0.5 rad).
+    #[test]
+    fn fused_rk4_step_is_the_generic_step(
+        p in crank_rocker(),
+        (viscous, coulomb, smoothing, rotor) in (0.0f64..0.01, 0.0f64..0.05, 0.0f64..0.1, 0.0f64..1e-5),
+        theta1 in -10.0f64..10.0,
+        theta1d in -100.0f64..100.0,
+        tau in -1.0f64..1.0,
+        h in prop::sample::select(vec![1e-4, 1e-3, 5e-3]),
+    ) {
+        let p = RobotParams {
+            viscous_nms_per_rad: viscous,
+            coulomb_nm: coulomb,
+            coulomb_smoothing_rad_s: smoothing,
+            rotor_inertia_kgm2: rotor,
+            ..p
+        };
+        let m = FourBarModel::new(p).unwrap();
+        let fused = m.step_rk4(theta1, theta1d, tau, h).unwrap();
+        let generic = generic_rk4(&m, [theta1, theta1d], tau, h);
+        // Round-off relative to the sizes in play: the angle and the change of velocity.
+        let dv = (generic[1] - theta1d).abs();
+        prop_assert!(
+            (fused[0] - generic[0]).abs() <= 1e-14 * (1.0 + theta1.abs()),
+            "θ: fused {} generic {}", fused[0], generic[0]
+        );
+        prop_assert!(
+            (fused[1] - generic[1]).abs() <= 1e-12 * (1.0 + theta1d.abs() + dv),
+            "θ̇: fused {} generic {}", fused[1], generic[1]
+        );
+    }
+}

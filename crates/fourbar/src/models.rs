@@ -54,6 +54,20 @@ impl Model for AnyModel {
             Self::Planar(m) => m.transmission_ratio(),
         }
     }
+
+    #[inline]
+    fn step_rk4(
+        &self,
+        theta1_rad: f64,
+        theta1d_rad_s: f64,
+        tau: f64,
+        h_s: f64,
+    ) -> Result<[f64; 2], ModelError> {
+        match self {
+            Self::FourBar(m) => m.step_rk4(theta1_rad, theta1d_rad_s, tau, h_s),
+            Self::Planar(m) => m.step_rk4(theta1_rad, theta1d_rad_s, tau, h_s),
+        }
+    }
 }
 
 /// The mechanism file a command uses: `--model FILE` if given, else the configuration's
