@@ -111,7 +111,7 @@ fn plant_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     let (kp, kd) = (0.05, 0.004);
     let mut k = 0u32;
     c.benchmark_group(group("plant", cpu)).bench_function(
-        "one Plant::step, RK4 at 1 ms, state fed back",
+        "one Plant::step, RK4 at 1 ms (fused: one sincos, four stages), state fed back",
         |b| {
             b.iter(|| {
                 k = k.wrapping_add(1);

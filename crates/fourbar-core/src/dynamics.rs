@@ -145,7 +145,7 @@ impl FourBarModel {
     }
 
     /// M̄ and F̄/θ̇1² from (sin θ1, cos θ1); `theta1_rad` only names the angle in errors.
-    #[inline]
+    #[inline(always)]
     fn mass_and_bias_sc(
         &self,
         s1: f64,
@@ -157,13 +157,27 @@ impl FourBarModel {
     }
 
     /// θ̈1 under the link torque `tau` at velocity `theta1d_rad_s`, from M̄ and F̄/θ̇1².
-    #[inline]
+    #[inline(always)]
     fn acceleration(&self, (mass, bias_coef): (f64, f64), theta1d_rad_s: f64, tau: f64) -> f64 {
         (tau - bias_coef * theta1d_rad_s * theta1d_rad_s - self.friction_nm(theta1d_rad_s)) / mass
     }
 
+    /// θ̈1 at θ + δ and velocity `v` under `tau`, from `(sin θ, cos θ)` rotated by δ.
+    #[inline(always)]
+    fn stage_acceleration(
+        &self,
+        (s, c): (f64, f64),
+        theta_rad: f64,
+        delta: f64,
+        v: f64,
+        tau: f64,
+    ) -> Result<f64, ModelError> {
+        let (s, c) = rotate(s, c, theta_rad, delta);
+        Ok(self.acceleration(self.mass_and_bias_sc(s, c, theta_rad + delta)?, v, tau))
+    }
+
     /// M̄ and F̄/θ̇1² of the assembled chain.
-    #[inline]
+    #[inline(always)]
     fn mass_and_bias_of(&self, ch: &Chain) -> (f64, f64) {
         let r = self.rates(ch);
         let phi2_d = r.phi2_d; // φ2′ = 1 + θ2′
@@ -234,10 +248,7 @@ impl Model for FourBarModel {
         let (theta, v1, h) = (theta1_rad, theta1d_rad_s, h_s);
         let (s0, c0) = libm::sincos(theta);
         // Stage k at θ + δ_k: θ̈_k from M̄ and F̄ there.
-        let stage = |delta: f64, v: f64| -> Result<f64, ModelError> {
-            let (s, c) = rotate(s0, c0, theta, delta);
-            Ok(self.acceleration(self.mass_and_bias_sc(s, c, theta + delta)?, v, tau))
-        };
+        let stage = |delta: f64, v: f64| self.stage_acceleration((s0, c0), theta, delta, v, tau);
         let a1 = stage(0.0, v1)?;
         let v2 = v1 + 0.5 * h * a1;
         let a2 = stage(0.5 * h * v1, v2)?;
@@ -264,7 +275,7 @@ const NEGLIGIBLE_ANGLE_RAD: f64 = 1e-30;
 /// (sin(θ + δ), cos(θ + δ)) from s = sin θ and c = cos θ by angle addition, with sin δ and
 /// cos δ − 1 from their Taylor series up to δ¹⁰; `sincos` for offsets past
 /// [`SERIES_ANGLE_RAD`].
-#[inline]
+#[inline(always)]
 fn rotate(s: f64, c: f64, theta_rad: f64, delta: f64) -> (f64, f64) {
     if delta.abs() > SERIES_ANGLE_RAD || delta.is_nan() {
         return libm::sincos(theta_rad + delta);

@@ -142,7 +142,9 @@ impl FourBarModel {
 
     /// [`FourBarModel::chain`] from sin θ1 and cos θ1 computed by the caller (the fused RK4
     /// step rotates them from the step's start); `theta1_rad` only names the angle in errors.
-    #[inline]
+    // Always inlined, as the other helpers of the hot path (`rates`, `mass_and_bias_of`,
+    // `rotate`): out of line, the fused RK4 step measured 20 % slower.
+    #[inline(always)]
     pub(crate) fn chain_sc(
         &self,
         sin_theta1: f64,
@@ -184,7 +186,7 @@ impl FourBarModel {
     }
 
     /// The derivatives of φ2 and θ3 with respect to θ1 (module doc for the derivation).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn rates(&self, ch: &Chain) -> Rates {
         let d1 = self.params.d1_m;
         // First order, projected on e(θ3) and e(φ2):

@@ -91,9 +91,9 @@ pub trait Model {
 
     /// One classical RK4 step of size `h_s` under the link torque `tau_link_nm` held constant,
     /// from (θ1, θ̇1); returns the new `[θ1, θ̇1]`. The default is the generic
-    /// [`crate::plant::step`]; a model may evaluate the four stages together (the four-bar
-    /// shares one `sincos` among them: the plant step of the thesis scenario is measured 15 %
-    /// faster so), returning the same step up to round-off.
+    /// [`crate::plant::step`]; a model may evaluate the four stages together, returning the
+    /// same step up to round-off (the four-bar shares one `sincos` among them: with the
+    /// generic step the thesis scenario took 1.17× the CPU time, benches/README.md).
     ///
     /// # Errors
     /// As [`Model::reduced`], at any stage.
