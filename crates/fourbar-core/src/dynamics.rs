@@ -162,20 +162,6 @@ impl FourBarModel {
         (tau - bias_coef * theta1d_rad_s * theta1d_rad_s - self.friction_nm(theta1d_rad_s)) / mass
     }
 
-    /// θ̈1 at θ + δ and velocity `v` under `tau`, from `(sin θ, cos θ)` rotated by δ.
-    #[inline(always)]
-    fn stage_acceleration(
-        &self,
-        (s, c): (f64, f64),
-        theta_rad: f64,
-        delta: f64,
-        v: f64,
-        tau: f64,
-    ) -> Result<f64, ModelError> {
-        let (s, c) = rotate(s, c, theta_rad, delta);
-        Ok(self.acceleration(self.mass_and_bias_sc(s, c, theta_rad + delta)?, v, tau))
-    }
-
     /// M̄ and F̄/θ̇1² of the assembled chain.
     #[inline(always)]
     fn mass_and_bias_of(&self, ch: &Chain) -> (f64, f64) {
@@ -231,8 +217,8 @@ impl Model for FourBarModel {
     }
 
     /// One classical RK4 step with the four stages evaluated together: one `sincos` of θ1,
-    /// the stage angles θ + δ (δ = h/2·θ̇1, h/2·θ̇2, h·θ̇3, all small at 1 ms) by angle addition
-    /// ([`rotate`]). Otherwise the arithmetic of [`crate::Integrator::step`]; a property test
+    /// the stage angles by angle addition ([`rotate`]) from the nearest angle already known
+    /// (offsets h/2·θ̇1 and h·θ̇1, then the second-order h²/4·θ̈1 and h²/2·θ̈2). Otherwise the arithmetic of [`crate::Integrator::step`]; a property test
     /// holds the two to round-off.
     #[inline]
     fn step_rk4(
@@ -246,16 +232,28 @@ impl Model for FourBarModel {
             return Err(ModelError::NonFinite);
         }
         let (theta, v1, h) = (theta1_rad, theta1d_rad_s, h_s);
+        let half = 0.5 * h;
         let (s0, c0) = libm::sincos(theta);
-        // Stage k at θ + δ_k: θ̈_k from M̄ and F̄ there.
-        let stage = |delta: f64, v: f64| self.stage_acceleration((s0, c0), theta, delta, v, tau);
-        let a1 = stage(0.0, v1)?;
-        let v2 = v1 + 0.5 * h * a1;
-        let a2 = stage(0.5 * h * v1, v2)?;
-        let v3 = v1 + 0.5 * h * a2;
-        let a3 = stage(0.5 * h * v2, v3)?;
+        // Stages 1 and 2 sit at θ and θ + h/2·θ̇1, known before any acceleration: both
+        // geometries first. Stage 3 is at stage 2's angle plus h/2·(h/2·θ̈1), stage 4 at
+        // θ + h·θ̇1 plus h·(h/2·θ̈2): each rotated from the nearest angle already known.
+        let (d2, d4) = (half * v1, h * v1);
+        let (s2, c2) = rotate(s0, c0, theta, d2);
+        let (s4, c4) = rotate(s0, c0, theta, d4);
+        let mb1 = self.mass_and_bias_sc(s0, c0, theta)?;
+        let mb2 = self.mass_and_bias_sc(s2, c2, theta + d2)?;
+        let a1 = self.acceleration(mb1, v1, tau);
+        let v2 = v1 + half * a1;
+        let a2 = self.acceleration(mb2, v2, tau);
+        let v3 = v1 + half * a2;
+        let (theta3, e3) = (theta + d2, half * (half * a1));
+        let (s3, c3) = rotate(s2, c2, theta3, e3);
+        let a3 = self.acceleration(self.mass_and_bias_sc(s3, c3, theta3 + e3)?, v3, tau);
         let v4 = v1 + h * a3;
-        let a4 = stage(h * v3, v4)?;
+        let (theta4, e4) = (theta + d4, h * (half * a2));
+        let (s4, c4) = rotate(s4, c4, theta4, e4);
+        let a4 = self.acceleration(self.mass_and_bias_sc(s4, c4, theta4 + e4)?, v4, tau);
+        // x + h·(k1/6 + k2/3 + k3/3 + k4/6), summed in the order of Integrator::step.
         let (h6, h3) = (h * (1.0 / 6.0), h * (1.0 / 3.0));
         Ok([
             theta + h6 * v1 + h3 * v2 + h3 * v3 + h6 * v4,
