@@ -149,10 +149,11 @@ proptest! {
         let m = FourBarModel::new(p).unwrap();
         let fused = m.step_rk4(theta1, theta1d, tau, h).unwrap();
         let generic = generic_rk4(&m, [theta1, theta1d], tau, h);
-        // Round-off relative to the sizes in play: the angle and the change of velocity.
-        let dv = (generic[1] - theta1d).abs();
+        // Round-off relative to the sizes in play: the angles and the changes over the step
+        // (near-singular random robots can turn by tens of radians in one 5-ms step).
+        let (dtheta, dv) = ((generic[0] - theta1).abs(), (generic[1] - theta1d).abs());
         prop_assert!(
-            (fused[0] - generic[0]).abs() <= 1e-14 * (1.0 + theta1.abs()),
+            (fused[0] - generic[0]).abs() <= 1e-14 * (1.0 + theta1.abs() + dtheta),
             "θ: fused {} generic {}", fused[0], generic[0]
         );
         prop_assert!(
