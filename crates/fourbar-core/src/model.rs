@@ -92,8 +92,7 @@ pub trait Model {
     /// One classical RK4 step of size `h_s` under the link torque `tau_link_nm` held constant,
     /// from (θ1, θ̇1); returns the new `[θ1, θ̇1]`. The default is the generic
     /// [`crate::plant::step`]; a model may evaluate the four stages together, returning the
-    /// same step up to round-off (the four-bar shares one `sincos` among them: with the
-    /// generic step the thesis scenario took 1.17× the CPU time, benches/README.md).
+    /// same step up to round-off (the four-bar shares one `sincos` among them).
     ///
     /// # Errors
     /// As [`Model::reduced`], at any stage.
