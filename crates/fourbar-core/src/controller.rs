@@ -29,9 +29,10 @@
 //! from the measured θ, θ̇ and the integral (a five-term dot product). The torque limit is
 //! enforced by projection in correction units ([`Controller::norm_optimal_limit`]).
 //!
-//! RAM of the law on top of the rest: 248 B per sample of `N` (the linearised loop 168 B,
-//! the learner's gains and change 56 B, the measured state 24 B): 744 KB at N = 3 000,
-//! 4.1 MB at N = 16 384, whether or not the law is chosen.
+//! RAM of the law on top of the rest: 248 B per sample of the controller's `NO` parameter (the
+//! linearised loop 168 B, the learner's gains and change 56 B, the measured state 24 B):
+//! 744 KB at 3 000, 4.1 MB at 16 384. `NO` defaults to 0, so a controller for the other laws
+//! carries none of it.
 //!
 //! ```
 //! use core::mem::MaybeUninit;
@@ -142,6 +143,14 @@ pub enum ControlError {
         /// Samples the storage holds (`N`).
         capacity: usize,
     },
+    /// The norm-optimal law is configured but the cycle has more samples than its storage
+    /// (the controller's `NO`) holds.
+    NormOptimalTooLong {
+        /// Samples the cycle needs.
+        samples: usize,
+        /// Samples the norm-optimal storage holds (`NO`).
+        capacity: usize,
+    },
     /// A setting out of its range.
     InvalidSetting {
         /// The setting.
@@ -179,6 +188,11 @@ impl fmt::Display for ControlError {
                 f,
                 "the cycle of {cycle_s} s at {period_s} s per sample has {samples} samples; the \
                  learning buffers hold at most {capacity}"
+            ),
+            Self::NormOptimalTooLong { samples, capacity } => write!(
+                f,
+                "the norm-optimal law needs storage for the cycle's {samples} samples; this \
+                 controller holds {capacity} (its `NO` parameter)"
             ),
             Self::InvalidSetting { name, value } => {
                 write!(f, "{name} = {value} is out of range")
@@ -391,8 +405,12 @@ pub struct StepOutput {
 }
 
 /// The controller: computed torque with ILC over cycles of at most `N` samples.
+///
+/// `NO` is the storage of the norm-optimal law, in samples (0 by default: a controller for the
+/// other laws does not carry its 248 B per sample; configuring the law then fails with
+/// [`ControlError::NormOptimalTooLong`]).
 #[derive(Clone, Debug)]
-pub struct Controller<M: Model, const N: usize> {
+pub struct Controller<M: Model, const N: usize, const NO: usize = 0> {
     law: ComputedTorque<M>,
     saturation: Saturation,
     injection: Injection,
@@ -406,10 +424,10 @@ pub struct Controller<M: Model, const N: usize> {
     saturated: usize,
     table: ReferenceTable<N>,
     learner: Learner<N>,
-    norm: NormOptimalStage<N>,
+    norm: NormOptimalStage<NO>,
 }
 
-impl<M: Model, const N: usize> Controller<M, N> {
+impl<M: Model, const N: usize, const NO: usize> Controller<M, N, NO> {
     /// Builds the controller for `settings` around the controller's `model` in `slot`, without
     /// an `N`-sized temporary on the stack.
     ///
@@ -453,8 +471,8 @@ impl<M: Model, const N: usize> Controller<M, N> {
             Learner::<N>::init_in_place(
                 &mut *addr_of_mut!((*p).learner).cast::<MaybeUninit<Learner<N>>>(),
             );
-            NormOptimalStage::<N>::init_in_place(
-                &mut *addr_of_mut!((*p).norm).cast::<MaybeUninit<NormOptimalStage<N>>>(),
+            NormOptimalStage::<NO>::init_in_place(
+                &mut *addr_of_mut!((*p).norm).cast::<MaybeUninit<NormOptimalStage<NO>>>(),
             );
             slot.assume_init_mut()
         };
@@ -462,6 +480,12 @@ impl<M: Model, const N: usize> Controller<M, N> {
         this.table
             .fill(settings.trajectory, settings.period_s, samples);
         if let Some(config) = settings.norm_optimal {
+            if samples > NO {
+                return Err(ControlError::NormOptimalTooLong {
+                    samples,
+                    capacity: NO,
+                });
+            }
             this.linearise()?;
             let mapped = this.norm_optimal_limit();
             let limit = match (config.correction_limit, mapped) {
@@ -576,7 +600,7 @@ impl<M: Model, const N: usize> Controller<M, N> {
     /// The norm-optimal learner and the controller's linearised loop it learns with (`None`
     /// unless the settings chose that law).
     #[must_use]
-    pub fn norm_optimal(&self) -> Option<NormOptimalLoop<'_, N>> {
+    pub fn norm_optimal(&self) -> Option<NormOptimalLoop<'_, NO>> {
         self.norm.active.then(|| NormOptimalLoop {
             learner: &self.norm.learner,
             samples: &self.norm.model[..self.samples],
@@ -1113,7 +1137,7 @@ impl<const N: usize> NormOptimalStage<N> {
 }
 
 #[cfg(feature = "alloc")]
-impl<M: Model, const N: usize> Controller<M, N> {
+impl<M: Model, const N: usize, const NO: usize> Controller<M, N, NO> {
     /// [`Controller::init`] into a heap block of its own.
     ///
     /// # Errors

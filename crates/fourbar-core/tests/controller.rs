@@ -224,6 +224,32 @@ fn a_cycle_that_does_not_fit_or_is_not_whole_is_refused_with_its_numbers() {
 }
 
 #[test]
+fn the_norm_optimal_law_needs_its_storage() {
+    let mut s = ControllerSettings::thesis();
+    s.norm_optimal = Some(ilc::NormOptimalConfig::DEFAULT);
+    // The default third parameter: no storage for the law.
+    let slot = Box::leak(Box::<Controller<FourBarModel, N>>::new_uninit());
+    let e = Controller::init(slot, FourBarModel::thesis(), &s).unwrap_err();
+    assert_eq!(
+        e,
+        ControlError::NormOptimalTooLong {
+            samples: 3000,
+            capacity: 0
+        }
+    );
+    assert!(e.to_string().contains("holds 0"), "{e}");
+    let slot = Box::leak(Box::<Controller<FourBarModel, N, 2999>>::new_uninit());
+    let e = Controller::init(slot, FourBarModel::thesis(), &s).unwrap_err();
+    assert!(
+        matches!(e, ControlError::NormOptimalTooLong { capacity: 2999, .. }),
+        "{e:?}"
+    );
+    let slot = Box::leak(Box::<Controller<FourBarModel, N, N>>::new_uninit());
+    let c = Controller::init(slot, FourBarModel::thesis(), &s).unwrap();
+    assert!(c.norm_optimal().is_some());
+}
+
+#[test]
 fn a_model_error_leaves_the_integral_unchanged() {
     let c = controller(&ControllerSettings::thesis());
     c.set_integral(0.1);
@@ -246,10 +272,11 @@ fn a_full_rotation_cycle_advances_the_desired_angle_by_a_turn() {
 
 #[test]
 fn size_is_the_buffers_plus_a_few_hundred_bytes() {
-    // Ten cycle buffers of N doubles (seven in the learner, three in the reference table),
-    // plus the norm-optimal law's 248 B per sample (linearised loop 168, gains and change 56,
-    // measured state 24).
-    let per_sample = 10 * 8 + 248;
+    // Ten cycle buffers of N doubles (seven in the learner, three in the reference table).
+    let per_sample = 10 * 8;
+    // The norm-optimal law's storage, per sample of the third parameter: linearised loop 168,
+    // gains and change 56, measured state 24.
+    let per_norm_optimal_sample = 248;
     let size = core::mem::size_of::<Controller<FourBarModel, N>>();
     let buffers = per_sample * N;
     println!("Controller<FourBarModel, {N}>: {size} B");
@@ -259,6 +286,10 @@ fn size_is_the_buffers_plus_a_few_hundred_bytes() {
     assert_eq!(
         core::mem::size_of::<Controller<FourBarModel, 16_384>>() - size,
         per_sample * (16_384 - N)
+    );
+    assert_eq!(
+        core::mem::size_of::<Controller<FourBarModel, N, N>>() - size,
+        per_norm_optimal_sample * N
     );
     let _ = FourBarModel::thesis().transmission_ratio();
 }

@@ -60,11 +60,12 @@ impl<M: Model> Model for ScaledModel<M> {
 }
 
 /// Largest cycle the learning buffers hold, samples (16 384: the thesis's 3-s cycle at 4 kHz
-/// is 12 000, 16.4 s fit at 1 kHz). The controller is about 1.3 MB at this size, on the heap.
+/// is 12 000, 16.4 s fit at 1 kHz). The controller is about 5.4 MB at this size with the
+/// norm-optimal law's storage, on the heap.
 pub const MAX_CYCLE_SAMPLES: usize = 16_384;
 
-/// The controller the application runs.
-pub type Controller<M> = fourbar_core::Controller<M, MAX_CYCLE_SAMPLES>;
+/// The controller the application runs: every law, cycles up to [`MAX_CYCLE_SAMPLES`].
+pub type Controller<M> = fourbar_core::Controller<M, MAX_CYCLE_SAMPLES, MAX_CYCLE_SAMPLES>;
 
 /// The learner the controller uses.
 pub type Learner = ilc::Learner<MAX_CYCLE_SAMPLES>;

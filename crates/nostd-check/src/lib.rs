@@ -4,10 +4,12 @@
 //! dependency, the two `panic_impl` lang items collide; if `alloc` does, linking demands a
 //! global allocator. Either way this crate stops building, and the test command fails.
 //!
-//! The two controllers live in `static`s of uninitialised memory (`.bss`: RAM, no flash), as
-//! firmware would keep them; their sizes (`FOURBAR_CONTROLLER_3000`, `FOURBAR_CONTROLLER_16384`
-//! in the symbol table) are the static RAM the controller needs for 3 000 and 16 384 samples
-//! per cycle. `scripts/test` prints them.
+//! The controllers live in `static`s of uninitialised memory (`.bss`: RAM, no flash), as
+//! firmware would keep them; their sizes in the symbol table are the static RAM the
+//! controller needs for 3 000 and 16 384 samples per cycle: `FOURBAR_CONTROLLER_3000` and
+//! `FOURBAR_CONTROLLER_16384` with the default law (P-type with a zero-phase Q filter), and
+//! `FOURBAR_CONTROLLER_NORM_OPTIMAL_3000` / `_16384` able to run the norm-optimal law too.
+//! `scripts/test` prints them.
 //!
 //! Build it alone (`cargo build -p nostd-check --profile nostd`): in a whole-workspace build,
 //! Cargo unifies features with the std crates and the proof would not be about these crates.
@@ -22,7 +24,7 @@ use fourbar_core::controller::{Controller, ControllerSettings};
 use fourbar_core::integrate::Integrator;
 use fourbar_core::plant::Plant;
 use fourbar_core::{FourBarModel, Model};
-use ilc::{Injection, LawConfig, QFilter};
+use ilc::{Injection, LawConfig, NormOptimalConfig, QFilter};
 
 #[panic_handler]
 fn panic(_info: &PanicInfo<'_>) -> ! {
@@ -38,6 +40,17 @@ static mut FOURBAR_CONTROLLER_3000: MaybeUninit<Controller<FourBarModel, 3000>> 
 #[unsafe(no_mangle)]
 static mut FOURBAR_CONTROLLER_16384: MaybeUninit<Controller<FourBarModel, 16_384>> =
     MaybeUninit::uninit();
+
+/// The thesis cycle at 1 kHz, with the norm-optimal law's storage.
+#[unsafe(no_mangle)]
+static mut FOURBAR_CONTROLLER_NORM_OPTIMAL_3000: MaybeUninit<Controller<FourBarModel, 3000, 3000>> =
+    MaybeUninit::uninit();
+
+/// 16 384 samples per cycle, with the norm-optimal law's storage.
+#[unsafe(no_mangle)]
+static mut FOURBAR_CONTROLLER_NORM_OPTIMAL_16384: MaybeUninit<
+    Controller<FourBarModel, 16_384, 16_384>,
+> = MaybeUninit::uninit();
 
 /// The plant the proof's controller drives (the firmware would read an encoder instead).
 static mut PLANT: MaybeUninit<Plant<FourBarModel>> = MaybeUninit::uninit();
@@ -57,16 +70,27 @@ fn settings(period_s: f64) -> ControllerSettings {
     s
 }
 
+/// The norm-optimal law with its default weights, the rest as [`settings`].
+fn norm_optimal_settings(period_s: f64) -> ControllerSettings {
+    let mut s = settings(period_s);
+    s.ilc.injection = Injection::SerialPosition;
+    s.norm_optimal = Some(NormOptimalConfig::DEFAULT);
+    s.norm_optimal_feedback = true;
+    s
+}
+
 /// Builds both controllers in their statics and the simulated plant. Returns 0, or −1 if a
 /// controller refused its settings. Call once, before [`fourbar_nostd_step`].
 #[unsafe(no_mangle)]
 pub extern "C" fn fourbar_nostd_init() -> i32 {
     let model = FourBarModel::thesis();
     // SAFETY: single-threaded firmware-style use; nothing else references these statics.
-    let (small, large, plant) = unsafe {
+    let (small, large, norm_small, norm_large, plant) = unsafe {
         (
             &mut *addr_of_mut!(FOURBAR_CONTROLLER_3000),
             &mut *addr_of_mut!(FOURBAR_CONTROLLER_16384),
+            &mut *addr_of_mut!(FOURBAR_CONTROLLER_NORM_OPTIMAL_3000),
+            &mut *addr_of_mut!(FOURBAR_CONTROLLER_NORM_OPTIMAL_16384),
             &mut *addr_of_mut!(PLANT),
         )
     };
@@ -74,7 +98,13 @@ pub extern "C" fn fourbar_nostd_init() -> i32 {
     let ok_small = Controller::init(small, model, &settings(1e-3)).is_ok();
     // The thesis cycle at 4 kHz: 12 000 samples.
     let ok_large = Controller::init(large, model, &settings(0.25e-3)).is_ok();
-    if ok_small && ok_large { 0 } else { -1 }
+    let ok_norm = Controller::init(norm_small, model, &norm_optimal_settings(1e-3)).is_ok()
+        && Controller::init(norm_large, model, &norm_optimal_settings(0.25e-3)).is_ok();
+    if ok_small && ok_large && ok_norm {
+        0
+    } else {
+        -1
+    }
 }
 
 /// One 1-kHz controller step at sample `i` of the thesis cycle on the simulated plant, with
@@ -85,6 +115,20 @@ pub extern "C" fn fourbar_nostd_step(i: usize) -> i16 {
     step(i).unwrap_or(i16::MIN)
 }
 
+/// The same with the norm-optimal controller (`FOURBAR_CONTROLLER_NORM_OPTIMAL_3000`) on the
+/// same plant: links the law's between-cycle update.
+#[unsafe(no_mangle)]
+pub extern "C" fn fourbar_nostd_step_norm_optimal(i: usize) -> i16 {
+    // SAFETY: single-threaded use after `fourbar_nostd_init`, which initialised both.
+    let (c, plant) = unsafe {
+        (
+            (*addr_of_mut!(FOURBAR_CONTROLLER_NORM_OPTIMAL_3000)).assume_init_mut(),
+            (*addr_of_mut!(PLANT)).assume_init_mut(),
+        )
+    };
+    step_on(c, plant, i).unwrap_or(i16::MIN)
+}
+
 fn step(i: usize) -> Option<i16> {
     // SAFETY: single-threaded use after `fourbar_nostd_init`, which initialised both.
     let (c, plant) = unsafe {
@@ -93,6 +137,14 @@ fn step(i: usize) -> Option<i16> {
             (*addr_of_mut!(PLANT)).assume_init_mut(),
         )
     };
+    step_on(c, plant, i)
+}
+
+fn step_on<const N: usize, const NO: usize>(
+    c: &mut Controller<FourBarModel, N, NO>,
+    plant: &mut Plant<FourBarModel>,
+    i: usize,
+) -> Option<i16> {
     let out = c.step(i, plant.theta1_rad, plant.theta1d_rad_s).ok()?;
     plant.step(out.tau_link_nm, c.period_s()).ok()?;
     if i + 1 == c.samples_per_cycle() {
