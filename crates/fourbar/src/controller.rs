@@ -123,7 +123,7 @@ pub fn build<M: Model>(model: M, cfg: &Config) -> Result<Box<Controller<M>>, Err
 pub fn control_error(e: &ControlError) -> Error {
     let field = match e {
         ControlError::CycleNotWhole { .. } => "simulation.period_s",
-        ControlError::CycleTooLong { .. } => "trajectory",
+        ControlError::CycleTooLong { .. } | ControlError::NormOptimalTooLong { .. } => "trajectory",
         ControlError::InvalidSetting { name, .. } => match *name {
             "period_s" => "simulation.period_s",
             "torque_limit_link_nm" => "controller.torque_limit_link_nm",
