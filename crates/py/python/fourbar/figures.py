@@ -71,6 +71,10 @@ def write_figures(outdir: Path, iterations: int = 200, jobs: int = 2) -> List[Pa
     written: List[Path] = []
 
     def save(fig: Any, name: str) -> None:
+        engine = fig.get_layout_engine()
+        if engine is not None:
+            # Room below the axes for the caption (constrained layout would fill it).
+            engine.set(rect=(0.0, 0.04, 1.0, 0.96))
         fig.text(0.99, 0.005, READING, ha="right", va="bottom", fontsize=7, color="0.4")
         path = outdir / f"{name}.png"
         fig.savefig(path, dpi=120)
