@@ -5,6 +5,8 @@
 
 use std::fmt;
 
+use hdrhistogram::Histogram;
+
 use rustix::io::Errno;
 use rustix::mm::{MlockAllFlags, mlockall};
 use rustix::thread::{ClockId, CpuSet, clock_nanosleep_absolute, sched_setaffinity};
@@ -123,13 +125,12 @@ pub fn setup_realtime(priority: Option<i32>, cpu: Option<usize>, lock_memory: bo
     setup
 }
 
-/// Exact wake-latency distribution at 1 µs resolution up to 50 ms (above: counted, max kept).
-/// Allocated once before the loop; [`LatencyStats::record`] is constant time.
+/// Wake-latency distribution: an HdrHistogram (3 significant digits from 1 ns to 100 s),
+/// allocated once before the loop; [`LatencyStats::record`] is constant time and allocates
+/// nothing.
 #[derive(Debug, Clone)]
 pub struct LatencyStats {
-    counts: Vec<u32>,
-    above: u64,
-    cycles: u64,
+    hist: Histogram<u64>,
     max_ns: i64,
     min_ns: i64,
     overruns: u64,
@@ -140,7 +141,7 @@ pub struct LatencyStats {
 pub struct LatencySummary {
     /// Cycles measured.
     pub cycles: u64,
-    /// Median wake latency, ns (1 µs resolution).
+    /// Median wake latency, ns (three significant digits).
     pub p50_ns: i64,
     /// 99th percentile, ns.
     pub p99_ns: i64,
@@ -172,9 +173,6 @@ impl fmt::Display for LatencySummary {
     }
 }
 
-const BUCKET_NS: i64 = 1000;
-const BUCKETS: usize = 50_000;
-
 impl Default for LatencyStats {
     fn default() -> Self {
         Self::new()
@@ -185,63 +183,48 @@ impl LatencyStats {
     /// Empty statistics.
     #[must_use]
     pub fn new() -> Self {
+        // Constant bounds within what hdrhistogram accepts (low >= 1, high >= 2 low, <= 5 digits).
+        #[allow(clippy::expect_used)]
+        let hist = Histogram::new_with_bounds(1, 100 * NS_PER_S, 3).expect("valid bounds");
         Self {
-            counts: vec![0; BUCKETS],
-            above: 0,
-            cycles: 0,
+            hist,
             max_ns: i64::MIN,
             min_ns: i64::MAX,
             overruns: 0,
         }
     }
 
-    /// Counts one cycle.
+    /// Counts one cycle. Early wake-ups (negative latencies) count as 0 in the quantiles; the
+    /// minimum keeps their value. Latencies past 100 s count as 100 s.
     pub fn record(&mut self, latency_ns: i64, overrun: bool) {
-        self.cycles += 1;
         self.max_ns = self.max_ns.max(latency_ns);
         self.min_ns = self.min_ns.min(latency_ns);
         self.overruns += u64::from(overrun);
-        // Early wake-ups (negative) count in bucket 0.
-        #[allow(clippy::cast_sign_loss, clippy::cast_possible_truncation)]
-        let k = (latency_ns.max(0) / BUCKET_NS) as usize;
-        match self.counts.get_mut(k) {
-            Some(c) => *c = c.saturating_add(1),
-            None => self.above += 1,
-        }
+        self.hist
+            .saturating_record(u64::try_from(latency_ns).unwrap_or(0));
     }
 
-    /// The latency below which a fraction `q` of the cycles fall, ns (upper bucket edge).
+    /// The latency below which a fraction `q` of the cycles fall, ns (the histogram's highest
+    /// value equivalent to it, at most the largest seen; 0 without cycles).
     #[must_use]
     pub fn quantile_ns(&self, q: f64) -> i64 {
-        if self.cycles == 0 {
+        if self.hist.is_empty() {
             return 0;
         }
-        #[allow(
-            clippy::cast_precision_loss,
-            clippy::cast_sign_loss,
-            clippy::cast_possible_truncation
-        )]
-        let rank = ((q.clamp(0.0, 1.0) * self.cycles as f64).ceil() as u64).max(1);
-        let mut seen = 0u64;
-        for (k, &c) in self.counts.iter().enumerate() {
-            seen += u64::from(c);
-            if seen >= rank {
-                #[allow(clippy::cast_possible_wrap)]
-                return ((k as i64 + 1) * BUCKET_NS).min(self.max_ns.max(0));
-            }
-        }
-        self.max_ns
+        let v = i64::try_from(self.hist.value_at_quantile(q.clamp(0.0, 1.0))).unwrap_or(i64::MAX);
+        v.min(self.max_ns.max(0))
     }
 
     /// p50 / p99 / max / overruns.
     #[must_use]
     pub fn summary(&self) -> LatencySummary {
+        let empty = self.hist.is_empty();
         LatencySummary {
-            cycles: self.cycles,
+            cycles: self.hist.len(),
             p50_ns: self.quantile_ns(0.5),
             p99_ns: self.quantile_ns(0.99),
-            max_ns: if self.cycles == 0 { 0 } else { self.max_ns },
-            min_ns: if self.cycles == 0 { 0 } else { self.min_ns },
+            max_ns: if empty { 0 } else { self.max_ns },
+            min_ns: if empty { 0 } else { self.min_ns },
             overruns: self.overruns,
         }
     }
@@ -259,12 +242,17 @@ mod tests {
         for k in 0..100 {
             s.record(k * 1000 + 500, k == 99);
         }
+        s.record(-3_000, false);
         let m = s.summary();
-        assert_eq!(m.cycles, 100);
-        assert_eq!(m.p50_ns, 50_000); // 50th value is 49.5 µs, in bucket [49, 50) µs
-        assert_eq!(m.p99_ns, 99_000);
+        assert_eq!(m.cycles, 101);
+        // 101 values: -3 (counted as 0), 0.5, 1.5, ..., 99.5 µs. The 51st is 49.5 µs, the
+        // 100th 98.5 µs; three significant digits resolve 0.1 % of them.
+        assert!((49_500..=49_550).contains(&m.p50_ns), "{}", m.p50_ns);
+        assert!((98_500..=98_600).contains(&m.p99_ns), "{}", m.p99_ns);
         assert_eq!(m.max_ns, 99_500);
+        assert_eq!(m.min_ns, -3_000);
         assert_eq!(m.overruns, 1);
+        assert_eq!(LatencyStats::new().summary(), LatencySummary::default());
     }
 
     #[test]
