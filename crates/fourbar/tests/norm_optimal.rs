@@ -3,7 +3,9 @@
 //! continuous operation, serial position injection with the current-cycle feedback form.
 //!
 //! - perturbed model (+0.001 kg·m² on I1) with r = 1e-4: RMS and max |e| ≥ 10⁴× below the
-//!   first cycle's within 5 iterations; RMS non-increasing and no growth over 1 000;
+//!   first cycle's within 5 iterations (the default r = 1e-3 gives 5.4e4x and 6.9e3x);
+//!   RMS non-increasing and no growth over 1 000; 10⁶× within 20 is not reached (ignored
+//!   test, docs/ilc.md), its RMS half is with a reset between cycles;
 //! - controller inertia ×0.5 and ×1.5 with the default weights: ≥ 10³× within 10
 //!   iterations, RMS non-increasing;
 //! - the plant-effects example (friction, encoder, noise) with the default weights: the
@@ -67,9 +69,9 @@ fn perturbed_model_cuts_rms_and_max_1e4x_within_5_iterations() {
 }
 
 #[test]
-#[ignore = "not reached: measured 4.4e5x (RMS) and 3.7e4x (max) at iteration 20 with r = 1e-4; \
-            the residual sits at the first samples of each cycle (see the module doc of \
-            fourbar_core::controller)"]
+#[ignore = "not reached (docs/ilc.md, norm-optimal targets): measured 4.4e5x (RMS) and 3.7e4x \
+            (max) at iteration 20 with r = 1e-4; the max sits at samples 0-2, inherited from \
+            the previous cycle's last samples, which the law barely reaches; r = 1e-5 diverges"]
 fn perturbed_model_cuts_rms_and_max_1e6x_within_20_iterations() {
     let mut cfg = norm_optimal(20);
     cfg.ilc.change_weight = 1e-4;
@@ -79,6 +81,20 @@ fn perturbed_model_cuts_rms_and_max_1e6x_within_20_iterations() {
         r >= 1e6 && x >= 1e6,
         "RMS {r:.3e}x, max {x:.3e}x at iteration 20"
     );
+}
+
+/// The RMS half of the 10⁶× target, with a reset to the initial setpoint between cycles (the
+/// cycle then starts on the reference instead of inheriting the previous cycle's end). The
+/// max still misses it (measured 2.5e5x): it sits at the last two samples of the cycle.
+#[test]
+fn with_reset_between_cycles_the_rms_falls_1e6x_within_20_iterations() {
+    let mut cfg = norm_optimal(20);
+    cfg.ilc.change_weight = 1e-4;
+    cfg.simulation.operation = fourbar::config::Operation::Reset;
+    let m = metrics(&cfg);
+    let (r, _) = reduction(&m, 20);
+    assert!(r >= 1e6, "RMS {r:.3e}x at iteration 20");
+    assert!(worst_step(&m) <= 1.0, "RMS grew: {}", worst_step(&m));
 }
 
 #[test]
