@@ -164,17 +164,28 @@ fn reproduce_prints_one_row_per_thesis_case_and_writes_the_file() {
     let stdout = String::from_utf8(out.stdout).unwrap();
     let md = std::fs::read_to_string(&p).unwrap();
     assert!(stdout.contains(&md));
-    let rows: Vec<&str> = md
-        .lines()
-        .filter(|l| l.starts_with("| ") && !l.starts_with("| case"))
-        .collect();
-    assert_eq!(rows.len(), 5, "{md}");
-    assert!(rows[0].contains("CT alone, exact model"));
-    assert!(rows[4].contains("PD-type kp = kd = 0.2"));
-    // Every row has the same number of cells as the header (no stray `|` in a cell).
+    let (thesis, beyond) = md.split_once("Beyond the thesis").unwrap();
+    let rows = |t: &'static str, text: &str| -> Vec<String> {
+        text.lines()
+            .filter(|l| l.starts_with("| ") && !l.starts_with(t))
+            .map(str::to_owned)
+            .collect()
+    };
     let cells = |l: &str| l.matches('|').count();
-    let header = md.lines().find(|l| l.starts_with("| case")).unwrap();
-    assert!(rows.iter().all(|r| cells(r) == cells(header)), "{md}");
+    let thesis_rows = rows("| case", thesis);
+    assert_eq!(thesis_rows.len(), 5, "{md}");
+    assert!(thesis_rows[0].contains("CT alone, exact model"));
+    assert!(thesis_rows[4].contains("PD-type kp = kd = 0.2"));
+    // Every row has the same number of cells as its header (no stray `|` in a cell).
+    let header = thesis.lines().find(|l| l.starts_with("| case")).unwrap();
+    assert!(thesis_rows.iter().all(|r| cells(r) == cells(header)), "{md}");
+    // Four laws, three controller models each.
+    let beyond_rows = rows("| law", beyond);
+    assert_eq!(beyond_rows.len(), 12, "{md}");
+    let header = beyond.lines().find(|l| l.starts_with("| law")).unwrap();
+    assert!(beyond_rows.iter().all(|r| cells(r) == cells(header)), "{md}");
+    assert!(beyond_rows[0].starts_with("| thesis P (kp 0.05) | I1 + 0.001"));
+    assert!(beyond_rows[11].starts_with("| norm-optimal | inertia +50 %"));
     assert!(md.contains("SerialPosition") && md.contains("Rk8") && md.contains("Continuous"));
 }
 

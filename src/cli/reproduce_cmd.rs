@@ -1,4 +1,5 @@
-//! `fourbar reproduce`: the thesis's chapter-5 cases as a markdown table.
+//! `fourbar reproduce`: the thesis's chapter-5 cases as a markdown table, then the "beyond the
+//! thesis" comparison of learning laws.
 
 use std::path::PathBuf;
 
@@ -8,7 +9,7 @@ use fourbar_core::Integrator;
 use super::parse_enum;
 use fourbar::config::{Derivative, Injection, Operation, Timing};
 use fourbar::error::Error;
-use fourbar::reproduce::{Choices, markdown, run_all};
+use fourbar::reproduce::{Choices, beyond_markdown, markdown, run_all, run_beyond};
 
 /// Arguments of `fourbar reproduce`. The defaults are the stated choices; the flags exist to
 /// show how each unstated choice changes the verdicts, not to tune them.
@@ -17,7 +18,7 @@ pub struct ReproduceArgs {
     /// Base configuration (robot, trajectory, controller); the cases set the rest.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Iterations per case (the thesis: 200).
+    /// Iterations per case, in both tables (the thesis: 200).
     #[arg(long)]
     pub iterations: Option<u32>,
     /// Injection: serial_position (default), serial_full or parallel_torque.
@@ -35,7 +36,10 @@ pub struct ReproduceArgs {
     /// Operation (default continuous).
     #[arg(long, value_parser = parse_enum::<Operation>)]
     pub operation: Option<Operation>,
-    /// Also write the markdown table to this file.
+    /// Only the thesis's cases (skip the "beyond the thesis" table).
+    #[arg(long)]
+    pub thesis_only: bool,
+    /// Also write the markdown tables to this file.
     #[arg(long, value_name = "FILE")]
     pub output: Option<PathBuf>,
 }
@@ -59,7 +63,12 @@ pub fn run(args: &ReproduceArgs) -> Result<(), Error> {
         iterations: args.iterations.unwrap_or(d.iterations),
     };
     let results = run_all(&base, &choices)?;
-    let text = markdown(&results, &choices);
+    let mut text = markdown(&results, &choices);
+    if !args.thesis_only {
+        let beyond = run_beyond(&base, choices.iterations)?;
+        text.push('\n');
+        text.push_str(&beyond_markdown(&beyond, &base, choices.iterations));
+    }
     super::out(&text)?;
     if let Some(path) = &args.output {
         super::write_file(path, &text)?;
