@@ -95,6 +95,8 @@ fn round_trip_exact_values() {
             overrun: c == 7,
             // Present in DC mode only: both forms must survive the round trip.
             sync0_offset_ns: (c % 2 == 0).then_some(250_000 + c),
+            learning_update_ns: (c == 9).then_some(180_000),
+            learning_update_late: (c == 9).then_some(false),
         })
         .collect();
     let mut hist = JitterHistogram::new(1_000);
@@ -334,6 +336,8 @@ fn schemas_list_exactly_the_serialized_fields() {
     // (schema, a record with every optional field present, the default record)
     let timing_full = TimingRecord {
         sync0_offset_ns: Some(1),
+        learning_update_ns: Some(1),
+        learning_update_late: Some(true),
         ..TimingRecord::default()
     };
     let cases = [

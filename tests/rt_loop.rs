@@ -321,6 +321,57 @@ fn realtime_sim_run_reports_jitter() {
     });
 }
 
+/// The between-cycle update runs on the control thread after each cycle's last step: every
+/// one is timed, its duration and whether it overran the next deadline go with that step's
+/// timing record, and the summary counts them (no timing claims: the machine is shared).
+#[test]
+fn realtime_run_times_every_learning_update() {
+    small_stack(|| {
+        let mut cfg = thesis(2);
+        cfg.trajectory.dwell_s = 0.1;
+        cfg.trajectory.move_s = 0.1;
+        cfg.ilc.law = fourbar::config::LawKind::NormOptimal;
+        cfg.ilc.injection = fourbar::config::Injection::SerialPosition;
+        let path = std::env::temp_dir().join(format!("fourbar-rt-upd-{}.mcap", std::process::id()));
+        let (logger, mut tx) = Logger::create(&path, "", &RunInfo::new("test")).unwrap();
+        let mut d = SimDrive::new(&cfg, None).unwrap();
+        let s = run_loop(
+            &cfg,
+            controller_for(&cfg).unwrap(),
+            &mut d,
+            &RtOptions::default(),
+            Some(&mut tx),
+            None,
+        )
+        .unwrap();
+        logger.finish().unwrap();
+        let log = read::read_log(&path, &read::ReadOptions::default()).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(s.cycles, 1200);
+        assert_eq!(s.learning_updates.count, 2, "{s}");
+        assert!(s.learning_updates.max_ns > 0, "{s}");
+        assert_eq!(log.timing.len(), 1200);
+        let timed: Vec<_> = log
+            .timing
+            .iter()
+            .filter(|t| t.learning_update_ns.is_some())
+            .collect();
+        assert_eq!(
+            timed.iter().map(|t| t.cycle).collect::<Vec<_>>(),
+            vec![599, 1199]
+        );
+        assert!(timed.iter().all(|t| t.learning_update_late.is_some()));
+        let total: u64 = timed.iter().filter_map(|t| t.learning_update_ns).sum();
+        assert_eq!(total, s.learning_updates.total_ns);
+        let late = timed
+            .iter()
+            .filter(|t| t.learning_update_late == Some(true))
+            .count() as u64;
+        assert_eq!(late, s.learning_updates.late);
+        assert!(s.to_string().contains("learning updates: 2"), "{s}");
+    });
+}
+
 /// `--ethercat-config FILE`: every field optional, unknown keys refused.
 #[test]
 fn master_config_file_parses_and_refuses_unknown_keys() {

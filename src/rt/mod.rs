@@ -330,6 +330,53 @@ pub struct RtSummary {
     pub drive_safe: bool,
     /// Log records dropped because the queue was full.
     pub log_dropped: u64,
+    /// The between-cycle learning updates, timed on the control thread.
+    pub learning_updates: UpdateTiming,
+}
+
+/// Durations of the between-cycle learning updates ([`Controller::end_cycle`]) on the control
+/// thread, and how many ended after the next step's deadline.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct UpdateTiming {
+    /// Updates run.
+    pub count: u64,
+    /// Longest, ns.
+    pub max_ns: u64,
+    /// Sum of all, ns (mean = total / count).
+    pub total_ns: u64,
+    /// Updates that ended after the next step's deadline (real-time only): that step ran late.
+    pub late: u64,
+}
+
+impl UpdateTiming {
+    fn record(&mut self, duration_ns: u64, late: bool) {
+        self.count += 1;
+        self.max_ns = self.max_ns.max(duration_ns);
+        self.total_ns = self.total_ns.saturating_add(duration_ns);
+        self.late += u64::from(late);
+    }
+}
+
+impl fmt::Display for UpdateTiming {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        #[allow(clippy::cast_precision_loss)]
+        let mean_ns = if self.count == 0 {
+            0.0
+        } else {
+            self.total_ns as f64 / self.count as f64
+        };
+        #[allow(clippy::cast_precision_loss)]
+        let max_us = self.max_ns as f64 / 1e3;
+        write!(
+            f,
+            "learning updates: {}, mean {:.1} µs, max {:.1} µs; {} late (ended after the next \
+             step's deadline)",
+            self.count,
+            mean_ns / 1e3,
+            max_us,
+            self.late
+        )
+    }
 }
 
 impl fmt::Display for RtSummary {
@@ -364,6 +411,7 @@ impl fmt::Display for RtSummary {
                 us(o.max_ns)
             )?;
         }
+        writeln!(f, "{}", self.learning_updates)?;
         if self.log_dropped > 0 {
             writeln!(f, "log records dropped (queue full): {}", self.log_dropped)?;
         }
@@ -435,6 +483,9 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
     let mut stop_reason: Option<DriveError> = None;
     let mut model_failure: Option<Error> = None;
     let mut interrupted = false;
+    let mut updates = UpdateTiming::default();
+    // The timing record of a cycle's last step waits for the update that follows it.
+    let mut last_timing: Option<TimingRecord> = None;
     let t0 = now_ns() + period_ns;
     let mut deadline = t0;
 
@@ -513,14 +564,21 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
                     });
                 }
                 if opts.log_timing && opts.realtime {
-                    tx.send(TimingRecord {
+                    let record = TimingRecord {
                         t_ns,
                         cycle,
                         wake_latency_ns: latency_ns,
                         compute_ns: done - woke,
                         overrun,
                         sync0_offset_ns: m.dc.map(|d| d.sync0_offset_ns),
-                    });
+                        learning_update_ns: None,
+                        learning_update_late: None,
+                    };
+                    if i + 1 == n {
+                        last_timing = Some(record);
+                    } else {
+                        tx.send(record);
+                    }
                 }
             }
             if opts.realtime {
@@ -543,7 +601,22 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
             }
             cycle += 1;
         }
-        let summary = match ctrl.end_cycle() {
+        // The update runs here, on the control thread, in the slack between the last step
+        // (its torque is already computed and goes out with the next frame) and the next
+        // deadline, which stays where it is: an update that overruns it is counted as late
+        // and the next step runs as soon as it ends (docs/embedded.md).
+        let update_start = now_ns();
+        let ended = ctrl.end_cycle();
+        let update_end = now_ns();
+        let update_ns = update_end - update_start;
+        let late = opts.realtime && update_end > deadline;
+        updates.record(update_ns, late);
+        if let (Some(mut record), Some(tx)) = (last_timing.take(), log.as_deref_mut()) {
+            record.learning_update_ns = Some(update_ns);
+            record.learning_update_late = Some(late);
+            tx.send(record);
+        }
+        let summary = match ended {
             Ok(s) => s,
             Err(e) => {
                 model_failure = Some(e.into());
@@ -598,5 +671,6 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
         drive_report,
         drive_safe,
         log_dropped: log.map_or(0, |tx| tx.dropped()),
+        learning_updates: updates,
     })
 }

@@ -178,6 +178,15 @@ pub struct TimingRecord {
     /// to a typed decoder do not accept a nullable type.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sync0_offset_ns: Option<u64>,
+    /// On a cycle's last sample: how long the between-cycle learning update that followed
+    /// this step took on the control thread, ns; absent on every other sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learning_update_ns: Option<u64>,
+    /// On a cycle's last sample: whether that update ended after the next step's deadline
+    /// (the next step then ran late by the excess, seen as its wake latency); absent on every
+    /// other sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learning_update_late: Option<bool>,
 }
 
 /// Number of buckets in a [`JitterHistogram`].
@@ -346,7 +355,9 @@ pub const SCHEMA_TIMING: &str = r#"{
     "wake_latency_ns": {"type": "integer", "description": "actual minus scheduled wake-up, ns"},
     "compute_ns": {"type": "integer", "description": "time computing the cycle, ns"},
     "overrun": {"type": "boolean", "description": "the cycle missed its deadline"},
-    "sync0_offset_ns": {"type": "integer", "description": "time from the drive's SYNC0 pulse to this cycle's frame, ns (absent without distributed clocks)"}
+    "sync0_offset_ns": {"type": "integer", "description": "time from the drive's SYNC0 pulse to this cycle's frame, ns (absent without distributed clocks)"},
+    "learning_update_ns": {"type": "integer", "description": "on a cycle's last sample: duration of the between-cycle learning update that followed, ns"},
+    "learning_update_late": {"type": "boolean", "description": "on a cycle's last sample: the update ended after the next step's deadline"}
   },
   "required": ["t_ns", "cycle", "wake_latency_ns", "compute_ns", "overrun"]
 }"#;

@@ -111,6 +111,8 @@ pub fn run_with(
             compute_ns: u64::try_from(woke.elapsed().as_nanos()).unwrap_or(u64::MAX),
             overrun: latency > period,
             sync0_offset_ns: None,
+            learning_update_ns: None,
+            learning_update_late: None,
         });
         k += 1;
     }
