@@ -142,6 +142,76 @@ fn ethercat_in_process_matches_the_pure_simulation_within_quantisation() {
     });
 }
 
+/// The norm-optimal law through EtherCAT to the in-process virtual drive learns as it does
+/// against the simulated drive that quantises like it (encoder counts, counts/s, torque per
+/// mille): the same iterations, within one count on the RMS; and both fall to the floor the
+/// encoder's quantisation leaves.
+#[test]
+fn norm_optimal_over_ethercat_learns_as_in_simulation_down_to_the_quantisation_floor() {
+    small_stack(|| {
+        let mut cfg = thesis(5);
+        cfg.ilc.law = fourbar::config::LawKind::NormOptimal;
+        cfg.ilc.injection = fourbar::config::Injection::SerialPosition;
+        // A 1.2-s cycle: unoptimised, the update of a 3 000-sample cycle takes ~85 ms on the
+        // control thread (measured), close to the drive's 100-ms sync-manager watchdog.
+        cfg.trajectory.dwell_s = 0.1;
+        cfg.trajectory.move_s = 0.4;
+        // Built (and its loop linearised) before the bus runs, as `fourbar run` does: the
+        // drive's sync-manager watchdog does not wait for it.
+        let ctrl = controller_for(&cfg).unwrap();
+        let (master, handle) = start_virtual(&cfg, lockstep_master(), None, 0.0).unwrap();
+        let units = *master.units();
+        let q = units.position_quantum_rad();
+        let mut d = EthercatDrive::new(master);
+        let ec = run_loop(
+            &cfg,
+            ctrl,
+            &mut d,
+            &fast(),
+            None,
+            None,
+        )
+        .unwrap();
+        handle.stop();
+        assert!(ec.stop_reason.is_none(), "{ec}");
+        let mut sim = SimDrive::new(&cfg, Some(units)).unwrap();
+        let quantised = run_loop(
+            &cfg,
+            controller_for(&cfg).unwrap(),
+            &mut sim,
+            &fast(),
+            None,
+            None,
+        )
+        .unwrap();
+        let pure = sim_loop(&cfg);
+        for ((e, s), p) in ec.iterations.iter().zip(&quantised.iterations).zip(&pure.iterations) {
+            eprintln!(
+                "iteration {}: EtherCAT {:.4e} / {:.4e}, quantised sim {:.4e} / {:.4e}, pure {:.4e} / {:.4e} (q/sqrt12 {:.3e})",
+                e.iteration, e.rms_rad, e.max_abs_rad, s.rms_rad, s.max_abs_rad, p.rms_rad, p.max_abs_rad, q / 12f64.sqrt()
+            );
+        }
+        assert_eq!(ec.iterations.len(), 5);
+        for (e, s) in ec.iterations.iter().zip(&quantised.iterations) {
+            assert!(
+                (e.rms_rad - s.rms_rad).abs() <= q / 12f64.sqrt(),
+                "iteration {}: EtherCAT {} vs quantised simulation {} (q = {q})",
+                e.iteration,
+                e.rms_rad,
+                s.rms_rad
+            );
+        }
+        // Uniform quantisation of the measured angle alone: q/√12 RMS.
+        let floor = q / 12f64.sqrt();
+        let first = ec.iterations[0].rms_rad;
+        assert!(first > 100.0 * floor, "{ec}");
+        let last = ec.iterations[4].rms_rad;
+        assert!(last <= 2.0 * floor, "RMS {last} at iteration 5, floor {floor}: {ec}");
+        let report = d.report().unwrap();
+        assert_eq!(report.counters.lost_frames, 0);
+    });
+}
+
 /// A drive that injects a fault into the virtual drive (or raises the Ctrl-C flag) at a given
 /// cycle, then behaves as the EtherCAT drive.
 struct Injecting<'a> {

@@ -20,17 +20,24 @@ use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
 #[test]
 fn ilc_run_over_veth_matches_the_simulation() {
-    on_veth(false);
+    on_veth(false, false);
 }
 
 /// The same with distributed clocks and a drive whose clock runs 500 ppm fast: the loop runs
 /// on the drive's SYNC0 over real frames, and the learning is the same.
 #[test]
 fn dc_ilc_run_over_veth_follows_the_drive_clock() {
-    on_veth(true);
+    on_veth(true, false);
 }
 
-fn on_veth(dc: bool) {
+/// The norm-optimal law over real frames: five iterations learn as the simulated drive that
+/// quantises like the virtual one, within the quantisation, down to its floor (q/√12).
+#[test]
+fn norm_optimal_over_veth_learns_as_in_simulation() {
+    on_veth(false, true);
+}
+
+fn on_veth(dc: bool, norm_optimal: bool) {
     if let Some(why) = net::veth_skip_reason() {
         eprintln!("SKIPPED rt_veth: {why}");
         return;
@@ -38,25 +45,31 @@ fn on_veth(dc: bool) {
     std::thread::scope(|s| {
         std::thread::Builder::new()
             .stack_size(1 << 20)
-            .spawn_scoped(s, move || run(dc))
+            .spawn_scoped(s, move || run(dc, norm_optimal))
             .unwrap()
             .join()
             .unwrap();
     });
 }
 
-fn run(dc: bool) {
+fn run(dc: bool, norm_optimal: bool) {
     let mut cfg = Config::default();
     // FOURBAR_VETH_ITERATIONS=20 runs 20 full thesis cycles (60 s at 1 kHz) for the timing
     // figures; by default two shortened cycles (1.2 s each) keep the test near 3 s.
     let long: Option<u32> = std::env::var("FOURBAR_VETH_ITERATIONS")
         .ok()
         .and_then(|v| v.parse().ok());
-    cfg.simulation.iterations = long.unwrap_or(2);
+    cfg.simulation.iterations = long.unwrap_or(if norm_optimal { 5 } else { 2 });
     if long.is_none() {
         cfg.trajectory.dwell_s = 0.1;
         cfg.trajectory.move_s = 0.4;
     }
+    if norm_optimal {
+        cfg.ilc.law = fourbar::config::LawKind::NormOptimal;
+        cfg.ilc.injection = fourbar::config::Injection::SerialPosition;
+    }
+    // Built (its loop linearised) before the bus runs, as `fourbar run` does.
+    let ctrl = controller_for(&cfg).unwrap();
     let priority: Option<i32> = std::env::var("FOURBAR_VETH_PRIORITY")
         .ok()
         .and_then(|v| v.parse().ok());
@@ -78,8 +91,12 @@ fn run(dc: bool) {
         )
         .unwrap(),
     );
-    let veth =
-        net::Veth::new(if dc { "rd" } else { "r" }).expect("create the veth pair and namespace");
+    let tag = match (dc, norm_optimal) {
+        (true, _) => "rd",
+        (false, true) => "rn",
+        (false, false) => "r",
+    };
+    let veth = net::Veth::new(tag).expect("create the veth pair and namespace");
     let server = net::serve_in_namespace(&veth, drive.clone());
     let master_cfg = MasterConfig {
         distributed_clocks: dc,
@@ -96,15 +113,8 @@ fn run(dc: bool) {
         fifo_priority: priority,
         ..RtOptions::default()
     };
-    let ec = run_loop(
-        &cfg,
-        controller_for(&cfg).unwrap(),
-        &mut d,
-        &opts,
-        None,
-        None,
-    )
-    .unwrap();
+    let units = *d.master().unwrap().units();
+    let ec = run_loop(&cfg, ctrl, &mut d, &opts, None, None).unwrap();
     drive.stop();
     let _ = server.join();
     drop(veth);
@@ -116,8 +126,10 @@ fn run(dc: bool) {
         report.final_al_state,
         Some(ethercat_drive::error::AlState::Init)
     );
-    // The plant steps once per frame: the same run as in process, so the same comparison.
-    let mut sim = SimDrive::new(&cfg, None).unwrap();
+    // The plant steps once per frame: the same run as in process, so the same comparison
+    // (for the norm-optimal law, whose learning reaches the quantisation, against the
+    // simulated drive that quantises as the virtual one does).
+    let mut sim = SimDrive::new(&cfg, norm_optimal.then_some(units)).unwrap();
     let fast = RtOptions {
         realtime: false,
         ..RtOptions::default()
@@ -160,6 +172,13 @@ fn run(dc: bool) {
             e.rms_rad,
             p.rms_rad
         );
+    }
+    if norm_optimal {
+        let floor = q / 12f64.sqrt();
+        let first = ec.iterations[0].rms_rad;
+        let last = ec.iterations.last().unwrap().rms_rad;
+        assert!(first > 100.0 * floor, "{ec}");
+        assert!(last <= 2.0 * floor, "RMS {last} at the end, floor {floor}: {ec}");
     }
     // Over a veth pair no frame is lost; a loaded machine can delay one (counted as late).
     assert_eq!(report.counters.lost_frames, 0, "{report}");
