@@ -45,6 +45,48 @@ fn controller_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     );
 }
 
+fn norm_optimal_step<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
+    // The norm-optimal law in its current-cycle feedback form: after one cycle's update the
+    // step also forms v_t − k_t·(x_now − x_last) from the measured state and stores the
+    // correction it applies.
+    let mut cfg = Config::default();
+    cfg.ilc.law = fourbar::config::LawKind::NormOptimal;
+    cfg.ilc.injection = fourbar::config::Injection::SerialPosition;
+    assert!(cfg.ilc.norm_optimal_feedback);
+    let mut ctrl = controller::build(controller_model(&cfg).unwrap(), &cfg).unwrap();
+    let n = ctrl.samples_per_cycle();
+    let meas: Vec<(f64, f64)> = (0..n)
+        .map(|i| {
+            let d = ctrl.desired(i);
+            #[allow(clippy::cast_precision_loss)]
+            let e = 1e-3 * (i as f64 * 0.01).sin();
+            (d.pos_rad + e, d.vel_rad_s - 10.0 * e)
+        })
+        .collect();
+    // One cycle and its update, so the gains are in place and the feedback form runs.
+    for (i, &(th, thd)) in meas.iter().enumerate() {
+        ctrl.step(i, th, thd).unwrap();
+    }
+    ctrl.end_cycle().unwrap();
+    let before = ctrl.learner().correction(1);
+    let mut i = 0usize;
+    c.benchmark_group(group("controller", cpu)).bench_function(
+        "one Controller::step, norm-optimal law (feedback form): the step above with serial-position injection plus v_t - k_t·(x_now - x_last) and the correction's store",
+        |b| {
+            b.iter(|| {
+                i += 1;
+                if i == n {
+                    i = 0;
+                }
+                let (th, thd) = meas[i];
+                black_box(ctrl.step(black_box(i), black_box(th), black_box(thd)).unwrap())
+            });
+        },
+    );
+    // The feedback form did change the correction (the bench measured the law, not a no-op).
+    assert_ne!(ctrl.learner().correction(1), before);
+}
+
 fn closed_loop_sample<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
     // The scenario's inner loop without the runner's bookkeeping: the controller on the
     // plant's state, the plant stepped under its torque, the state fed back to the next
@@ -93,10 +135,12 @@ fn scenario<T: Measurement>(c: &mut Criterion<T>, cpu: bool) {
 
 fn step_wall(c: &mut Criterion) {
     controller_step(c, false);
+    norm_optimal_step(c, false);
     closed_loop_sample(c, false);
 }
 fn step_cpu(c: &mut Criterion<common::ThreadCpuTime>) {
     controller_step(c, true);
+    norm_optimal_step(c, true);
     closed_loop_sample(c, true);
 }
 fn scenario_wall(c: &mut Criterion) {

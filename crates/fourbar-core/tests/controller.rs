@@ -262,3 +262,21 @@ fn size_is_the_buffers_plus_a_few_hundred_bytes() {
     );
     let _ = FourBarModel::thesis().transmission_ratio();
 }
+
+#[test]
+fn the_norm_optimal_law_needs_248_bytes_per_sample() {
+    use fourbar_core::controller::{LoopSample, NORM_OPTIMAL_STATES};
+    type Law<const M: usize> = ilc::NormOptimal<M, NORM_OPTIMAL_STATES>;
+    // Per sample: the controller's linearised loop (3×3 transition, four 3-vector input
+    // columns), the learner's gain row (5), feedforward and change, the measured (θ, θ̇, ∫e).
+    assert_eq!(core::mem::size_of::<LoopSample>(), 21 * 8);
+    for (samples, learner) in [
+        (3_000, core::mem::size_of::<Law<3_000>>()),
+        (16_384, core::mem::size_of::<Law<16_384>>()),
+    ] {
+        assert!(learner >= 56 * samples && learner < 56 * samples + 256, "{learner}");
+        let law = learner + samples * (core::mem::size_of::<LoopSample>() + 3 * 8);
+        println!("norm-optimal law, {samples} samples per cycle: {law} B");
+        assert!(law >= 248 * samples && law < 248 * samples + 256, "{law}");
+    }
+}
