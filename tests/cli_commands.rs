@@ -178,12 +178,18 @@ fn reproduce_prints_one_row_per_thesis_case_and_writes_the_file() {
     assert!(thesis_rows[4].contains("PD-type kp = kd = 0.2"));
     // Every row has the same number of cells as its header (no stray `|` in a cell).
     let header = thesis.lines().find(|l| l.starts_with("| case")).unwrap();
-    assert!(thesis_rows.iter().all(|r| cells(r) == cells(header)), "{md}");
+    assert!(
+        thesis_rows.iter().all(|r| cells(r) == cells(header)),
+        "{md}"
+    );
     // Four laws, three controller models each.
     let beyond_rows = rows("| law", beyond);
     assert_eq!(beyond_rows.len(), 12, "{md}");
     let header = beyond.lines().find(|l| l.starts_with("| law")).unwrap();
-    assert!(beyond_rows.iter().all(|r| cells(r) == cells(header)), "{md}");
+    assert!(
+        beyond_rows.iter().all(|r| cells(r) == cells(header)),
+        "{md}"
+    );
     assert!(beyond_rows[0].starts_with("| thesis P (kp 0.05) | I1 + 0.001"));
     assert!(beyond_rows[11].starts_with("| norm-optimal | inertia +50 %"));
     assert!(md.contains("SerialPosition") && md.contains("Rk8") && md.contains("Continuous"));

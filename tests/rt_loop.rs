@@ -163,15 +163,7 @@ fn norm_optimal_over_ethercat_learns_as_in_simulation_down_to_the_quantisation_f
         let units = *master.units();
         let q = units.position_quantum_rad();
         let mut d = EthercatDrive::new(master);
-        let ec = run_loop(
-            &cfg,
-            ctrl,
-            &mut d,
-            &fast(),
-            None,
-            None,
-        )
-        .unwrap();
+        let ec = run_loop(&cfg, ctrl, &mut d, &fast(), None, None).unwrap();
         handle.stop();
         assert!(ec.stop_reason.is_none(), "{ec}");
         let mut sim = SimDrive::new(&cfg, Some(units)).unwrap();
@@ -185,10 +177,22 @@ fn norm_optimal_over_ethercat_learns_as_in_simulation_down_to_the_quantisation_f
         )
         .unwrap();
         let pure = sim_loop(&cfg);
-        for ((e, s), p) in ec.iterations.iter().zip(&quantised.iterations).zip(&pure.iterations) {
+        for ((e, s), p) in ec
+            .iterations
+            .iter()
+            .zip(&quantised.iterations)
+            .zip(&pure.iterations)
+        {
             eprintln!(
                 "iteration {}: EtherCAT {:.4e} / {:.4e}, quantised sim {:.4e} / {:.4e}, pure {:.4e} / {:.4e} (q/sqrt12 {:.3e})",
-                e.iteration, e.rms_rad, e.max_abs_rad, s.rms_rad, s.max_abs_rad, p.rms_rad, p.max_abs_rad, q / 12f64.sqrt()
+                e.iteration,
+                e.rms_rad,
+                e.max_abs_rad,
+                s.rms_rad,
+                s.max_abs_rad,
+                p.rms_rad,
+                p.max_abs_rad,
+                q / 12f64.sqrt()
             );
         }
         assert_eq!(ec.iterations.len(), 5);
@@ -206,7 +210,10 @@ fn norm_optimal_over_ethercat_learns_as_in_simulation_down_to_the_quantisation_f
         let first = ec.iterations[0].rms_rad;
         assert!(first > 100.0 * floor, "{ec}");
         let last = ec.iterations[4].rms_rad;
-        assert!(last <= 2.0 * floor, "RMS {last} at iteration 5, floor {floor}: {ec}");
+        assert!(
+            last <= 2.0 * floor,
+            "RMS {last} at iteration 5, floor {floor}: {ec}"
+        );
         let report = d.report().unwrap();
         assert_eq!(report.counters.lost_frames, 0);
     });

@@ -178,7 +178,10 @@ fn run(dc: bool, norm_optimal: bool) {
         let first = ec.iterations[0].rms_rad;
         let last = ec.iterations.last().unwrap().rms_rad;
         assert!(first > 100.0 * floor, "{ec}");
-        assert!(last <= 2.0 * floor, "RMS {last} at the end, floor {floor}: {ec}");
+        assert!(
+            last <= 2.0 * floor,
+            "RMS {last} at the end, floor {floor}: {ec}"
+        );
     }
     // Over a veth pair no frame is lost; a loaded machine can delay one (counted as late).
     assert_eq!(report.counters.lost_frames, 0, "{report}");

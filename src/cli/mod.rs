@@ -41,7 +41,8 @@ pub enum Command {
     Config(config_cmd::ConfigArgs),
     /// Predict convergence of a learning law from the closed loop linearised along the cycle.
     Analyze(analyze_cmd::AnalyzeArgs),
-    /// Run the thesis's cases (chapter 5) and print a markdown table.
+    /// Run the thesis's cases (chapter 5) and the "beyond the thesis" comparison of learning
+    /// laws, as markdown tables.
     Reproduce(reproduce_cmd::ReproduceArgs),
     /// Run the ILC cycles in real time: simulated plant, EtherCAT drive, or virtual drive.
     Run(crate::rt::cli::RunArgs),

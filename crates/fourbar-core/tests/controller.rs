@@ -274,7 +274,10 @@ fn the_norm_optimal_law_needs_248_bytes_per_sample() {
         (3_000, core::mem::size_of::<Law<3_000>>()),
         (16_384, core::mem::size_of::<Law<16_384>>()),
     ] {
-        assert!(learner >= 56 * samples && learner < 56 * samples + 256, "{learner}");
+        assert!(
+            learner >= 56 * samples && learner < 56 * samples + 256,
+            "{learner}"
+        );
         let law = learner + samples * (core::mem::size_of::<LoopSample>() + 3 * 8);
         println!("norm-optimal law, {samples} samples per cycle: {law} B");
         assert!(law >= 248 * samples && law < 248 * samples + 256, "{law}");

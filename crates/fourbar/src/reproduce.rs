@@ -357,7 +357,12 @@ pub enum BeyondLaw {
 
 impl BeyondLaw {
     /// The four laws, in table order.
-    pub const ALL: [Self; 4] = [Self::ThesisP, Self::ThesisPd, Self::DefaultPq, Self::NormOptimal];
+    pub const ALL: [Self; 4] = [
+        Self::ThesisP,
+        Self::ThesisPd,
+        Self::DefaultPq,
+        Self::NormOptimal,
+    ];
 
     /// Table label.
     #[must_use]
