@@ -161,8 +161,8 @@ fn round_trip_exact_values() {
         .expect("a finished log has a summary");
     let stats_rec = summary.stats.expect("statistics record");
     assert_eq!(stats_rec.message_count, data_messages + status);
-    // The five record topics, the (here empty) scene and its frame tree.
-    assert_eq!(stats_rec.channel_count, 7);
+    // The five record topics, the (here empty) scene, its frame tree and the torque limits.
+    assert_eq!(stats_rec.channel_count, 8);
     let mut topics = BTreeSet::new();
     let mut n = 0_u64;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
