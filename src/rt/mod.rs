@@ -5,7 +5,10 @@
 //! previous cycle, receive the measurement) → [`Controller::step`] → log records into the
 //! bounded queue of the MCAP logger (never waits; a full queue is counted). Nothing in the
 //! cycle allocates, locks or does blocking I/O in this module; the EtherCAT drive's exchange is
-//! one frame through ethercrab (see [`EthercatDrive`] for what that costs).
+//! one frame through ethercrab (see [`EthercatDrive`] for what that costs). After a cycle's
+//! last step the learning update ([`Controller::end_cycle`]) runs on the same thread, in the
+//! slack before the next deadline; it is timed, and one that ends past that deadline is
+//! reported as late ([`UpdateTiming`], the timing record), never given extra time.
 //!
 //! The deadlines are `t0 + k·T` on the host's clock, or, when the drive reports where its
 //! frame fell on its distributed clock ([`Measurement::dc`]), the drive's next SYNC0 pulse (plus
