@@ -192,6 +192,9 @@ fn reproduce_prints_one_row_per_thesis_case_and_writes_the_file() {
     );
     assert!(beyond_rows[0].starts_with("| thesis P (kp 0.05) | I1 + 0.001"));
     assert!(beyond_rows[11].starts_with("| norm-optimal | inertia +50 %"));
+    let only = fourbar(&["reproduce", "--iterations", "1", "--thesis-only"]);
+    let only = String::from_utf8(only.stdout).unwrap();
+    assert!(only.contains("| CT alone, exact model") && !only.contains("Beyond the thesis"));
     assert!(md.contains("SerialPosition") && md.contains("Rk8") && md.contains("Continuous"));
 }
 
