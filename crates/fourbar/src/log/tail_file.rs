@@ -133,6 +133,9 @@ pub(crate) struct Planner {
     committed: u64,
     /// The provisional end on disk, if any.
     ending: Option<Ending>,
+    /// The largest buffer of the last commit, reused for the next one's records: a commit of a
+    /// multi-MB chunk then touches no fresh memory (no page faults, no second copy).
+    scratch: Vec<u8>,
 }
 
 impl Planner {
@@ -178,7 +181,9 @@ impl Planner {
         // old end, so that writing it disturbs nothing a reader looks at.
         let min_footer = if last { q } else { q + DATA_END_LEN };
         let f = footer_place(min_footer.max(old_len));
-        let mut body = Vec::with_capacity(usize::try_from(f - c).unwrap_or(0));
+        let mut body = std::mem::take(&mut self.scratch);
+        body.clear();
+        body.reserve(usize::try_from(f - c).unwrap_or(0));
         body.extend_from_slice(data);
         if !last {
             padded_data_end(q, f, &mut body);
@@ -198,10 +203,13 @@ impl Planner {
                     c + 1,
                     (f - c - RECORD_HEADER).to_le_bytes().to_vec(),
                 ));
-                if body.len() > flip {
-                    ops.push(Op::Write(c + FLIP_LEN, body[flip..].to_vec()));
+                let head = body[..flip].to_vec();
+                // The rest stays in its buffer (moved down in place, not copied out).
+                body.drain(..flip);
+                if !body.is_empty() {
+                    ops.push(Op::Write(c + FLIP_LEN, body));
                 }
-                ops.push(Op::Write(c, body[..flip].to_vec()));
+                ops.push(Op::Write(c, head));
             }
         }
         if last {
@@ -212,6 +220,22 @@ impl Planner {
         }
         self.committed = q;
         ops
+    }
+
+    /// Keeps the largest buffer of a carried-out plan for the next one.
+    fn recycle(&mut self, ops: Vec<Op>) {
+        let largest = ops
+            .into_iter()
+            .filter_map(|op| match op {
+                Op::Write(_, bytes) => Some(bytes),
+                Op::SetLen(_) => None,
+            })
+            .max_by_key(Vec::capacity);
+        if let Some(bytes) = largest
+            && bytes.capacity() > self.scratch.capacity()
+        {
+            self.scratch = bytes;
+        }
     }
 }
 
@@ -316,6 +340,7 @@ impl TailFile {
         }
         let ops = self.planner.plan(&self.pending[..n], false);
         self.run(&ops)?;
+        self.planner.recycle(ops);
         self.pending.drain(..n);
         Ok(())
     }
