@@ -59,7 +59,7 @@ fn foreign_log(name: &str, compression: Option<mcap::Compression>, format: &str)
         .add_schema(
             "fourbar.IterationRecord",
             "jsonschema",
-            fourbar::log::records::SCHEMA_ITERATION.as_bytes(),
+            fourbar::log::records::json_schema::<fourbar::log::IterationRecord>().as_bytes(),
         )
         .unwrap();
     let channel = w

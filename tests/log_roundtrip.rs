@@ -8,6 +8,7 @@ use std::time::Duration;
 
 use fourbar::log::read::{ReadOptions, parse_log, read_log};
 use fourbar::log::records::{self, JITTER_BUCKETS};
+use fourbar::log::scene::TorqueLimits;
 use fourbar::log::{
     IterationRecord, JitterHistogram, LogError, Logger, LoggerOptions, RunInfo, SampleRecord,
     TimingRecord, WatchdogEvent,
@@ -159,8 +160,8 @@ fn round_trip_exact_values() {
         .expect("a finished log has a summary");
     let stats_rec = summary.stats.expect("statistics record");
     assert_eq!(stats_rec.message_count, data_messages + status);
-    // The five record topics, the (here empty) scene and its frame tree.
-    assert_eq!(stats_rec.channel_count, 7);
+    // The five record topics, the (here empty) scene, its frame tree and the torque limits.
+    assert_eq!(stats_rec.channel_count, 8);
     let mut topics = BTreeSet::new();
     let mut n = 0_u64;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
@@ -326,6 +327,67 @@ fn dropping_the_logger_still_finishes_the_file() {
     assert_eq!(log.iterations.len(), 1);
 }
 
+/// Every `type` anywhere in `schema` (properties, items, nested objects), with its path.
+fn types_in(schema: &serde_json::Value, path: &str, out: &mut Vec<(String, serde_json::Value)>) {
+    match schema {
+        serde_json::Value::Object(map) => {
+            for (k, v) in map {
+                if k == "type" {
+                    out.push((path.to_owned(), v.clone()));
+                } else {
+                    types_in(v, &format!("{path}/{k}"), out);
+                }
+            }
+        }
+        serde_json::Value::Array(items) => {
+            for (i, v) in items.iter().enumerate() {
+                types_in(v, &format!("{path}/{i}"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+#[test]
+fn no_schema_has_a_list_of_types_or_null() {
+    // Lichtblick compiles a channel's JSON schema to a typed decoder and drops the channel
+    // when a type is a list (a nullable ["integer", "null"]) or "null": every schema the log
+    // writes must use single types only, nested ones included.
+    let schemas = [
+        records::json_schema::<SampleRecord>(),
+        records::json_schema::<IterationRecord>(),
+        records::json_schema::<TimingRecord>(),
+        records::json_schema::<JitterHistogram>(),
+        records::json_schema::<fourbar::log::LogStatus>(),
+        records::json_schema::<TorqueLimits>(),
+    ];
+    for text in &schemas {
+        let schema: serde_json::Value = serde_json::from_str(text).unwrap();
+        let mut types = Vec::new();
+        types_in(&schema, "", &mut types);
+        assert!(types.len() > 3, "{text}");
+        for (path, ty) in types {
+            assert!(
+                ty.as_str().is_some_and(|t| t != "null"),
+                "{} at {path}: type {ty} is not one non-null type",
+                schema["title"]
+            );
+        }
+    }
+    // The walk itself finds a nullable type where there is one.
+    let nullable =
+        serde_json::json!({"properties": {"x": {"items": {"type": ["integer", "null"]}}}});
+    let mut types = Vec::new();
+    types_in(&nullable, "", &mut types);
+    assert_eq!(
+        types,
+        [(
+            "/properties/x/items".to_owned(),
+            serde_json::json!(["integer", "null"])
+        )]
+    );
+}
+
 #[test]
 fn schemas_list_exactly_the_serialized_fields() {
     fn keys_of(v: &serde_json::Value) -> BTreeSet<String> {
@@ -336,35 +398,45 @@ fn schemas_list_exactly_the_serialized_fields() {
         sync0_offset_ns: Some(1),
         ..TimingRecord::default()
     };
+    let limits = TorqueLimits {
+        t_s: 0.0,
+        tau_link_max_nm: 0.5,
+        tau_link_min_nm: -0.5,
+    };
     let cases = [
         (
-            records::SCHEMA_SAMPLE,
+            records::json_schema::<SampleRecord>(),
             serde_json::to_value(SampleRecord::default()).unwrap(),
             serde_json::to_value(SampleRecord::default()).unwrap(),
         ),
         (
-            records::SCHEMA_ITERATION,
+            records::json_schema::<IterationRecord>(),
             serde_json::to_value(IterationRecord::default()).unwrap(),
             serde_json::to_value(IterationRecord::default()).unwrap(),
         ),
         (
-            records::SCHEMA_TIMING,
+            records::json_schema::<TimingRecord>(),
             serde_json::to_value(timing_full).unwrap(),
             serde_json::to_value(TimingRecord::default()).unwrap(),
         ),
         (
-            records::SCHEMA_JITTER,
+            records::json_schema::<JitterHistogram>(),
             serde_json::to_value(JitterHistogram::new(1)).unwrap(),
             serde_json::to_value(JitterHistogram::new(1)).unwrap(),
         ),
         (
-            records::SCHEMA_STATUS,
+            records::json_schema::<fourbar::log::LogStatus>(),
             serde_json::to_value(fourbar::log::LogStatus::default()).unwrap(),
             serde_json::to_value(fourbar::log::LogStatus::default()).unwrap(),
         ),
+        (
+            records::json_schema::<TorqueLimits>(),
+            serde_json::to_value(limits).unwrap(),
+            serde_json::to_value(limits).unwrap(),
+        ),
     ];
     for (schema, value, minimal) in cases {
-        let schema: serde_json::Value = serde_json::from_str(schema).unwrap();
+        let schema: serde_json::Value = serde_json::from_str(&schema).unwrap();
         let fields = keys_of(&value);
         assert_eq!(
             keys_of(&schema["properties"]),
@@ -650,7 +722,7 @@ fn a_format_1_log_with_json_samples_reads() {
             .add_schema(
                 "fourbar.SampleRecord",
                 "jsonschema",
-                records::SCHEMA_SAMPLE.as_bytes(),
+                records::json_schema::<SampleRecord>().as_bytes(),
             )
             .unwrap();
         let ch = w

@@ -58,11 +58,13 @@ pub enum Command {
 }
 
 /// Why a command failed: the application's error, or a `validate-model` that did not pass.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum CommandError {
     /// Configuration, input, simulation, drive or write errors.
+    #[error(transparent)]
     App(Error),
     /// `validate-model`: a bad file or option, or models that disagree.
+    #[error(transparent)]
     ValidateModel(validate_model_cmd::CliError),
 }
 
@@ -76,17 +78,6 @@ impl CommandError {
         }
     }
 }
-
-impl std::fmt::Display for CommandError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::App(e) => write!(f, "{e}"),
-            Self::ValidateModel(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-impl std::error::Error for CommandError {}
 
 impl From<Error> for CommandError {
     fn from(e: Error) -> Self {

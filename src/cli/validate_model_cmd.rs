@@ -1,6 +1,5 @@
 //! `fourbar validate-model FILE`: the command-line side of [`prototype::validate`].
 
-use std::fmt;
 use std::path::PathBuf;
 
 use clap::Args;
@@ -28,12 +27,14 @@ pub struct ValidateModelArgs {
 }
 
 /// Why `validate-model` did not pass.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum CliError {
     /// The file could not be imported (exit code 2: bad input).
-    Import(ImportError),
+    #[error("{0}")]
+    Import(#[source] ImportError),
     /// A bad option value (exit code 2).
+    #[error("--{flag}: {reason}")]
     BadOption {
         /// The option.
         flag: &'static str,
@@ -41,10 +42,13 @@ pub enum CliError {
         reason: String,
     },
     /// A model failed along the cycle (exit code 1).
-    Sample(SampleError),
+    #[error("validation failed: {0}")]
+    Sample(#[source] SampleError),
     /// The models disagree beyond the tolerance (exit code 1).
+    #[error("{}", mismatch_message(.0))]
     Mismatch(Box<ValidationReport>),
     /// The CSV could not be written (exit code 1).
+    #[error("{path}: cannot write: {reason}")]
     Write {
         /// The file.
         path: String,
@@ -64,35 +68,22 @@ impl CliError {
     }
 }
 
-impl fmt::Display for CliError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Import(e) => write!(f, "{e}"),
-            Self::BadOption { flag, reason } => write!(f, "--{flag}: {reason}"),
-            Self::Sample(e) => write!(f, "validation failed: {e}"),
-            Self::Mismatch(r) => {
-                if r.ratios_agree() {
-                    write!(
-                        f,
-                        "VALIDATION FAILED: the imported and hand-derived torques differ by up to \
-                         {:e} N·m at t = {} s, beyond the tolerance {:e} N·m",
-                        r.max_abs_difference_nm, r.at_t_s, r.tolerance_nm
-                    )
-                } else {
-                    write!(
-                        f,
-                        "VALIDATION FAILED: transmission ratio {} in the file, {} in the \
-                         hand-derived model (torque difference up to {:e} N·m)",
-                        r.imported_ratio, r.hand_ratio, r.max_abs_difference_nm
-                    )
-                }
-            }
-            Self::Write { path, reason } => write!(f, "{path}: cannot write: {reason}"),
-        }
+/// The message of [`CliError::Mismatch`].
+fn mismatch_message(r: &ValidationReport) -> String {
+    if r.ratios_agree() {
+        format!(
+            "VALIDATION FAILED: the imported and hand-derived torques differ by up to \
+             {:e} N·m at t = {} s, beyond the tolerance {:e} N·m",
+            r.max_abs_difference_nm, r.at_t_s, r.tolerance_nm
+        )
+    } else {
+        format!(
+            "VALIDATION FAILED: transmission ratio {} in the file, {} in the \
+             hand-derived model (torque difference up to {:e} N·m)",
+            r.imported_ratio, r.hand_ratio, r.max_abs_difference_nm
+        )
     }
 }
-
-impl std::error::Error for CliError {}
 
 impl From<ImportError> for CliError {
     fn from(e: ImportError) -> Self {

@@ -65,6 +65,7 @@ use crate::trajectory::{IlcCycle, Setpoint, Trajectory};
 /// What the sampled controller does with the PID integral while the torque saturates.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum AntiWindup {
     /// Integrate always.

@@ -13,6 +13,7 @@
 /// A fixed-step explicit Runge–Kutta method.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "lowercase"))]
 pub enum Integrator {
     /// Classical Runge–Kutta, order 4, 4 derivative evaluations per step.

@@ -18,6 +18,7 @@ use core::fmt;
 /// made by this sign, never by the thesis's arccos rule, which cannot tell the roots apart.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "lowercase"))]
 pub enum Branch {
     /// C on the right of B→P (above the ground line for the thesis robot): the thesis's
@@ -164,6 +165,7 @@ impl core::error::Error for ParamError {}
 /// inertia are the optional "real plant" terms the thesis neglects.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct RobotParams {
     /// Length of link 1 (actuated crank), O to B, m. Table 2.1: 68.58 mm.
@@ -206,7 +208,8 @@ pub struct RobotParams {
     /// `coulomb_nm · sign(θ̇1)` with sign(0) = 0 when it is 0 (the default). The smooth form
     /// keeps a fixed-step integrator from chattering about θ̇1 = 0.
     pub coulomb_smoothing_rad_s: f64,
-    /// The assembly branch.
+    /// The assembly branch: up (C above the ground line for the thesis robot) or its mirror
+    /// image, down.
     pub branch: Branch,
 }
 

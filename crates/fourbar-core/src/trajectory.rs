@@ -173,6 +173,7 @@ impl Trajectory for Poly7 {
 /// The shape of the ILC cycle.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum CycleShape {
     /// Thesis 5.1.1: dwell td at θ0, move θ0→θf, dwell 2td at θf, move θf→θ0, dwell td.
@@ -199,17 +200,18 @@ pub enum CycleShape {
 /// not > 0, non-finite fields; see [`IlcCycle::validate`]) or a NaN time samples as rest at θ0.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct IlcCycle {
-    /// Rest angle at the start of the cycle, rad. Default 0.
+    /// Rest angle at the start (and end) of the cycle, rad.
     pub theta0_rad: f64,
-    /// Angle reached by the first move, rad. Default π.
+    /// Angle reached by the first move, rad.
     pub thetaf_rad: f64,
-    /// Dwell td, s (the cycle dwells td, 2td and td). Default 0.5 s.
+    /// Dwell td, s (the cycle dwells td, 2td and td).
     pub dwell_s: f64,
-    /// Duration of each move tm, s. Default 0.5 s.
+    /// Duration of each seventh-degree move tm, s.
     pub move_s: f64,
-    /// There-and-back (thesis) or full rotation.
+    /// There and back (θ0 → θf → θ0, the thesis) or full rotation (θ0 → θ0 + 2π).
     pub shape: CycleShape,
 }
 

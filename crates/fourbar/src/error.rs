@@ -1,5 +1,6 @@
 //! The application's error type: one enum, each variant carrying what a user needs to fix the
-//! input, with a one-line hand-written `Display` and the exit code the CLI maps it to.
+//! input, with a one-line message (`thiserror`), the underlying error as its `source()`, and the
+//! exit code the CLI maps it to.
 
 use std::fmt;
 
@@ -17,6 +18,8 @@ pub struct ConfigError {
     /// Why the value is refused.
     pub reason: String,
 }
+
+impl std::error::Error for ConfigError {}
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -39,12 +42,14 @@ impl fmt::Display for ConfigError {
 }
 
 /// Everything the application can fail with.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
     /// A configuration file or a command-line value is invalid.
+    #[error(transparent)]
     Config(ConfigError),
     /// A file could not be read.
+    #[error("{path}: cannot read: {reason}")]
     Io {
         /// The file.
         path: String,
@@ -52,6 +57,7 @@ pub enum Error {
         reason: String,
     },
     /// An output could not be written.
+    #[error("{path}: cannot write: {reason}")]
     Write {
         /// The file.
         path: String,
@@ -59,6 +65,7 @@ pub enum Error {
         reason: String,
     },
     /// The model could not be evaluated during a simulation.
+    #[error("simulation failed at iteration {iteration}, sample {sample}: {source}")]
     Simulation {
         /// 1-based iteration (0 outside the ILC cycles, e.g. inverse dynamics).
         iteration: usize,
@@ -67,14 +74,17 @@ pub enum Error {
         /// What the model reported.
         source: ModelError,
     },
-    /// The drive stopped the real-time run (bus fault, drive fault, …) after an orderly stop.
+    /// The drive stopped the run (bus fault, drive fault, …) after an orderly stop.
+    #[error("drive stopped the run: {reason}")]
     Drive {
         /// The reason and the drive's account of its stop.
         reason: String,
     },
     /// A mechanism file was refused (exit code 2: bad input).
-    Model(prototype::ImportError),
+    #[error("{0}")]
+    Model(#[source] prototype::ImportError),
     /// The run was cancelled (SIGINT) before it finished.
+    #[error("cancelled after {completed} completed iterations")]
     Cancelled {
         /// Iterations completed.
         completed: usize,
@@ -130,31 +140,6 @@ impl Error {
     }
 }
 
-impl fmt::Display for Error {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Config(c) => write!(f, "{c}"),
-            Self::Io { path, reason } => write!(f, "{path}: cannot read: {reason}"),
-            Self::Write { path, reason } => write!(f, "{path}: cannot write: {reason}"),
-            Self::Simulation {
-                iteration,
-                sample,
-                source,
-            } => write!(
-                f,
-                "simulation failed at iteration {iteration}, sample {sample}: {source}"
-            ),
-            Self::Drive { reason } => write!(f, "drive stopped the run: {reason}"),
-            Self::Model(e) => write!(f, "{e}"),
-            Self::Cancelled { completed } => {
-                write!(f, "cancelled after {completed} completed iterations")
-            }
-        }
-    }
-}
-
-impl std::error::Error for Error {}
-
 /// The text of a configuration or mechanism file a user names: a regular file of at most
 /// [`prototype::input::MAX_TEXT_BYTES`].
 ///
@@ -190,5 +175,23 @@ mod tests {
             "a.toml:3:5: field `ilc.kp`: must be >= 0, got -1"
         );
         assert_eq!(e.exit_code(), 2);
+    }
+
+    #[test]
+    fn wrapped_errors_are_the_source() {
+        use std::error::Error as _;
+        let model = ModelError::NonFinite;
+        let e = Error::Simulation {
+            iteration: 3,
+            sample: 7,
+            source: model,
+        };
+        assert_eq!(
+            e.to_string(),
+            format!("simulation failed at iteration 3, sample 7: {model}")
+        );
+        let source = e.source().map(ToString::to_string);
+        assert_eq!(source, Some(model.to_string()));
+        assert!(Error::Drive { reason: "x".into() }.source().is_none());
     }
 }

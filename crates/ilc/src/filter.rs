@@ -23,6 +23,7 @@ const MAX_SECTIONS: usize = (MAX_BUTTERWORTH_ORDER / 2) as usize;
 /// (Q filter, phase lead, difference derivatives, correction derivatives).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Edge {
     /// The cycle repeats: sample −1 is sample n−1. Right for continuous back-to-back
@@ -66,6 +67,7 @@ impl Edge {
 /// Which zero-phase low-pass to apply between cycles (`Q` in `a_{k+1} = Q(a_k + L e_k)`).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum QFilter {
     /// Q = 1 (no filtering). **Default** — the thesis's laws are unfiltered.

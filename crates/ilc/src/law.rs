@@ -8,6 +8,7 @@ use crate::IlcError;
 /// different units for each; they are named per variant.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Derivative {
     /// The velocity error the caller passes to [`crate::Learner::record`] (e.g. reference

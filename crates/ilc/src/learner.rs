@@ -17,6 +17,7 @@ use crate::watchdog::{History, LearningState, WatchdogAction, WatchdogConfig, Wa
 /// that the analysis ([`crate::analysis`]) needs, and which learner outputs the caller reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Injection {
     /// Serial, thesis Figure 4.2: the correction (rad) is added to the position reference

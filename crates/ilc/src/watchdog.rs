@@ -10,6 +10,7 @@ pub const MAX_WATCHDOG_WINDOW: usize = 64;
 /// Which per-cycle quantity the watchdog watches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Watched {
     /// RMS error (eq 5.1) only.
@@ -38,6 +39,7 @@ pub enum Measure {
 /// [`crate::Learner::resume`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum WatchdogAction {
     /// Keep the current correction, stop updating it.
@@ -54,25 +56,23 @@ pub enum WatchdogAction {
 /// seen so far; values at or below `floor` never trigger.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct WatchdogConfig {
-    /// Off: never triggers (metrics and best correction are still kept). Default true.
+    /// Watch the error; off, it never triggers (metrics and best correction are still kept).
     pub enabled: bool,
-    /// Which metric is watched. Default [`Watched::Both`].
+    /// Which metric is watched.
     pub watched: Watched,
-    /// W: compare with the value W iterations earlier, 1..=64. Default 10.
+    /// W: compare with the value W iterations earlier, 1..=64.
     pub window_iterations: u32,
-    /// Trigger if metric_k > window_growth · metric_{k−W}; > 1. Default 1.5: a converging
-    /// law can undershoot its error floor and climb back to it (the Gaussian-Q case in
-    /// `tests/plant.rs` climbs 31 % in peak over 10 iterations), which 1.25 would mistake for
-    /// divergence.
+    /// Trigger if metric_k > window_growth · metric_{k−W}; > 1.
     pub window_growth: f64,
-    /// Trigger if metric_k > best_factor · min_{j<k} metric_j; > 1. Default 2.0.
+    /// Trigger if metric_k > best_factor · min_{j<k} metric_j; > 1.
     pub best_factor: f64,
     /// Values ≤ floor never trigger (error units, ≥ 0), e.g. the sensor resolution so noise
-    /// at the floor is not mistaken for growth. Default 0.
+    /// at the floor is not mistaken for growth.
     pub floor: f64,
-    /// What to do on a trigger. Default [`WatchdogAction::Rollback`].
+    /// What to do on a trigger.
     pub action: WatchdogAction,
 }
 
@@ -83,7 +83,10 @@ impl Default for WatchdogConfig {
 }
 
 impl WatchdogConfig {
-    /// The documented defaults.
+    /// The defaults: on, both metrics, W = 10, window growth 1.5, best factor 2, floor 0,
+    /// rollback. The window growth of 1.5 because a converging law can undershoot its error
+    /// floor and climb back to it (the Gaussian-Q case in `tests/plant.rs` climbs 31 % in peak
+    /// over 10 iterations), which 1.25 would mistake for divergence.
     pub const DEFAULT: Self = Self {
         enabled: true,
         watched: Watched::Both,

@@ -33,8 +33,8 @@
 //!
 //! Samples and the scene are protobuf (fast to write, decoded natively by Foxglove and
 //! Lichtblick); the small records are JSON (`json` message encoding) with JSON schemas
-//! (`jsonschema` schema encoding, texts in [`records`]); logs of format 1 held samples in JSON and
-//! still read; log time = the run's start as Unix time (metadata `log_time_origin_ns`:
+//! (`jsonschema` schema encoding, derived from the record types by [`records::json_schema`]);
+//! logs of format 1 held samples in JSON and still read; log time = the run's start as Unix time (metadata `log_time_origin_ns`:
 //! the wall clock at the start, so a viewer's clock shows the day and time of the run) plus the
 //! record's `t_s` (or `t_ns`) since the start of the run.
 //! Chunks are LZ4-compressed (measured on the main job: zstd's compression alone cost a third of

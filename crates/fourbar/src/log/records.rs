@@ -2,14 +2,16 @@
 //!
 //! Every record is a small `Copy` struct without heap data, so the control loop can hand one to
 //! the lock-free queue without allocating. The writer thread turns each into one JSON message on
-//! its topic; the JSON schemas below let Foxglove list and plot every numeric field
-//! (`/fourbar/sample.error_rad`, say).
+//! its topic; the JSON schemas derived from the types ([`json_schema`]) let Foxglove list and
+//! plot every numeric field (`/fourbar/iteration.rms_rad`, say).
 //!
 //! Times: `t_s` is the time since the start of the run in seconds (simulated time in an offline
 //! run, loop time in a real-time run); the message's MCAP `log_time` is the run's start as Unix
 //! time (metadata `log_time_origin_ns`) plus `t_s`, in nanoseconds, so that logs of one day sort
 //! and align in a viewer. `t_s` must not decrease on a topic.
 
+use schemars::JsonSchema;
+use schemars::generate::SchemaSettings;
 use serde::{Deserialize, Deserializer, Serialize};
 
 /// Topic of [`SampleRecord`] messages: one per controller sample.
@@ -51,7 +53,9 @@ fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
 ///
 /// Written as protobuf (schema `samplerecord.SampleRecord`, fields numbered 1… in the order
 /// below, from the `foxglove::Encode` derive); JSON in logs of format 1.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, foxglove::Encode)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema, foxglove::Encode,
+)]
 pub struct SampleRecord {
     /// Time since the start of the run, s.
     #[serde(deserialize_with = "f64_or_nan")]
@@ -108,7 +112,7 @@ pub struct SampleRecord {
 }
 
 /// What the convergence watchdog did at the end of an iteration.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum WatchdogEvent {
     /// Nothing: learning goes on.
@@ -135,7 +139,7 @@ impl WatchdogEvent {
 }
 
 /// Metrics of one learning iteration (thesis eq 5.1 for the RMS).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct IterationRecord {
     /// Time at the end of the iteration since the start of the run, s.
     #[serde(deserialize_with = "f64_or_nan")]
@@ -159,7 +163,7 @@ pub struct IterationRecord {
 }
 
 /// Timing of one real-time loop cycle.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct TimingRecord {
     /// Time since the start of the loop, ns (the message's log time).
     pub t_ns: u64,
@@ -172,11 +176,11 @@ pub struct TimingRecord {
     /// Whether the cycle missed its deadline.
     pub overrun: bool,
     /// With distributed clocks: how long after the drive's SYNC0 pulse this cycle's frame
-    /// passed it, ns (steady when the loop follows the drive's clock); `null` without. Logs
-    /// written before the field existed read as `None`.
-    /// Left out of the JSON message when absent (not `null`): viewers that compile the schema
-    /// to a typed decoder do not accept a nullable type.
+    /// passed it, ns (steady when the loop follows the drive's clock). Left out of the message
+    /// without them (not `null`: viewers that compile the schema to a typed decoder refuse a
+    /// nullable type); logs written before the field existed read as `None`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(with = "u64")]
     pub sync0_offset_ns: Option<u64>,
 }
 
@@ -187,7 +191,7 @@ pub const JITTER_BUCKETS: usize = 32;
 ///
 /// Bucket `k` counts cycles with `k·bucket_width_ns <= latency < (k+1)·bucket_width_ns`; negative
 /// latencies count in bucket 0, latencies past the last bucket in `overflow`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct JitterHistogram {
     /// Time since the start of the loop at the end of the span, ns (the message's log time).
     pub t_ns: u64,
@@ -237,7 +241,7 @@ impl JitterHistogram {
 }
 
 /// Written by the logger at every flush so that even a killed run tells how much it lost.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct LogStatus {
     /// Wall-clock time since the logger started, s.
     #[serde(deserialize_with = "f64_or_nan")]
@@ -284,103 +288,54 @@ impl From<JitterHistogram> for LogRecord {
     }
 }
 
-/// JSON schema (draft 2020-12, schema encoding `jsonschema`) of [`SampleRecord`].
-pub const SCHEMA_SAMPLE: &str = r#"{
-  "$schema": "https://json-schema.org/draft/2020-12/schema",
-  "title": "fourbar.SampleRecord",
-  "description": "One controller sample of the four-bar robot: reference chain, measurement, computed-torque terms",
-  "type": "object",
-  "properties": {
-    "t_s": {"type": "number", "description": "time since the start of the run, s"},
-    "iteration": {"type": "integer", "description": "learning iteration, from 1"},
-    "sample": {"type": "integer", "description": "sample index in the cycle, from 0"},
-    "desired_rad": {"type": "number", "description": "desired crank angle, rad"},
-    "desired_vel_rad_s": {"type": "number", "description": "desired crank velocity, rad/s"},
-    "reference_rad": {"type": "number", "description": "reference handed to computed torque, rad"},
-    "measured_rad": {"type": "number", "description": "measured crank angle, rad"},
-    "measured_vel_rad_s": {"type": "number", "description": "measured crank velocity, rad/s"},
-    "error_rad": {"type": "number", "description": "desired minus measured, rad"},
-    "tau_link_nm": {"type": "number", "description": "link-side torque after saturation, N m"},
-    "tau_motor_nm": {"type": "number", "description": "motor-side torque, N m"},
-    "correction": {"type": "number", "description": "learned correction (rad serial, N m parallel)"},
-    "acc_ff_rad_s2": {"type": "number", "description": "acceleration feedforward, rad/s^2"},
-    "p_rad_s2": {"type": "number", "description": "proportional term, rad/s^2"},
-    "i_rad_s2": {"type": "number", "description": "integral term, rad/s^2"},
-    "d_rad_s2": {"type": "number", "description": "derivative term, rad/s^2"},
-    "u_rad_s2": {"type": "number", "description": "commanded acceleration, rad/s^2"},
-    "saturated": {"type": "boolean", "description": "torque at the motor limit"}
-  },
-  "required": ["t_s", "iteration", "sample", "desired_rad", "desired_vel_rad_s", "reference_rad",
-    "measured_rad", "measured_vel_rad_s", "error_rad", "tau_link_nm", "tau_motor_nm", "correction",
-    "acc_ff_rad_s2", "p_rad_s2", "i_rad_s2", "d_rad_s2", "u_rad_s2", "saturated"]
-}"#;
+/// The name of a record type's schema in the log: `fourbar.` and the type's name
+/// (`fourbar.IterationRecord`).
+#[must_use]
+pub fn schema_name<T: JsonSchema>() -> String {
+    format!("fourbar.{}", T::schema_name())
+}
 
-/// JSON schema of [`IterationRecord`].
-pub const SCHEMA_ITERATION: &str = r#"{
-  "$schema": "https://json-schema.org/draft/2020-12/schema",
-  "title": "fourbar.IterationRecord",
-  "description": "Tracking-error metrics of one learning iteration",
-  "type": "object",
-  "properties": {
-    "t_s": {"type": "number", "description": "end of the iteration since the start of the run, s"},
-    "iteration": {"type": "integer", "description": "iteration, from 1"},
-    "rms_rad": {"type": "number", "description": "RMS tracking error (thesis eq 5.1), rad"},
-    "max_abs_rad": {"type": "number", "description": "largest absolute tracking error, rad"},
-    "rms_ratio": {"type": "number", "description": "RMS over the first iteration's RMS"},
-    "max_ratio": {"type": "number", "description": "max |e| over the first iteration's max |e|"},
-    "watchdog_event": {"type": "string", "enum": ["none", "growth", "frozen", "rolled_back"],
-      "description": "what the convergence watchdog did"}
-  },
-  "required": ["t_s", "iteration", "rms_rad", "max_abs_rad", "rms_ratio", "max_ratio", "watchdog_event"]
-}"#;
+/// The JSON schema (draft 2020-12, schema encoding `jsonschema`) of a record type, derived from
+/// the type and its doc comments, so that schema and message cannot disagree. Sub-schemas are
+/// inlined and a unit-only enum is a string `enum`; no field has a nullable type (viewers that
+/// compile the schema to a typed decoder refuse them): an absent value is left out.
+#[must_use]
+pub fn json_schema<T: JsonSchema>() -> String {
+    let mut schema = SchemaSettings::draft2020_12()
+        .with(|s| s.inline_subschemas = true)
+        .into_generator()
+        .into_root_schema_for::<T>()
+        .to_value();
+    simplify_enums(&mut schema);
+    if let Some(object) = schema.as_object_mut() {
+        object.insert("title".to_owned(), schema_name::<T>().into());
+    }
+    serde_json::to_string_pretty(&schema).unwrap_or_default()
+}
 
-/// JSON schema of [`TimingRecord`].
-pub const SCHEMA_TIMING: &str = r#"{
-  "$schema": "https://json-schema.org/draft/2020-12/schema",
-  "title": "fourbar.TimingRecord",
-  "description": "Timing of one real-time loop cycle",
-  "type": "object",
-  "properties": {
-    "t_ns": {"type": "integer", "description": "time since the start of the loop, ns"},
-    "cycle": {"type": "integer", "description": "cycle counter, from 0"},
-    "wake_latency_ns": {"type": "integer", "description": "actual minus scheduled wake-up, ns"},
-    "compute_ns": {"type": "integer", "description": "time computing the cycle, ns"},
-    "overrun": {"type": "boolean", "description": "the cycle missed its deadline"},
-    "sync0_offset_ns": {"type": "integer", "description": "time from the drive's SYNC0 pulse to this cycle's frame, ns (absent without distributed clocks)"}
-  },
-  "required": ["t_ns", "cycle", "wake_latency_ns", "compute_ns", "overrun"]
-}"#;
-
-/// JSON schema of [`JitterHistogram`].
-pub const SCHEMA_JITTER: &str = r#"{
-  "$schema": "https://json-schema.org/draft/2020-12/schema",
-  "title": "fourbar.JitterHistogram",
-  "description": "Histogram of the real-time loop's wake latency",
-  "type": "object",
-  "properties": {
-    "t_ns": {"type": "integer", "description": "end of the span since the start of the loop, ns"},
-    "cycles": {"type": "integer", "description": "cycles counted"},
-    "bucket_width_ns": {"type": "integer", "description": "bucket width, ns"},
-    "counts": {"type": "array", "items": {"type": "integer"}, "minItems": 32, "maxItems": 32,
-      "description": "bucket k counts latencies in [k w, (k+1) w)"},
-    "overflow": {"type": "integer", "description": "latencies past the last bucket"},
-    "min_latency_ns": {"type": "integer", "description": "smallest latency, ns"},
-    "max_latency_ns": {"type": "integer", "description": "largest latency, ns"}
-  },
-  "required": ["t_ns", "cycles", "bucket_width_ns", "counts", "overflow", "min_latency_ns", "max_latency_ns"]
-}"#;
-
-/// JSON schema of [`LogStatus`].
-pub const SCHEMA_STATUS: &str = r#"{
-  "$schema": "https://json-schema.org/draft/2020-12/schema",
-  "title": "fourbar.LogStatus",
-  "description": "Logger progress, written at every flush",
-  "type": "object",
-  "properties": {
-    "wall_s": {"type": "number", "description": "wall-clock time since the logger started, s"},
-    "written": {"type": "integer", "description": "records written so far (status messages not counted)"},
-    "dropped": {"type": "integer", "description": "records dropped because the queue was full"},
-    "queued": {"type": "integer", "description": "records waiting in the queue"}
-  },
-  "required": ["wall_s", "written", "dropped", "queued"]
-}"#;
+/// Replaces every `oneOf` of string constants (a unit-only enum with documented variants) by
+/// `"type": "string", "enum": [...]`, the form viewers list as a string field.
+fn simplify_enums(schema: &mut serde_json::Value) {
+    use serde_json::Value;
+    match schema {
+        Value::Object(object) => {
+            let names: Option<Vec<Value>> =
+                object
+                    .get("oneOf")
+                    .and_then(Value::as_array)
+                    .and_then(|alts| {
+                        alts.iter()
+                            .map(|a| a.get("const").filter(|c| c.is_string()).cloned())
+                            .collect()
+                    });
+            if let Some(names) = names {
+                object.remove("oneOf");
+                object.insert("type".to_owned(), "string".into());
+                object.insert("enum".to_owned(), names.into());
+            }
+            object.values_mut().for_each(simplify_enums);
+        }
+        Value::Array(items) => items.iter_mut().for_each(simplify_enums),
+        _ => {}
+    }
+}

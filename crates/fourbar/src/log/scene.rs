@@ -327,26 +327,15 @@ fn timestamp(log_time_ns: u64) -> Timestamp {
     )
 }
 
-/// Topic of the torque limits (JSON, [`SCHEMA_LIMITS`]), written with every scene so that a
+/// Topic of the torque limits (JSON, [`TorqueLimits`]), written with every scene so that a
 /// plot of `/fourbar/sample.tau_link_nm` can draw the limit as two lines across the same time.
 pub const TOPIC_LIMITS: &str = "/fourbar/limits";
 
-/// JSON schema of the [`TOPIC_LIMITS`] messages.
-pub const SCHEMA_LIMITS: &str = r#"{
-  "$schema": "https://json-schema.org/draft/2020-12/schema",
-  "title": "fourbar.TorqueLimits",
-  "description": "The link-side torque limit the controller saturates at, as two series",
-  "type": "object",
-  "properties": {
-    "t_s": {"type": "number", "description": "time since the start of the run, s"},
-    "tau_link_max_nm": {"type": "number", "description": "upper link-side torque limit, N m"},
-    "tau_link_min_nm": {"type": "number", "description": "lower link-side torque limit, N m"}
-  },
-  "required": ["t_s", "tau_link_max_nm", "tau_link_min_nm"]
-}"#;
-
-/// One [`TOPIC_LIMITS`] message.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+/// The link-side torque limit the controller saturates at, as two series (one message of the
+/// limits topic).
+#[derive(
+    Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct TorqueLimits {
     /// Time since the start of the run, s.
     pub t_s: f64,

@@ -468,24 +468,28 @@ impl RecordWriter {
         };
         let iteration = channel(
             rec::TOPIC_ITERATION,
-            "fourbar.IterationRecord",
-            rec::SCHEMA_ITERATION,
+            &rec::schema_name::<rec::IterationRecord>(),
+            &rec::json_schema::<rec::IterationRecord>(),
         )?;
         let timing = channel(
             rec::TOPIC_TIMING,
-            "fourbar.TimingRecord",
-            rec::SCHEMA_TIMING,
+            &rec::schema_name::<rec::TimingRecord>(),
+            &rec::json_schema::<rec::TimingRecord>(),
         )?;
         let jitter = channel(
             rec::TOPIC_JITTER,
-            "fourbar.JitterHistogram",
-            rec::SCHEMA_JITTER,
+            &rec::schema_name::<rec::JitterHistogram>(),
+            &rec::json_schema::<rec::JitterHistogram>(),
         )?;
-        let status = channel(rec::TOPIC_STATUS, "fourbar.LogStatus", rec::SCHEMA_STATUS)?;
+        let status = channel(
+            rec::TOPIC_STATUS,
+            &rec::schema_name::<rec::LogStatus>(),
+            &rec::json_schema::<rec::LogStatus>(),
+        )?;
         let limits = channel(
             scene::TOPIC_LIMITS,
-            "fourbar.TorqueLimits",
-            scene::SCHEMA_LIMITS,
+            &rec::schema_name::<scene::TorqueLimits>(),
+            &rec::json_schema::<scene::TorqueLimits>(),
         )?;
         Ok(Self {
             path: path.to_path_buf(),
