@@ -3,39 +3,11 @@
 
 use fourbar::analysis::{AnalysisOptions, analyze};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyFloat, PyList, PyString};
+use pyo3::types::PyDict;
 
+use crate::convert::to_py;
 use crate::error::{Error, no_panic};
 use crate::simulate::{app_error, build_config};
-
-/// JSON value → Python object. `null` (an absent `Option`, or a non-finite float, which
-/// serde_json cannot write) becomes `None`; the array properties of `fourbar.Analysis` turn it
-/// into NaN.
-fn json_to_py<'py>(py: Python<'py>, v: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
-    Ok(match v {
-        serde_json::Value::Null => py.None().into_bound(py),
-        serde_json::Value::Bool(b) => PyBool::new(py, *b).to_owned().into_any(),
-        serde_json::Value::Number(n) => match n.as_i64() {
-            Some(i) => i.into_pyobject(py)?.into_any(),
-            None => PyFloat::new(py, n.as_f64().unwrap_or(f64::NAN)).into_any(),
-        },
-        serde_json::Value::String(s) => PyString::new(py, s).into_any(),
-        serde_json::Value::Array(a) => {
-            let items = a
-                .iter()
-                .map(|x| json_to_py(py, x))
-                .collect::<PyResult<Vec<_>>>()?;
-            PyList::new(py, items)?.into_any()
-        }
-        serde_json::Value::Object(o) => {
-            let d = PyDict::new(py);
-            for (k, x) in o {
-                d.set_item(k, json_to_py(py, x)?)?;
-            }
-            d.into_any()
-        }
-    })
-}
 
 /// Runs the analysis; returns `(report dict, text report, effective config TOML)`.
 #[pyfunction]
@@ -73,11 +45,9 @@ pub fn _analyze<'py>(
     let (value, report) = py.detach(|| {
         no_panic(|| {
             let a = analyze(&cfg, &options).map_err(app_error)?;
-            let v = serde_json::to_value(&a).map_err(|e| Error::Internal {
-                message: format!("cannot serialise the analysis: {e}"),
-            })?;
-            Ok((v, a.text()))
+            let report = a.text();
+            Ok((a, report))
         })
     })?;
-    Ok((json_to_py(py, &value)?, report, text))
+    Ok((to_py(py, &value)?, report, text))
 }

@@ -2,8 +2,6 @@
 //! (`impl From<Error> for PyErr`). Each variant names what was wrong and, where it helps, what
 //! to do about it.
 
-use core::fmt;
-
 use fourbar_core::ModelError;
 use pyo3::PyErr;
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueError};
@@ -36,9 +34,10 @@ pyo3::create_exception!(
 ///
 /// Not `Copy`: configuration errors carry the parser's message, array errors the offending
 /// multi-index.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Error {
     /// The model failed at one element of a vectorised call.
+    #[error("{source}{}{}", at_element(.index), unreachable_hint(.source))]
     Model {
         /// The model's error.
         source: ModelError,
@@ -46,6 +45,10 @@ pub enum Error {
         index: Vec<usize>,
     },
     /// An input element was NaN or infinite.
+    #[error(
+        "{name}{} is {value}: inputs must be finite (drop or fill NaN/inf first)",
+        index_text(.index)
+    )]
     NonFinite {
         /// The argument's name.
         name: &'static str,
@@ -55,21 +58,29 @@ pub enum Error {
         value: f64,
     },
     /// Input shapes that numpy's broadcasting rules cannot combine.
+    #[error(
+        "input shapes {} cannot be broadcast together (numpy rules: trailing axes must be \
+         equal or 1)",
+        shapes_text(.shapes)
+    )]
     Broadcast {
         /// The argument shapes, in call order.
         shapes: Vec<Vec<usize>>,
     },
     /// A parameter set or configuration was rejected.
+    #[error("{message}")]
     Config {
         /// What was wrong, including the key or field.
         message: String,
     },
     /// A file named by the caller does not exist.
+    #[error("no such file: {path:?}")]
     FileNotFound {
         /// The path as given.
         path: String,
     },
     /// Any other I/O error on a file named by the caller.
+    #[error("cannot read {path:?}: {message}")]
     Io {
         /// The path as given.
         path: String,
@@ -77,83 +88,54 @@ pub enum Error {
         message: String,
     },
     /// The simulation failed (the plant left the reachable range or went non-finite).
+    #[error("{message}; lower the gains, enable the watchdog, or add a Q filter")]
     Simulation {
         /// The runner's message, with iteration and sample.
         message: String,
     },
     /// A Rust panic caught at the binding's edge: a bug in fourbar, never a user error.
+    #[error("internal error in fourbar (a bug, please report it): {message}")]
     Internal {
         /// The panic message, if it was a string.
         message: String,
     },
 }
 
-fn fmt_index(f: &mut fmt::Formatter<'_>, index: &[usize]) -> fmt::Result {
-    f.write_str("[")?;
-    for (i, k) in index.iter().enumerate() {
-        if i > 0 {
-            f.write_str(", ")?;
-        }
-        write!(f, "{k}")?;
+/// A multi-index as `[1, 2]`, nothing for a scalar.
+fn index_text(index: &[usize]) -> String {
+    if index.is_empty() {
+        return String::new();
     }
-    f.write_str("]")
+    let parts: Vec<String> = index.iter().map(ToString::to_string).collect();
+    format!("[{}]", parts.join(", "))
 }
 
-impl fmt::Display for Error {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Model { source, index } => {
-                write!(f, "{source}")?;
-                if !index.is_empty() {
-                    f.write_str(" (at element ")?;
-                    fmt_index(f, index)?;
-                    f.write_str(" of the broadcast inputs)")?;
-                }
-                if matches!(source, ModelError::Unreachable { .. }) {
-                    f.write_str(
-                        "; check the link lengths or keep theta1 inside the reachable range",
-                    )?;
-                }
-                Ok(())
-            }
-            Self::NonFinite { name, index, value } => {
-                write!(f, "{name}")?;
-                if !index.is_empty() {
-                    fmt_index(f, index)?;
-                }
-                write!(
-                    f,
-                    " is {value}: inputs must be finite (drop or fill NaN/inf first)"
-                )
-            }
-            Self::Broadcast { shapes } => {
-                f.write_str("input shapes ")?;
-                for (i, s) in shapes.iter().enumerate() {
-                    if i > 0 {
-                        f.write_str(", ")?;
-                    }
-                    write!(f, "{s:?}")?;
-                }
-                f.write_str(
-                    " cannot be broadcast together (numpy rules: trailing axes must be equal or 1)",
-                )
-            }
-            Self::Config { message } => f.write_str(message),
-            Self::FileNotFound { path } => write!(f, "no such file: {path:?}"),
-            Self::Io { path, message } => write!(f, "cannot read {path:?}: {message}"),
-            Self::Simulation { message } => write!(
-                f,
-                "{message}; lower the gains, enable the watchdog, or add a Q filter"
-            ),
-            Self::Internal { message } => write!(
-                f,
-                "internal error in fourbar (a bug, please report it): {message}"
-            ),
-        }
+/// Where a vectorised call failed, nothing for a scalar call.
+fn at_element(index: &[usize]) -> String {
+    if index.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " (at element {} of the broadcast inputs)",
+            index_text(index)
+        )
     }
 }
 
-impl std::error::Error for Error {}
+/// What to do about an unreachable state.
+fn unreachable_hint(source: &ModelError) -> &'static str {
+    if matches!(source, ModelError::Unreachable { .. }) {
+        "; check the link lengths or keep theta1 inside the reachable range"
+    } else {
+        ""
+    }
+}
+
+/// Argument shapes as `[2, 3], [4]`.
+fn shapes_text(shapes: &[Vec<usize>]) -> String {
+    let parts: Vec<String> = shapes.iter().map(|s| format!("{s:?}")).collect();
+    parts.join(", ")
+}
 
 impl From<Error> for PyErr {
     fn from(e: Error) -> Self {

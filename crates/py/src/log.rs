@@ -11,7 +11,7 @@ use numpy::ndarray::Array2;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::convert::{to_toml, toml_to_py};
+use crate::convert::to_py;
 use crate::error::{Error, no_panic};
 
 fn log_error(e: LogError) -> Error {
@@ -89,7 +89,7 @@ pub fn _read_log<'py>(py: Python<'py>, path: &str, samples: bool) -> PyResult<Bo
     let cfg = Config::from_toml_str(&text, path).ok();
     let (config, config_toml) = match &cfg {
         Some(c) => (
-            toml_to_py(py, &to_toml(c)?)?,
+            to_py(py, c)?,
             toml::to_string(c).unwrap_or_else(|_| text.clone()),
         ),
         None => {
@@ -97,7 +97,7 @@ pub fn _read_log<'py>(py: Python<'py>, path: &str, samples: bool) -> PyResult<Bo
                 .parse::<toml::Table>()
                 .map(toml::Value::Table)
                 .unwrap_or_else(|_| toml::Value::Table(toml::Table::new()));
-            (toml_to_py(py, &raw)?, text.clone())
+            (to_py(py, &raw)?, text.clone())
         }
     };
     let period_s = cfg.as_ref().map_or(0.001, |c| c.simulation.period_s);

@@ -8,7 +8,7 @@ use numpy::{AllowTypeChange, IntoPyArray, PyArrayLikeDyn};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple, PyType};
 
-use crate::convert::{from_toml, py_to_toml, to_toml, toml_to_py};
+use crate::convert::{from_py, from_toml, to_py, to_toml};
 use crate::error::{Error, no_panic};
 use crate::vectorize::evaluate;
 
@@ -18,7 +18,11 @@ pub type ArrayArg<'py> = PyArrayLikeDyn<'py, f64, AllowTypeChange>;
 
 /// Builds a validated model from TOML-shaped parameters.
 pub fn params_from_toml(value: toml::Value, what: &str) -> Result<FourBarModel, Error> {
-    let params: RobotParams = from_toml(value, what)?;
+    model_of(from_toml(value, what)?, what)
+}
+
+/// Builds a validated model from parameters; `what` names them in errors.
+fn model_of(params: RobotParams, what: &str) -> Result<FourBarModel, Error> {
     FourBarModel::new(params).map_err(|e| Error::Config {
         message: format!("{what}: {e}"),
     })
@@ -74,12 +78,13 @@ impl PyRobot {
     #[new]
     #[pyo3(signature = (**params))]
     fn new(params: Option<&Bound<'_, PyDict>>) -> Result<Self, Error> {
-        let value = match params {
-            Some(d) => py_to_toml(d.as_any(), "")?,
-            None => toml::Value::Table(toml::Table::new()),
+        let what = "Robot parameters";
+        let params = match params {
+            Some(d) => from_py(d.as_any(), what)?,
+            None => RobotParams::default(),
         };
         Ok(Self {
-            model: params_from_toml(value, "Robot parameters")?,
+            model: model_of(params, what)?,
         })
     }
 
@@ -109,8 +114,7 @@ impl PyRobot {
     /// The parameters as a dict (keyword names of the constructor).
     #[getter]
     fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let v = to_toml(self.model.params())?;
-        toml_to_py(py, &v)
+        to_py(py, self.model.params())
     }
 
     /// Grashof class of the linkage: ``"crank_rocker"`` for the thesis robot.

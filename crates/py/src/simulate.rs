@@ -12,7 +12,7 @@ use numpy::ndarray::Array2;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString};
 
-use crate::convert::{py_to_toml, to_toml, toml_to_py};
+use crate::convert::{from_py, merge_into, to_py, to_toml};
 use crate::error::{Error, no_panic};
 
 /// The configuration sections a keyword argument may name: `Config`'s top-level tables.
@@ -23,23 +23,11 @@ fn section_names() -> Vec<String> {
     }
 }
 
-/// Merges `over` into `base` recursively: tables merge key by key, anything else replaces.
-pub fn deep_merge(base: &mut toml::Table, over: toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => deep_merge(b, o),
-            (_, v) => {
-                base.insert(k, v);
-            }
-        }
-    }
-}
-
 pub(crate) fn app_error(e: fourbar::Error) -> Error {
     match e {
         fourbar::Error::Config(mut c) => {
-            // Line and column refer to the TOML text generated from the merged arguments,
-            // meaningless to the caller; the dotted field name is what they need.
+            // A line and column would refer to the merged layers, not to what the caller
+            // wrote; the dotted field name is what they need.
             c.line_col = None;
             Error::Config {
                 message: c.to_string(),
@@ -65,29 +53,25 @@ pub(crate) fn app_error(e: fourbar::Error) -> Error {
 }
 
 /// The effective configuration: `config` (None, a dict, or a TOML file path) with every
-/// section in `sections` merged over it, validated by the application's own parser.
+/// section in `sections` merged over it, deserialised and validated like a file.
 pub fn build_config(
     config: Option<&Bound<'_, PyAny>>,
     sections: &Bound<'_, PyDict>,
 ) -> Result<(Config, String), Error> {
-    let (mut table, origin) = match config {
-        None => (toml::Table::new(), "simulate() arguments".to_owned()),
-        Some(c) if c.is_instance_of::<PyDict>() => match py_to_toml(c, "")? {
-            toml::Value::Table(t) => (t, "config dict".to_owned()),
-            _ => (toml::Table::new(), String::new()),
-        },
+    let py = sections.py();
+    let merged = PyDict::new(py);
+    let origin = match config {
+        None => "simulate() arguments".to_owned(),
         Some(c) => {
-            let path: PathBuf = c.extract().map_err(|_| Error::Config {
-                message: "config must be None, a dict, or the path of a TOML file".to_owned(),
-            })?;
-            let shown = path.display().to_string();
-            let text = Error::read_text(&path, &shown)?;
-            let t: toml::Table = text.parse().map_err(|e: toml::de::Error| Error::Config {
-                message: format!("{shown}: {}", e.to_string().trim()),
-            })?;
-            (t, shown)
+            let (layer, origin) = match c.cast::<PyDict>() {
+                Ok(d) => (d.clone(), "config dict".to_owned()),
+                Err(_) => file_layer(c)?,
+            };
+            merge_into(&merged, &layer, "")?;
+            origin
         }
     };
+    let known = section_names();
     for (key, value) in sections.iter() {
         let key: String = key.extract().map_err(|_| Error::Config {
             message: "section names must be strings".to_owned(),
@@ -95,7 +79,6 @@ pub fn build_config(
         if value.is_none() {
             continue;
         }
-        let known = section_names();
         if !known.contains(&key) {
             return Err(Error::Config {
                 message: format!(
@@ -104,28 +87,50 @@ pub fn build_config(
                 ),
             });
         }
-        match py_to_toml(&value, &key)? {
-            toml::Value::Table(t) => {
-                let mut over = toml::Table::new();
-                over.insert(key, toml::Value::Table(t));
-                deep_merge(&mut table, over);
-            }
-            _ => {
-                return Err(Error::Config {
-                    message: format!("`{key}` must be a dict of that section's fields"),
-                });
-            }
-        }
+        let section = value.cast::<PyDict>().map_err(|_| Error::Config {
+            message: format!("`{key}` must be a dict of that section's fields"),
+        })?;
+        let over = PyDict::new(py);
+        over.set_item(&key, section).map_err(|e| Error::Internal {
+            message: format!("cannot merge the configuration: {e}"),
+        })?;
+        merge_into(&merged, &over, "")?;
     }
-    let text = toml::to_string(&table).map_err(|e| Error::Internal {
-        message: format!("cannot format the merged configuration: {e}"),
+    let cfg: Config = from_py(merged.as_any(), &origin)?;
+    cfg.validate().map_err(|e| match e {
+        fourbar::Error::Config(mut c) => {
+            c.origin.clone_from(&origin);
+            app_error(fourbar::Error::Config(c))
+        }
+        other => app_error(other),
     })?;
-    let cfg = Config::from_toml_str(&text, &origin).map_err(app_error)?;
     // Store the complete effective configuration (every default spelled out).
     let full = toml::to_string(&cfg).map_err(|e| Error::Internal {
         message: format!("cannot format the configuration: {e}"),
     })?;
     Ok((cfg, full))
+}
+
+/// The layer of a configuration file named by `path`: its tables as dicts, and its name.
+fn file_layer<'py>(path: &Bound<'py, PyAny>) -> Result<(Bound<'py, PyDict>, String), Error> {
+    let py = path.py();
+    let path: PathBuf = path.extract().map_err(|_| Error::Config {
+        message: "config must be None, a dict, or the path of a TOML file".to_owned(),
+    })?;
+    let shown = path.display().to_string();
+    let text = Error::read_text(&path, &shown)?;
+    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+        let e = fourbar::config::toml_error(&text, &shown, &e);
+        Error::Config {
+            message: e.to_string(),
+        }
+    })?;
+    let layer = to_py(py, &table)
+        .and_then(|d| d.cast_into::<PyDict>().map_err(PyErr::from))
+        .map_err(|e| Error::Internal {
+            message: format!("cannot convert {shown}: {e}"),
+        })?;
+    Ok((layer, shown))
 }
 
 /// Checks for Ctrl-C every [`SIGNAL_CHECK`] or so, within cycles too (re-attaching to the
@@ -230,7 +235,7 @@ fn result_dict<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let m = &r.metrics;
-    d.set_item("config", toml_to_py(py, &to_toml(cfg)?)?)?;
+    d.set_item("config", to_py(py, cfg)?)?;
     d.set_item("config_toml", config_toml)?;
     d.set_item(
         "iteration",
@@ -267,7 +272,7 @@ fn result_dict<'py>(
     let events = r
         .watchdog_events
         .iter()
-        .map(|e| toml_to_py(py, &to_toml(e)?))
+        .map(|e| to_py(py, e))
         .collect::<PyResult<Vec<_>>>()?;
     d.set_item("watchdog_events", PyList::new(py, events)?.to_tuple())?;
     d.set_item("completed_iterations", r.completed_iterations)?;
@@ -340,7 +345,7 @@ pub fn _config<'py>(
 ) -> PyResult<(Bound<'py, PyAny>, String)> {
     let empty = PyDict::new(py);
     let (cfg, text) = build_config(config, sections.unwrap_or(&empty))?;
-    Ok((toml_to_py(py, &to_toml(&cfg)?)?, text))
+    Ok((to_py(py, &cfg)?, text))
 }
 
 /// `fourbar reproduce`'s thesis cases as `(name, thesis_reference, configuration)`, each
@@ -356,7 +361,7 @@ pub fn _thesis_cases(
         .iter()
         .map(|case| {
             let cfg = fourbar::reproduce::case_config(&base, case, &choices);
-            Ok((case.name, case.thesis, toml_to_py(py, &to_toml(&cfg)?)?))
+            Ok((case.name, case.thesis, to_py(py, &cfg)?))
         })
         .collect()
 }

@@ -68,3 +68,25 @@ def test_analyze_linearises_the_model_file() -> None:
     # The thesis robot's URDF is the hand-derived model to round-off; the slider-crank is not.
     assert urdf == pytest.approx(hand, rel=1e-8)
     assert slider != pytest.approx(hand, rel=1e-3)
+
+
+def test_typed_fields_mirror_the_report(analysis: fourbar.Analysis) -> None:
+    import dataclasses
+
+    a = analysis
+    assert a.first_rms_rad == a.data["first_rms_rad"] and a.samples == 3000
+    assert a.lifted.spectral_radius == a.data["lifted"]["spectral_radius"] == a.spectral_radius
+    assert a.frequency.max_gain_worst == a.max_gain_worst
+    assert isinstance(a.frequency.rows[0], fourbar.FrequencyRow)
+    assert isinstance(a.prediction.iterations[0], fourbar.PredictedIteration)
+    assert a.prediction.iterations[-1].rms_rad == a.predicted_rms_rad[-1]
+    # Every field of the Rust report has its attribute, and no attribute lacks its field.
+    for cls, d in [
+        (fourbar.LiftedReport, a.data["lifted"]),
+        (fourbar.FrequencyReport, a.data["frequency"]),
+        (fourbar.Prediction, a.data["prediction"]),
+        (fourbar.FrequencyRow, a.data["frequency"]["rows"][0]),
+    ]:
+        assert {f.name for f in dataclasses.fields(cls)} == set(d), cls
+    with pytest.raises(TypeError):
+        fourbar.Analysis._from_report({**a.data, "unknown": 1}, a.text, a.config_toml)

@@ -111,7 +111,7 @@ def test_every_section_is_exposed() -> None:
         ({"config": {"bogus": {}}}, fourbar.ConfigError, r"unknown field `bogus`"),
         ({"config": "missing-file.toml"}, FileNotFoundError, r"missing-file.toml"),
         ({"config": 42}, fourbar.ConfigError, r"config must be None, a dict, or the path"),
-        ({"ilc": {"kp": object()}}, fourbar.ConfigError, r"ilc.kp: unsupported value of type object"),
+        ({"ilc": {"kp": object()}}, fourbar.ConfigError, r"field `ilc.kp`: .*object"),
     ],
 )
 def test_invalid_configurations_raise(kwargs: dict[str, object], exc: type[Exception], message: str) -> None:

@@ -22,7 +22,16 @@ True
 3.0
 """
 
-from ._api import Analysis, analyze, config, read_log, simulate
+from ._analysis import (
+    Analysis,
+    Band,
+    FrequencyReport,
+    FrequencyRow,
+    LiftedReport,
+    PredictedIteration,
+    Prediction,
+)
+from ._api import analyze, config, read_log, simulate
 from ._fourbar import (
     ConfigError,
     FourbarModelError,
@@ -39,12 +48,18 @@ from ._result import SimResult
 
 __all__ = [
     "Analysis",
+    "Band",
     "ConfigError",
     "FourbarModelError",
+    "FrequencyReport",
+    "FrequencyRow",
     "IlcCycle",
     "Kinematics",
+    "LiftedReport",
     "Mechanism",
     "Poly7",
+    "PredictedIteration",
+    "Prediction",
     "Robot",
     "Setpoints",
     "SimResult",

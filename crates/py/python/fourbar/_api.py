@@ -3,29 +3,16 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from typing import Any, Dict, Mapping, Optional, Tuple, Union
 
-import numpy as np
-from numpy.typing import NDArray
-
 from . import _fourbar
+from ._analysis import Analysis
 from ._result import SimResult
 
 __all__ = ["simulate", "config", "read_log", "analyze", "Analysis"]
 
 ConfigSource = Union[Mapping[str, Any], str, "os.PathLike[str]", None]
 Section = Optional[Mapping[str, Any]]
-
-
-def _merge(base: Dict[str, Any], over: Mapping[str, Any]) -> Dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
-            out[k] = _merge(dict(out[k]), v)
-        else:
-            out[k] = v
-    return out
 
 
 def _sections(
@@ -53,13 +40,14 @@ def _sections(
     ):
         if value is not None:
             sections[name] = dict(value)
-    shortcut: Dict[str, Any] = {}
-    if iterations is not None:
-        shortcut["iterations"] = iterations
-    if seed is not None:
-        shortcut["plant"] = {"seed": seed}
-    if shortcut:
-        sections["simulation"] = _merge(sections.get("simulation", {}), shortcut)
+    # The shortcuts set their keys in the sections; the native module merges the sections over
+    # the configuration (its one deep merge).
+    if iterations is not None or seed is not None:
+        sim: Dict[str, Any] = sections.setdefault("simulation", {})
+        if iterations is not None:
+            sim["iterations"] = iterations
+        if seed is not None:
+            sim["plant"] = {**dict(sim.get("plant") or {}), "seed": seed}
     return sections
 
 
@@ -154,75 +142,6 @@ def read_log(path: Union[str, "os.PathLike[str]"], *, samples: bool = True) -> S
     return SimResult(**fields)
 
 
-def _column(rows: Any, key: str, dtype: Any) -> NDArray[Any]:
-    """One field of a list of JSON rows as a 1-D array."""
-    return np.array([row[key] for row in rows], dtype=dtype)
-
-
-@dataclass(frozen=True, eq=False)
-class Analysis:
-    """The convergence analysis of ``fourbar analyze``, before running (see :func:`analyze`).
-
-    :attr:`data` holds every field of the Rust report (``frequency``, ``lifted``,
-    ``prediction``, ``verdict``, …); the properties give the commonly plotted ones as arrays.
-    """
-
-    #: The whole report as nested dicts and lists (``None`` where the report has no value).
-    data: Mapping[str, Any]
-    #: The report as ``fourbar analyze`` prints it.
-    text: str
-    #: The effective configuration analysed, as TOML.
-    config_toml: str
-
-    @property
-    def verdict(self) -> str:
-        """One-line verdict."""
-        return str(self.data["verdict"])
-
-    @property
-    def spectral_radius(self) -> float:
-        """Spectral radius of the lifted learning map Q(I − LP) (< 1: converges)."""
-        return float(self.data["lifted"]["spectral_radius"])
-
-    @property
-    def max_gain_worst(self) -> float:
-        """max over frequency and over the cycle of |Q(1 − L·T)| (> 1: some band grows)."""
-        return float(self.data["frequency"]["max_gain_worst"])
-
-    @property
-    def predicted_iteration(self) -> NDArray[np.int64]:
-        """Iterations of the lifted prediction."""
-        return _column(self.data["prediction"]["iterations"], "iteration", np.int64)
-
-    @property
-    def predicted_rms_rad(self) -> NDArray[np.float64]:
-        """Predicted RMS error per iteration, rad."""
-        return _column(self.data["prediction"]["iterations"], "rms_rad", np.float64)
-
-    @property
-    def predicted_max_abs_rad(self) -> NDArray[np.float64]:
-        """Predicted max |error| per iteration, rad."""
-        return _column(self.data["prediction"]["iterations"], "max_abs_rad", np.float64)
-
-    @property
-    def frequency_hz(self) -> NDArray[np.float64]:
-        """Frequencies of the frequency-domain rows, Hz."""
-        return _column(self.data["frequency"]["rows"], "freq_hz", np.float64)
-
-    @property
-    def gain_worst(self) -> NDArray[np.float64]:
-        """|Q(1 − L·T)| at each frequency, worst over the cycle."""
-        return _column(self.data["frequency"]["rows"], "gain_worst", np.float64)
-
-    @property
-    def gain_mean(self) -> NDArray[np.float64]:
-        """|Q(1 − L·T̄)| at each frequency with the cycle-mean T."""
-        return _column(self.data["frequency"]["rows"], "gain_mean", np.float64)
-
-    def __repr__(self) -> str:
-        return f"Analysis({self.verdict!r})"
-
-
 def analyze(
     config: ConfigSource = None,
     *,
@@ -250,11 +169,11 @@ def analyze(
     >>> a = fourbar.analyze(ilc={"kp": 0.05, "q_filter": "none"}, iterations=20)
     >>> a.predicted_rms_rad.shape
     (20,)
-    >>> isinstance(a.verdict, str) and "frequency" in a.data
-    True
+    >>> isinstance(a.verdict, str), a.prediction.iterations[0].iteration
+    (True, 1)
     """
     sections = _sections(robot, trajectory, controller, ilc, simulation, iterations, seed, model, model_file)
     data, text, toml_text = _fourbar._analyze(
         config, sections, stride_samples, norm_iterations, radius_iterations, predict_iterations
     )
-    return Analysis(data, text, toml_text)
+    return Analysis._from_report(data, text, toml_text)
