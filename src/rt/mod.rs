@@ -380,7 +380,7 @@ impl fmt::Display for RtSummary {
 /// The controller of `cfg` (its model with the configured model error), sampled timing.
 ///
 /// # Errors
-/// [`Error::Config`] as [`crate::controller::build`].
+/// [`Error::Config`] as [`fourbar::controller::build`].
 pub fn controller_for(
     cfg: &Config,
 ) -> Result<Box<Controller<ScaledModel<fourbar::models::AnyModel>>>, Error> {

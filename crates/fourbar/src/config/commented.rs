@@ -205,22 +205,21 @@ fn plain(doc: &str) -> String {
         .join("\n")
 }
 
-/// `text` as `# ` comment lines of at most [`WIDTH`] characters (longer words stay whole).
+/// `text` as `# ` comment lines of at most [`WIDTH`] columns, broken at spaces only (longer
+/// words stay whole).
 fn comment(text: &str) -> String {
+    let options = textwrap::Options::new(WIDTH)
+        .initial_indent("# ")
+        .subsequent_indent("# ")
+        .word_separator(textwrap::WordSeparator::AsciiSpace)
+        .word_splitter(textwrap::WordSplitter::NoHyphenation)
+        .break_words(false);
     let mut out = String::new();
     for paragraph in text.lines() {
-        let mut line = String::from("#");
-        for word in paragraph.split_whitespace() {
-            if line.len() > 1 && line.chars().count() + 1 + word.chars().count() > WIDTH {
-                out.push_str(&line);
-                out.push('\n');
-                line = String::from("#");
-            }
-            line.push(' ');
-            line.push_str(word);
+        for line in textwrap::wrap(paragraph, &options) {
+            out.push_str(line.trim_end());
+            out.push('\n');
         }
-        out.push_str(&line);
-        out.push('\n');
     }
     out
 }
@@ -238,7 +237,8 @@ mod tests {
         );
         let c = comment(&"word ".repeat(40));
         assert!(c.lines().all(|l| l.chars().count() <= WIDTH), "{c}");
-        assert!(c.lines().count() > 1);
+        assert!(c.lines().all(|l| l.starts_with("# word")), "{c}");
+        assert_eq!(c.lines().count(), 3, "{c}");
     }
 
     #[test]

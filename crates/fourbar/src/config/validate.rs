@@ -1,6 +1,7 @@
 //! The checks a type cannot make: ranges, units, consistency between sections, a cycle that is
 //! a whole number of samples. Each refusal names the dotted field; the caller adds the file and
-//! the line (the `locate` module).
+//! the line (the `locate` module). Written out by hand: the rules are the thesis's and this
+//! stack's, which no validation library knows.
 
 use fourbar_core::trajectory::IlcCycle;
 
