@@ -556,6 +556,30 @@ mod tests {
     }
 
     #[test]
+    fn commented_toml_of_any_configuration_reads_back() {
+        let mut cfg = Config::default();
+        cfg.controller.kp = Some(100.0);
+        cfg.ilc.q_filter = QFilter::Gaussian { cutoff_hz: 5.0 };
+        cfg.simulation.plant.motor_torque_limit_nm = Some(0.1);
+        let text = cfg.to_commented_toml();
+        let back = Config::from_toml_str(&text, "commented").unwrap();
+        assert_eq!(
+            toml::to_string(&back).unwrap(),
+            toml::to_string(&cfg).unwrap()
+        );
+        // A present optional field is a value with its doc, no longer a commented example.
+        assert!(text.contains("# Optional override of the proportional gain Kp"));
+        assert!(
+            text.contains("\nkp = 100.0\n") && !text.contains("# kp = "),
+            "{text}"
+        );
+        assert!(
+            text.contains("[ilc.q_filter.gaussian]\n# −3 dB frequency"),
+            "{text}"
+        );
+    }
+
+    #[test]
     fn empty_file_is_the_default() {
         let cfg = Config::from_toml_str("", "empty").unwrap();
         assert_eq!(
