@@ -41,7 +41,8 @@ pub enum Command {
     Config(config_cmd::ConfigArgs),
     /// Predict convergence of a learning law from the closed loop linearised along the cycle.
     Analyze(analyze_cmd::AnalyzeArgs),
-    /// Run the thesis's cases (chapter 5) and print a markdown table.
+    /// Run the thesis's cases (chapter 5) and the "beyond the thesis" comparison of learning
+    /// laws, as markdown tables.
     Reproduce(reproduce_cmd::ReproduceArgs),
     /// Run the ILC cycles in real time: simulated plant, EtherCAT drive, or virtual drive.
     Run(crate::rt::cli::RunArgs),
@@ -58,11 +59,13 @@ pub enum Command {
 }
 
 /// Why a command failed: the application's error, or a `validate-model` that did not pass.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum CommandError {
     /// Configuration, input, simulation, drive or write errors.
+    #[error(transparent)]
     App(Error),
     /// `validate-model`: a bad file or option, or models that disagree.
+    #[error(transparent)]
     ValidateModel(validate_model_cmd::CliError),
 }
 
@@ -76,17 +79,6 @@ impl CommandError {
         }
     }
 }
-
-impl std::fmt::Display for CommandError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::App(e) => write!(f, "{e}"),
-            Self::ValidateModel(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-impl std::error::Error for CommandError {}
 
 impl From<Error> for CommandError {
     fn from(e: Error) -> Self {

@@ -224,6 +224,32 @@ fn a_cycle_that_does_not_fit_or_is_not_whole_is_refused_with_its_numbers() {
 }
 
 #[test]
+fn the_norm_optimal_law_needs_its_storage() {
+    let mut s = ControllerSettings::thesis();
+    s.norm_optimal = Some(ilc::NormOptimalConfig::DEFAULT);
+    // The default third parameter: no storage for the law.
+    let slot = Box::leak(Box::<Controller<FourBarModel, N>>::new_uninit());
+    let e = Controller::init(slot, FourBarModel::thesis(), &s).unwrap_err();
+    assert_eq!(
+        e,
+        ControlError::NormOptimalTooLong {
+            samples: 3000,
+            capacity: 0
+        }
+    );
+    assert!(e.to_string().contains("holds 0"), "{e}");
+    let slot = Box::leak(Box::<Controller<FourBarModel, N, 2999>>::new_uninit());
+    let e = Controller::init(slot, FourBarModel::thesis(), &s).unwrap_err();
+    assert!(
+        matches!(e, ControlError::NormOptimalTooLong { capacity: 2999, .. }),
+        "{e:?}"
+    );
+    let slot = Box::leak(Box::<Controller<FourBarModel, N, N>>::new_uninit());
+    let c = Controller::init(slot, FourBarModel::thesis(), &s).unwrap();
+    assert!(c.norm_optimal().is_some());
+}
+
+#[test]
 fn a_model_error_leaves_the_integral_unchanged() {
     let c = controller(&ControllerSettings::thesis());
     c.set_integral(0.1);
@@ -246,10 +272,11 @@ fn a_full_rotation_cycle_advances_the_desired_angle_by_a_turn() {
 
 #[test]
 fn size_is_the_buffers_plus_a_few_hundred_bytes() {
-    // Ten cycle buffers of N doubles (seven in the learner, three in the reference table),
-    // plus the norm-optimal law's 248 B per sample (linearised loop 168, gains and change 56,
-    // measured state 24).
-    let per_sample = 10 * 8 + 248;
+    // Ten cycle buffers of N doubles (seven in the learner, three in the reference table).
+    let per_sample = 10 * 8;
+    // The norm-optimal law's storage, per sample of the third parameter: linearised loop 168,
+    // gains and change 56, measured state 24.
+    let per_norm_optimal_sample = 248;
     let size = core::mem::size_of::<Controller<FourBarModel, N>>();
     let buffers = per_sample * N;
     println!("Controller<FourBarModel, {N}>: {size} B");
@@ -260,5 +287,30 @@ fn size_is_the_buffers_plus_a_few_hundred_bytes() {
         core::mem::size_of::<Controller<FourBarModel, 16_384>>() - size,
         per_sample * (16_384 - N)
     );
+    assert_eq!(
+        core::mem::size_of::<Controller<FourBarModel, N, N>>() - size,
+        per_norm_optimal_sample * N
+    );
     let _ = FourBarModel::thesis().transmission_ratio();
+}
+
+#[test]
+fn the_norm_optimal_law_needs_248_bytes_per_sample() {
+    use fourbar_core::controller::{LoopSample, NORM_OPTIMAL_STATES};
+    type Law<const M: usize> = ilc::NormOptimal<M, NORM_OPTIMAL_STATES>;
+    // Per sample: the controller's linearised loop (3×3 transition, four 3-vector input
+    // columns), the learner's gain row (5), feedforward and change, the measured (θ, θ̇, ∫e).
+    assert_eq!(core::mem::size_of::<LoopSample>(), 21 * 8);
+    for (samples, learner) in [
+        (3_000, core::mem::size_of::<Law<3_000>>()),
+        (16_384, core::mem::size_of::<Law<16_384>>()),
+    ] {
+        assert!(
+            learner >= 56 * samples && learner < 56 * samples + 256,
+            "{learner}"
+        );
+        let law = learner + samples * (core::mem::size_of::<LoopSample>() + 3 * 8);
+        println!("norm-optimal law, {samples} samples per cycle: {law} B");
+        assert!(law >= 248 * samples && law < 248 * samples + 256, "{law}");
+    }
 }
