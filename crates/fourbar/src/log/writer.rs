@@ -53,7 +53,9 @@ pub struct LoggerOptions {
     pub flush_period: Duration,
     /// Compress chunks with LZ4 (on by default).
     pub compress: bool,
-    /// Uncompressed size at which a chunk is closed even before the flush period, bytes.
+    /// Message bytes at which the writer closes a chunk and makes the file complete on disk
+    /// even before the flush period (bounds what a full disk or a kill loses when records come
+    /// faster than real time).
     pub chunk_size_bytes: u64,
     /// Crash-test hook (`None` in normal use): write every flush page by page and step by step
     /// with this pause before each piece, so that a test killing the process at random instants
@@ -390,6 +392,10 @@ struct RecordWriter {
     last_log_time: u64,
     /// Unix time of the run's time 0, ns (added to every record's time).
     origin_ns: u64,
+    /// Message bytes written since the last flush.
+    unflushed_bytes: u64,
+    /// Flush when that reaches this ([`LoggerOptions::chunk_size_bytes`]).
+    flush_bytes: u64,
 }
 
 impl RecordWriter {
@@ -408,7 +414,9 @@ impl RecordWriter {
             .compression(options.compress.then_some(Compression::Lz4))
             // One thread: the machine's cores belong to the control loop and the simulation.
             .compression_threads(0)
-            .chunk_size(Some(options.chunk_size_bytes))
+            // Chunks close only when the writer flushes (timer or `chunk_size_bytes` of messages),
+            // so every closed chunk is also on disk.
+            .chunk_size(None)
             // Chunks are built in memory and reach the sink whole (see tail_file.rs).
             .disable_seeking(true)
             .profile("")
@@ -508,6 +516,8 @@ impl RecordWriter {
             live_published: 0,
             live: live.is_some(),
             last_log_time: origin_ns,
+            unflushed_bytes: 0,
+            flush_bytes: options.chunk_size_bytes.max(1),
             origin_ns,
         })
     }
@@ -572,6 +582,7 @@ impl RecordWriter {
             publish_time: log_time,
         };
         channel.sequence = channel.sequence.wrapping_add(1);
+        self.unflushed_bytes += self.json.len() as u64;
         self.mcap
             .write_to_known_channel(&header, &self.json)
             .map_err(|e| LogError::write(&self.path, &e))?;
@@ -669,6 +680,7 @@ impl RecordWriter {
 
     /// Closes the current chunk and makes the file complete on disk.
     fn flush(&mut self) -> Result<(), LogError> {
+        self.unflushed_bytes = 0;
         self.mcap.flush().map_err(|e| self.mcap_err(&e))
     }
 
@@ -764,6 +776,13 @@ fn drain_loop(
         while let Ok(record) = queue.pop() {
             w.write_record(&record)?;
             drained += 1;
+            // A chunk's worth written: close it and put it on disk now, so that what a full disk
+            // or a kill loses is at most one chunk, however fast the records come (offline, a
+            // flush period's worth can be tens of MB).
+            if w.unflushed_bytes >= w.flush_bytes {
+                w.write_status(&status(&w, &queue))?;
+                w.flush()?;
+            }
             // Under a flood, still flush on time.
             if drained % 1024 == 0 && Instant::now() >= next_flush {
                 break;
