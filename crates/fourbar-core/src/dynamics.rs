@@ -217,7 +217,7 @@ impl Model for FourBarModel {
     }
 
     /// One classical RK4 step with the four stages evaluated together: one `sincos` of θ1,
-    /// the stage angles by angle addition ([`rotate`]) from the nearest angle already known
+    /// the stage angles by angle addition (`rotate`) from the nearest angle already known
     /// (offsets h/2·θ̇1 and h·θ̇1, then the second-order h²/4·θ̈1 and h²/2·θ̈2). Otherwise the arithmetic of [`crate::Integrator::step`]; a property test
     /// holds the two to round-off.
     #[inline]
