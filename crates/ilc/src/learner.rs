@@ -348,7 +348,7 @@ impl<const N: usize> Learner<N> {
     }
 
     /// Stores the error `e` (reference − output, thesis eq 4.2) and its rate `e_dot` measured
-    /// at sample `i`. `e_dot` is used only with [`Derivative::MeasuredVelocityError`]; pass
+    /// at sample `i`. `e_dot` is used only with [`crate::Derivative::MeasuredVelocityError`]; pass
     /// 0.0 otherwise. A non-finite value is stored as 0 (no learning at that sample) and
     /// reported; an index past the cycle stores nothing. Both are counted in
     /// [`CycleMetrics::rejected_samples`].
