@@ -1,4 +1,4 @@
-//! The targets of issue #3 for the default learning law, as tests with stated tolerances, run
+//! The convergence targets of the default learning law, as tests with stated tolerances, run
 //! through the library's experiment runner (the same code `fourbar simulate` runs):
 //!
 //! - perturbed model (thesis: +0.001 kg·m² on I1): RMS and max |e| fall ≥ 100× within 10

@@ -1,5 +1,5 @@
 //! `--model FILE` and `model.file` end to end through the `fourbar` binary: the imported thesis
-//! robot gives the hand-derived model's results (both agree to round-off, issue 6), a mechanism
+//! robot gives the hand-derived model's results (both agree to round-off), a mechanism
 //! the hand model cannot describe (the slider-crank) runs and learns, and a bad file is refused
 //! with its line and reason (exit code 2).
 #![allow(missing_docs)]
