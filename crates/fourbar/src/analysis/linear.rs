@@ -503,6 +503,24 @@ impl LinearCycle {
         u
     }
 
+    /// The state deviation after sample `i` from `x` under correction `a`: Φ_i·x + Γ_i·u_i.
+    fn advance(&self, i: usize, x: &[f64; DIM], a: &[f64]) -> [f64; DIM] {
+        let u = self.inputs(a, i);
+        let (phi, gamma) = (&self.phi[i], &self.gamma[i]);
+        let mut nx = [0.0; DIM];
+        for (r, v) in nx.iter_mut().enumerate() {
+            let mut acc = 0.0;
+            for c in 0..DIM {
+                acc += phi[r][c] * x[c];
+            }
+            for ch in 0..CHANNELS {
+                acc += gamma[r][ch] * u[ch];
+            }
+            *v = acc;
+        }
+        nx
+    }
+
     /// Simulates the linear model over one cycle from the state `x0` with correction `a`:
     /// writes the recorded-position deviation δy (rad) and velocity deviation (rad/s) per sample
     /// and returns the state after the cycle (for continuous operation).
@@ -518,20 +536,7 @@ impl LinearCycle {
         for i in 0..self.samples {
             y_pos[i] = x[op];
             y_vel[i] = x[ov];
-            let u = self.inputs(a, i);
-            let (phi, gamma) = (&self.phi[i], &self.gamma[i]);
-            let mut nx = [0.0; DIM];
-            for (r, v) in nx.iter_mut().enumerate() {
-                let mut acc = 0.0;
-                for c in 0..DIM {
-                    acc += phi[r][c] * x[c];
-                }
-                for ch in 0..CHANNELS {
-                    acc += gamma[r][ch] * u[ch];
-                }
-                *v = acc;
-            }
-            x = nx;
+            x = self.advance(i, &x, a);
         }
         x
     }
@@ -554,20 +559,7 @@ impl LinearCycle {
             y_pos[i] = x[op];
             y_vel[i] = x[ov];
             update(i, &x, a);
-            let u = self.inputs(a, i);
-            let (phi, gamma) = (&self.phi[i], &self.gamma[i]);
-            let mut nx = [0.0; DIM];
-            for (r, v) in nx.iter_mut().enumerate() {
-                let mut acc = 0.0;
-                for c in 0..DIM {
-                    acc += phi[r][c] * x[c];
-                }
-                for ch in 0..CHANNELS {
-                    acc += gamma[r][ch] * u[ch];
-                }
-                *v = acc;
-            }
-            x = nx;
+            x = self.advance(i, &x, a);
         }
         x
     }
