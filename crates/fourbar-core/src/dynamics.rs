@@ -59,7 +59,7 @@ pub struct FourBarModel {
     k_over_d2: f64,
     /// J3 = I3 + m3 Lc3² (M33).
     j3: f64,
-    inv_coulomb_smoothing: f64,
+    pub(crate) inv_coulomb_smoothing: f64,
 }
 
 impl FourBarModel {
@@ -125,14 +125,8 @@ impl FourBarModel {
         let p = &self.params;
         let coulomb = if p.coulomb_nm == 0.0 {
             0.0
-        } else if self.inv_coulomb_smoothing > 0.0 {
-            p.coulomb_nm * libm::tanh(theta1d_rad_s * self.inv_coulomb_smoothing)
-        } else if theta1d_rad_s > 0.0 {
-            p.coulomb_nm
-        } else if theta1d_rad_s < 0.0 {
-            -p.coulomb_nm
         } else {
-            0.0
+            p.coulomb_nm * self.coulomb_shape(theta1d_rad_s)
         };
         p.viscous_nms_per_rad * theta1d_rad_s + coulomb
     }

@@ -16,6 +16,7 @@ pub mod kinematics;
 pub mod model;
 pub mod params;
 pub mod plant;
+pub mod regressor;
 pub mod trajectory;
 
 pub use control::{ComputedTorque, CtTerms, PidGains};
