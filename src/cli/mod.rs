@@ -12,6 +12,7 @@ use fourbar::error::Error;
 
 pub mod analyze_cmd;
 pub mod config_cmd;
+pub mod identify_cmd;
 pub mod inverse_dynamics;
 pub mod log_cmd;
 pub mod reproduce_cmd;
@@ -50,6 +51,10 @@ pub enum Command {
     VirtualDrive(virtual_drive_cmd::VirtualDriveArgs),
     /// Print the per-iteration summary, stored configuration and drop count of a run log.
     Report(log_cmd::ReportArgs),
+    /// Identify the robot's base dynamic parameters from a run log (per-sample records).
+    Identify(identify_cmd::IdentifyArgs),
+    /// Design a trajectory: `--exciting` optimises one for identification.
+    Trajectory(identify_cmd::TrajectoryArgs),
     /// Compare a model built from a URDF/MJCF file with the hand-derived four-bar along the
     /// thesis cycle (thesis 2.6, Fig 2.11–2.12); fails (exit code 1) beyond the tolerance.
     ValidateModel(validate_model_cmd::ValidateModelArgs),
@@ -102,6 +107,8 @@ pub fn run(cli: Cli) -> Result<(), CommandError> {
         Some(Command::Run(a)) => crate::rt::cli::run(&a),
         Some(Command::VirtualDrive(a)) => virtual_drive_cmd::run(&a),
         Some(Command::Report(a)) => log_cmd::run_report(&a),
+        Some(Command::Identify(a)) => identify_cmd::run(&a),
+        Some(Command::Trajectory(a)) => identify_cmd::run_trajectory(&a),
         Some(Command::LogSelftest(a)) => log_cmd::run_selftest(&a),
         Some(Command::ValidateModel(a)) => {
             return validate_model_cmd::run(&a)

@@ -31,4 +31,4 @@ pub use kinematics::{Position, Ratios};
 pub use model::{Model, Reduced};
 pub use params::{Branch, Grashof, ParamError, RobotParams};
 pub use plant::Plant;
-pub use trajectory::{CycleShape, IlcCycle, Poly7, Setpoint, Trajectory};
+pub use trajectory::{CycleShape, FourierSeries, IlcCycle, Poly7, Setpoint, Trajectory};

@@ -186,6 +186,62 @@ pub enum CycleShape {
     /// *accumulates*: cycle k (t in [k·T, (k+1)·T)) is cycle 0 shifted by k·2π, so position is
     /// continuous for all t and never wraps; velocity, acceleration and jerk are periodic.
     FullRotation,
+    /// An exciting trajectory for identification: θ0 plus the finite Fourier series of
+    /// [`IlcCycle::exciting`] with base period T = 4·td + 2·tm (θf is not used). It starts and
+    /// ends each cycle at rest at θ0 when the series does ([`FourierSeries::starting_at_rest`]).
+    Exciting,
+}
+
+/// Number of harmonics of [`FourierSeries`].
+pub const EXCITING_HARMONICS: usize = 5;
+
+/// A finite Fourier series of [`EXCITING_HARMONICS`] harmonics about θ0, with ω = 2π/T:
+/// `θ(t) = θ0 + Σ_k sin_rad[k−1]·sin(kωt) + cos_rad[k−1]·(cos(kωt) − 1)`, so θ(0) = θ0.
+/// The default (all zero) is rest at θ0.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct FourierSeries {
+    /// Amplitudes of sin(kωt), k = 1…5, rad.
+    pub sin_rad: [f64; EXCITING_HARMONICS],
+    /// Amplitudes of cos(kωt) − 1, k = 1…5, rad.
+    pub cos_rad: [f64; EXCITING_HARMONICS],
+}
+
+impl FourierSeries {
+    /// The same series with the first harmonic chosen so that velocity and acceleration
+    /// vanish at t = 0 (Σ k·sin_k = 0, Σ k²·cos_k = 0): every cycle starts and ends at rest
+    /// at θ0, so the plant can start there and cycles join smoothly.
+    #[must_use]
+    pub fn starting_at_rest(mut self) -> Self {
+        let (mut vel, mut acc) = (0.0, 0.0);
+        for k in 2..=EXCITING_HARMONICS {
+            let kf = k as f64;
+            vel += kf * self.sin_rad.get(k - 1).copied().unwrap_or(0.0);
+            acc += kf * kf * self.cos_rad.get(k - 1).copied().unwrap_or(0.0);
+        }
+        if let (Some(s1), Some(c1)) = (self.sin_rad.first_mut(), self.cos_rad.first_mut()) {
+            *s1 = -vel;
+            *c1 = -acc;
+        }
+        self
+    }
+
+    /// Position and derivatives at `tau_s` for base angular frequency `omega_rad_s`, about θ0.
+    #[must_use]
+    pub fn sample(&self, theta0_rad: f64, omega_rad_s: f64, tau_s: f64) -> Setpoint {
+        let mut sp = Setpoint::rest(theta0_rad);
+        for (k, (a, b)) in self.sin_rad.iter().zip(&self.cos_rad).enumerate() {
+            let w = (k + 1) as f64 * omega_rad_s;
+            let (sin, cos) = libm::sincos(w * tau_s);
+            sp.pos_rad += a * sin + b * (cos - 1.0);
+            sp.vel_rad_s += w * (a * cos - b * sin);
+            sp.acc_rad_s2 -= w * w * (a * sin + b * cos);
+            sp.jerk_rad_s3 -= w * w * w * (a * cos - b * sin);
+        }
+        sp
+    }
 }
 
 /// The periodic reference of the ILC experiments (thesis 5.1.1, Figure 5.3).
@@ -211,8 +267,12 @@ pub struct IlcCycle {
     pub dwell_s: f64,
     /// Duration of each seventh-degree move tm, s.
     pub move_s: f64,
-    /// There and back (θ0 → θf → θ0, the thesis) or full rotation (θ0 → θ0 + 2π).
+    /// There and back (θ0 → θf → θ0, the thesis), full rotation (θ0 → θ0 + 2π) or the
+    /// exciting Fourier series of `exciting` (identification).
     pub shape: CycleShape,
+    /// The Fourier coefficients of the `exciting` shape (unused by the other shapes; all zero
+    /// by default). `fourbar trajectory --exciting` prints optimised ones.
+    pub exciting: FourierSeries,
 }
 
 impl Default for IlcCycle {
@@ -229,6 +289,10 @@ impl IlcCycle {
         dwell_s: 0.5,
         move_s: 0.5,
         shape: CycleShape::ThereAndBack,
+        exciting: FourierSeries {
+            sin_rad: [0.0; EXCITING_HARMONICS],
+            cos_rad: [0.0; EXCITING_HARMONICS],
+        },
     };
 
     /// Period T = 4·td + 2·tm, s.
@@ -241,7 +305,7 @@ impl IlcCycle {
     #[must_use]
     pub fn advance_per_cycle_rad(&self) -> f64 {
         match self.shape {
-            CycleShape::ThereAndBack => 0.0,
+            CycleShape::ThereAndBack | CycleShape::Exciting => 0.0,
             CycleShape::FullRotation => 2.0 * PI,
         }
     }
@@ -257,6 +321,9 @@ impl IlcCycle {
         finite("thetaf_rad", self.thetaf_rad)?;
         finite("dwell_s", self.dwell_s)?;
         finite("move_s", self.move_s)?;
+        for v in self.exciting.sin_rad.iter().chain(&self.exciting.cos_rad) {
+            finite("exciting", *v)?;
+        }
         if self.dwell_s < 0.0 {
             return Err(ParamError::Negative {
                 field: "dwell_s",
@@ -292,6 +359,10 @@ impl IlcCycle {
 
     /// The sample at time `tau_s` inside cycle 0 (no wrapping), `tau_s` in `[0, T)`.
     fn sample_in_cycle(&self, tau_s: f64) -> Setpoint {
+        if self.shape == CycleShape::Exciting {
+            let omega = 2.0 * PI / self.period_s();
+            return self.exciting.sample(self.theta0_rad, omega, tau_s);
+        }
         let td = self.dwell_s;
         let tm = self.move_s;
         let back_to = self.theta0_rad + self.advance_per_cycle_rad();

@@ -9,6 +9,7 @@ pub mod analysis;
 pub mod config;
 pub mod controller;
 pub mod error;
+pub mod identify;
 pub mod models;
 pub mod reproduce;
 pub mod runner;

@@ -229,11 +229,12 @@ pub fn controller_model(cfg: &Config) -> Result<ScaledModel<FourBarModel>, Error
     })
 }
 
-/// The plant's parameters: the robot plus the plant effects the controller does not know.
+/// The plant's parameters: `simulation.plant.robot` if set, else the robot, plus the plant
+/// effects the controller does not know.
 #[must_use]
 pub fn plant_params(cfg: &Config) -> RobotParams {
     let e = &cfg.simulation.plant;
-    let mut p = cfg.robot;
+    let mut p = e.robot.unwrap_or(cfg.robot);
     p.viscous_nms_per_rad += e.viscous_nms_per_rad;
     p.coulomb_nm += e.coulomb_nm;
     p.rotor_inertia_kgm2 += e.rotor_inertia_kgm2;

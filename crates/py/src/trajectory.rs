@@ -166,6 +166,7 @@ fn shape_name(s: CycleShape) -> &'static str {
     match s {
         CycleShape::ThereAndBack => "there_and_back",
         CycleShape::FullRotation => "full_rotation",
+        CycleShape::Exciting => "exciting",
     }
 }
 
@@ -212,6 +213,7 @@ impl PyIlcCycle {
             dwell_s,
             move_s,
             shape,
+            ..IlcCycle::THESIS
         };
         inner.validate().map_err(|e| Error::Config {
             message: format!("IlcCycle: {e}"),

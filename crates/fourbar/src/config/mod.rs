@@ -374,6 +374,14 @@ pub struct PlantEffects {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schemars(example = 0.128)]
     pub motor_torque_limit_nm: Option<f64>,
+    /// Optional robot of the plant alone (a whole `[robot]` table: its absent fields take
+    /// Table 2.1's values, not the `robot` section's). Absent: the plant is the `robot`
+    /// section. The controller always uses `robot` (with `controller.model_error`), so a plant
+    /// whose masses, inertias or friction differ from the controller's model is set here; the
+    /// effects above still add to it. Used by `simulate`, `run --drive sim` and the virtual
+    /// drive; ignored with `model.file`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robot: Option<RobotParams>,
 }
 
 impl Default for PlantEffects {
@@ -389,6 +397,7 @@ impl Default for PlantEffects {
             seed: 1,
             one_sample_delay: false,
             motor_torque_limit_nm: None,
+            robot: None,
         }
     }
 }

@@ -30,6 +30,14 @@ impl Config {
             };
             return bad(&field, e.to_string());
         }
+        if let Some(plant) = &self.simulation.plant.robot
+            && let Err(e) = plant.validate().and_then(|_| plant.check_range(lo, hi))
+        {
+            return bad(
+                &format!("simulation.plant.robot.{}", param_field(&e)),
+                e.to_string(),
+            );
+        }
         let tr = &self.trajectory;
         if !finite_nonneg(tr.dwell_s) {
             return bad(
@@ -312,11 +320,22 @@ fn ilc_field(e: &ilc::IlcError) -> String {
 
 /// The range of θ1 the cycle commands (both ends of the move).
 fn trajectory_range(tr: &IlcCycle) -> (f64, f64) {
+    use fourbar_core::trajectory::{CycleShape, Trajectory};
     let a = tr.theta0_rad;
     let b = match tr.shape {
-        fourbar_core::trajectory::CycleShape::ThereAndBack => tr.thetaf_rad,
-        fourbar_core::trajectory::CycleShape::FullRotation => {
-            tr.theta0_rad + core::f64::consts::TAU
+        CycleShape::ThereAndBack => tr.thetaf_rad,
+        CycleShape::FullRotation => tr.theta0_rad + core::f64::consts::TAU,
+        CycleShape::Exciting => {
+            // The series' range, sampled finely enough for five harmonics (1 000 points per
+            // period: the largest miss of an extremum is below 1e-4 of the amplitude).
+            let (mut lo, mut hi) = (a, a);
+            for i in 0..1000 {
+                let t = tr.period_s() * f64::from(i) / 1000.0;
+                let p = tr.sample(t).pos_rad;
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+            return (lo, hi);
         }
     };
     (a.min(b), a.max(b))
