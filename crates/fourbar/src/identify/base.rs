@@ -193,3 +193,63 @@ fn select(w: &DMatrix<f64>, cols: &[usize]) -> DMatrix<f64> {
 pub(crate) fn least_squares(a: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
     a.clone().svd(true, true).solve(b, f64::EPSILON).ok()
 }
+
+#[cfg(test)]
+mod tests {
+    use fourbar_core::RobotParams;
+    use fourbar_core::regressor::standard_parameters;
+
+    use crate::identify::structural_base;
+
+    #[test]
+    fn the_thesis_robot_has_five_base_parameters_with_the_analytic_regroupings() {
+        // Expected from the kinetic energy alone: J1, Jr, m2 share the column θ̈1 with factors
+        // 1, n², d1²; a point mass at C is the same on the coupler (m, m·d2, m·d2²) as on
+        // link 3 (m·d3²), so J3 regroups onto J1, m2x, I2B with d1²/d3², d2/d3², d2²/d3².
+        let p = RobotParams::THESIS;
+        let base = structural_base(&p).unwrap();
+        assert_eq!(base.independent, vec![7, 8, 0, 3, 5]);
+        assert_eq!(base.dependent, vec![6, 1, 2]);
+        assert!(base.dependency_residual < 1e-12, "{}", base.dependency_residual);
+        let d3_sq = p.d3_m * p.d3_m;
+        let expected = [
+            // rows: b, tc, J1, m2x, I2B; columns: J3, Jr, m2
+            [0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [p.d1_m * p.d1_m / d3_sq, 16.0, p.d1_m * p.d1_m],
+            [p.d2_m / d3_sq, 0.0, 0.0],
+            [p.d2_m * p.d2_m / d3_sq, 0.0, 0.0],
+        ];
+        for (j, row) in expected.iter().enumerate() {
+            for (d, &k) in row.iter().enumerate() {
+                let got = base.combination[(j, d)];
+                assert!(
+                    (got - k).abs() <= 1e-9 * k.abs().max(1.0),
+                    "K[{j}][{d}] = {got}, expected {k}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn standard_from_base_keeps_the_base_and_the_reference_outside_it() {
+        let p = RobotParams::THESIS;
+        let base = structural_base(&p).unwrap();
+        let reference = standard_parameters(&p);
+        let other = standard_parameters(&RobotParams {
+            m2_kg: 0.2,
+            i3_kgm2: 3e-4,
+            rotor_inertia_kgm2: 1e-6,
+            viscous_nms_per_rad: 0.01,
+            ..p
+        });
+        let beta = base.of_standard(&other);
+        let back = base.standard_from_base(&beta, &reference);
+        for (a, b) in base.of_standard(&back).iter().zip(&beta) {
+            assert!((a - b).abs() <= 1e-14 * b.abs().max(1e-12), "{a} vs {b}");
+        }
+        for &d in &base.dependent {
+            assert_eq!(back[d], reference[d]);
+        }
+    }
+}

@@ -11,6 +11,9 @@
 //!    forward–backward filter, ends held), so the regression sees no phase lag between them;
 //! 3. velocity and acceleration are central differences of the filtered angle (the logged
 //!    velocity of a drive is a backward difference, half a period late, and is not used);
+//!    the regressor is formed at every sample and each of its columns passes the same
+//!    low-pass as the torque (parallel filtering: the filter is linear, so filtered torque =
+//!    filtered regressor · parameters even across the Coulomb step at a reversal);
 //! 4. the filter's end transients are cut ([`Options::trim_s`] at each end) and the rows are
 //!    decimated to about twice the cutoff, where the filtered errors are roughly independent;
 //! 5. ordinary least squares, then weighted least squares with each segment's rows weighted by
@@ -42,8 +45,13 @@ pub const PREFERENCE: [usize; 8] = [7, 8, 0, 3, 5, 6, 1, 2];
 /// How the data are prepared.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Options {
-    /// −3 dB frequency of the zero-phase Butterworth low-pass on angle and torque, Hz.
+    /// −3 dB frequency of the zero-phase Butterworth low-pass on the torque and the regressor
+    /// columns (parallel filtering), Hz; it also sets the decimation.
     pub cutoff_hz: f64,
+    /// −3 dB frequency of the zero-phase Butterworth low-pass on the angle before it is
+    /// differentiated, Hz. Higher than `cutoff_hz`: a lower one rounds the velocity's kink
+    /// where Coulomb friction reverses, and the Coulomb column then switches early or late.
+    pub state_cutoff_hz: f64,
     /// One-way order of the Butterworth (2, 4, 6 or 8).
     pub order: u8,
     /// Samples cut at each end of a segment, s (the filter's transients).
@@ -56,6 +64,7 @@ impl Default for Options {
     fn default() -> Self {
         Self {
             cutoff_hz: 10.0,
+            state_cutoff_hz: 100.0,
             order: 4,
             trim_s: 0.2,
             decimation: 0,
@@ -248,6 +257,14 @@ pub fn identify(
         h,
     )
     .map_err(|e| IdentifyError::Invalid(format!("low-pass filter: {e}")))?;
+    let state_filter = ZeroPhaseFilter::new(
+        QFilter::Butterworth {
+            cutoff_hz: options.state_cutoff_hz,
+            order: options.order,
+        },
+        h,
+    )
+    .map_err(|e| IdentifyError::Invalid(format!("state low-pass filter: {e}")))?;
     let decimation = if options.decimation > 0 {
         options.decimation
     } else {
@@ -270,22 +287,42 @@ pub fn identify(
             })
             .collect();
         let mut scratch = vec![0.0; n];
-        for x in [&mut theta, &mut tau] {
+        state_filter
+            .apply(&mut theta, &mut scratch, Edge::Hold)
+            .map_err(|e| IdentifyError::Invalid(format!("state low-pass filter: {e}")))?;
+        let mut low_pass = |x: &mut [f64]| {
             filter
                 .apply(x, &mut scratch, Edge::Hold)
-                .map_err(|e| IdentifyError::Invalid(format!("low-pass filter: {e}")))?;
+                .map_err(|e| IdentifyError::Invalid(format!("low-pass filter: {e}")))
+        };
+        // The regressor at every sample from the filtered angle, then each of its columns
+        // through the same low-pass as the torque: the filter is linear, so the filtered torque
+        // stays exactly the filtered regressor times the parameters, even where a column
+        // changes faster than the filter passes (the smoothed Coulomb step at a reversal).
+        let mut columns = vec![vec![0.0; n]; STANDARD_PARAMETERS];
+        for i in 1..n - 1 {
+            let vel = (theta[i + 1] - theta[i - 1]) / (2.0 * h);
+            let acc = (theta[i + 1] - 2.0 * theta[i] + theta[i - 1]) / (h * h);
+            let row = model.regressor(theta[i], vel, acc).map_err(|e| {
+                IdentifyError::Invalid(format!("at t = {} s: {e}", seg[i].t_s))
+            })?;
+            for (c, v) in columns.iter_mut().zip(row) {
+                c[i] = v;
+            }
         }
+        for c in &mut columns {
+            // The ends have no central difference: hold their neighbours' values.
+            c[0] = c[1];
+            c[n - 1] = c[n - 2];
+            low_pass(c)?;
+        }
+        low_pass(&mut tau)?;
         let first = trim.max(1);
         let last = n - trim.max(1);
         for i in (first..last).step_by(decimation) {
-            let vel = (theta[i + 1] - theta[i - 1]) / (2.0 * h);
-            let acc = (theta[i + 1] - 2.0 * theta[i] + theta[i - 1]) / (h * h);
-            let standard = model.regressor(theta[i], vel, acc).map_err(|e| {
-                IdentifyError::Invalid(format!("at t = {} s: {e}", seg[i].t_s))
-            })?;
             rows.push(Row {
                 t_s: seg[i].t_s,
-                standard,
+                standard: core::array::from_fn(|j| columns[j][i]),
                 tau_nm: tau[i],
                 segment: k,
             });
