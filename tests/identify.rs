@@ -2,11 +2,13 @@
 //! controller does not know (masses ±10 %, coupler inertia −20 %, a rotor, viscous and Coulomb
 //! friction) runs the exciting trajectory; the base parameters identified from its samples are
 //! compared with the plant's own, and the identified model closes the loop.
+#![allow(missing_docs)]
+#![cfg(test)]
 
 use fourbar::config::Config;
+use fourbar::fourbar_core::RobotParams;
 use fourbar::fourbar_core::regressor::standard_parameters;
 use fourbar::fourbar_core::trajectory::CycleShape;
-use fourbar::fourbar_core::RobotParams;
 use fourbar::identify::{self, Identification, Options, exciting, structural_base};
 use fourbar::log::SampleRecord as LogSample;
 use fourbar::runner::{self, RunOptions, RunSink, SampleRecord};
@@ -90,12 +92,15 @@ fn noise_free_every_base_parameter_within_half_a_percent() {
     let (samples, _) = run(&cfg);
     let id = identify::identify(&samples, &cfg, &Options::default()).unwrap();
     let truth = true_base(&cfg, &id);
-    assert_eq!(id.estimate.len(), structural_base(&cfg.robot).unwrap().len());
-    for j in 0..truth.len() {
-        let rel = (id.estimate[j] - truth[j]).abs() / truth[j].abs();
+    assert_eq!(
+        id.estimate.len(),
+        structural_base(&cfg.robot).unwrap().len()
+    );
+    for (j, truth) in truth.iter().enumerate() {
+        let rel = (id.estimate[j] - truth).abs() / truth.abs();
         eprintln!(
             "{}: {:.6e} vs {:.6e} ({:.3e} rel, σ {:.2e})",
-            id.names[j], id.estimate[j], truth[j], rel, id.std_dev[j]
+            id.names[j], id.estimate[j], truth, rel, id.std_dev[j]
         );
         assert!(rel < 0.005, "{}: {rel:.2e} relative error", id.names[j]);
     }
@@ -111,18 +116,28 @@ fn with_noise_and_quantisation_within_three_sigma_and_five_percent() {
     let (samples, _) = run(&cfg);
     let id = identify::identify(&samples, &cfg, &Options::default()).unwrap();
     let truth = true_base(&cfg, &id);
-    for j in 0..truth.len() {
-        let err = id.estimate[j] - truth[j];
+    for (j, &truth) in truth.iter().enumerate() {
+        let err = id.estimate[j] - truth;
         eprintln!(
             "{}: {:.6e} vs {:.6e} ({:.3e} rel, {:.2} σ)",
             id.names[j],
             id.estimate[j],
-            truth[j],
-            err / truth[j],
+            truth,
+            err / truth,
             err / id.std_dev[j]
         );
-        assert!(err.abs() <= 3.0 * id.std_dev[j], "{}: {:.2} σ", id.names[j], err / id.std_dev[j]);
-        assert!(err.abs() <= 0.05 * truth[j].abs(), "{}: {:.2e} relative", id.names[j], err / truth[j]);
+        assert!(
+            err.abs() <= 3.0 * id.std_dev[j],
+            "{}: {:.2} σ",
+            id.names[j],
+            err / id.std_dev[j]
+        );
+        assert!(
+            err.abs() <= 0.05 * truth.abs(),
+            "{}: {:.2e} relative",
+            id.names[j],
+            err / truth
+        );
     }
 }
 
@@ -139,8 +154,13 @@ fn the_identified_model_cuts_the_first_cycle_error_tenfold() {
     let mut identified = thesis.clone();
     identified.robot = id.robot;
     let (_, rms_identified) = run(&identified);
-    eprintln!("first-cycle RMS: Table 2.1 {rms_table:.3e} rad, identified {rms_identified:.3e} rad");
-    assert!(rms_identified * 10.0 <= rms_table, "{rms_identified:e} vs {rms_table:e}");
+    eprintln!(
+        "first-cycle RMS: Table 2.1 {rms_table:.3e} rad, identified {rms_identified:.3e} rad"
+    );
+    assert!(
+        rms_identified * 10.0 <= rms_table,
+        "{rms_identified:e} vs {rms_table:e}"
+    );
 }
 
 #[test]
@@ -161,4 +181,3 @@ fn too_few_samples_are_refused() {
     let e = identify::identify(&[], &cfg, &Options::default()).unwrap_err();
     assert!(e.to_string().contains("no per-sample records"), "{e}");
 }
-

@@ -113,7 +113,11 @@ pub fn run_trajectory(a: &TrajectoryArgs) -> Result<(), Error> {
     let torque_limit_link_nm = cfg
         .controller
         .torque_limit_link_nm
-        .or(cfg.simulation.plant.motor_torque_limit_nm.map(|m| m * ratio))
+        .or(cfg
+            .simulation
+            .plant
+            .motor_torque_limit_nm
+            .map(|m| m * ratio))
         .unwrap_or(0.128 * ratio);
     let half = core::f64::consts::FRAC_PI_2;
     let limits = exciting::Limits {
@@ -127,8 +131,8 @@ pub fn run_trajectory(a: &TrajectoryArgs) -> Result<(), Error> {
         .config
         .as_ref()
         .map_or_else(|| "trajectory".to_owned(), |p| p.display().to_string());
-    let ex = exciting::optimise(&cfg.robot, &limits, a.seed)
-        .map_err(|e| bad(Path::new(&origin), &e))?;
+    let ex =
+        exciting::optimise(&cfg.robot, &limits, a.seed).map_err(|e| bad(Path::new(&origin), &e))?;
     let out = IlcCycle {
         shape: CycleShape::Exciting,
         exciting: ex.series,

@@ -123,10 +123,7 @@ pub fn standard_parameters(p: &RobotParams) -> [f64; STANDARD_PARAMETERS] {
 
 /// `Y·p`: the torque a regressor row predicts for the parameters `p`.
 #[must_use]
-pub fn predict(
-    row: &[f64; STANDARD_PARAMETERS],
-    standard: &[f64; STANDARD_PARAMETERS],
-) -> f64 {
+pub fn predict(row: &[f64; STANDARD_PARAMETERS], standard: &[f64; STANDARD_PARAMETERS]) -> f64 {
     row.iter().zip(standard).map(|(y, p)| y * p).sum()
 }
 
@@ -156,10 +153,14 @@ impl FourBarModel {
         let cos2 = ch.d2_cos_theta2 / p.d2_m;
         let sin2 = ch.d2_sin_theta2 / p.d2_m;
         let theta2_d = r.phi2_d - 1.0;
-        let m2x = 2.0 * d1 * (r.phi2_d * cos2 * acc
-            + 0.5 * (r.phi2_dd * cos2 - r.phi2_d * theta2_d * sin2) * vel_sq);
-        let m2y = -2.0 * d1 * (r.phi2_d * sin2 * acc
-            + 0.5 * (r.phi2_dd * sin2 + r.phi2_d * theta2_d * cos2) * vel_sq);
+        let m2x = 2.0
+            * d1
+            * (r.phi2_d * cos2 * acc
+                + 0.5 * (r.phi2_dd * cos2 - r.phi2_d * theta2_d * sin2) * vel_sq);
+        let m2y = -2.0
+            * d1
+            * (r.phi2_d * sin2 * acc
+                + 0.5 * (r.phi2_dd * sin2 + r.phi2_d * theta2_d * cos2) * vel_sq);
         Ok([
             acc,
             n * n * acc,

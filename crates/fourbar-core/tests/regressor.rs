@@ -85,13 +85,13 @@ fn a_point_mass_at_c_is_the_same_on_the_coupler_as_on_link_3() {
     let p = model.params();
     for k in 0..100 {
         let theta1 = -PI + 2.0 * PI * f64::from(k) / 100.0;
-        let y = model.regressor(theta1, 7.0 - 0.1 * f64::from(k), 40.0).unwrap();
+        let y = model
+            .regressor(theta1, 7.0 - 0.1 * f64::from(k), 40.0)
+            .unwrap();
         let coupler = y[2] + p.d2_m * y[3] + p.d2_m * p.d2_m * y[5];
         let rocker = p.d3_m * p.d3_m * y[6];
-        let scale = y[2].abs()
-            + (p.d2_m * y[3]).abs()
-            + (p.d2_m * p.d2_m * y[5]).abs()
-            + rocker.abs();
+        let scale =
+            y[2].abs() + (p.d2_m * y[3]).abs() + (p.d2_m * p.d2_m * y[5]).abs() + rocker.abs();
         assert!(
             (coupler - rocker).abs() <= 1e-12 * scale,
             "θ1 = {theta1}: {coupler} vs {rocker}"
@@ -102,7 +102,10 @@ fn a_point_mass_at_c_is_the_same_on_the_coupler_as_on_link_3() {
 #[test]
 fn the_rows_are_of_the_documented_length_and_refuse_bad_states() {
     let model = FourBarModel::thesis();
-    assert_eq!(model.regressor(0.3, 1.0, 1.0).unwrap().len(), STANDARD_PARAMETERS);
+    assert_eq!(
+        model.regressor(0.3, 1.0, 1.0).unwrap().len(),
+        STANDARD_PARAMETERS
+    );
     assert!(model.regressor(f64::NAN, 0.0, 0.0).is_err());
     assert!(model.regressor(0.0, f64::INFINITY, 0.0).is_err());
     assert!(model.regressor(0.0, 0.0, f64::NAN).is_err());

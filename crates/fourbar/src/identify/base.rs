@@ -32,7 +32,8 @@ pub struct BaseParameters {
     pub dependency_residual: f64,
 }
 
-/// |x| below this is written as 0 in [`BaseParameters::describe`].
+/// A regrouping coefficient below this, in units of the columns' norms, is round-off and set
+/// to 0 (and so left out of [`BaseParameters::describe`]).
 const NEGLIGIBLE_COEFFICIENT: f64 = 1e-9;
 
 impl BaseParameters {
@@ -80,6 +81,18 @@ impl BaseParameters {
                 .solve(&w_dep, f64::EPSILON)
                 .ok()?
         };
+        // Entries that are round-off (below 1e-9 in units of the columns' norms) are exactly
+        // zero: a friction column shares nothing with an inertial one.
+        let mut combination = combination;
+        for (d, &dc) in dependent.iter().enumerate() {
+            for (j, &ic) in independent.iter().enumerate() {
+                let dimensionless = combination[(j, d)] * w.column(ic).norm()
+                    / w.column(dc).norm().max(f64::MIN_POSITIVE);
+                if dimensionless.abs() < NEGLIGIBLE_COEFFICIENT {
+                    combination[(j, d)] = 0.0;
+                }
+            }
+        }
         let max_norm = (0..w.ncols())
             .map(|c| w.column(c).norm())
             .fold(0.0, f64::max);
@@ -159,7 +172,7 @@ impl BaseParameters {
         let mut s = STANDARD[self.independent[j]].name.to_owned();
         for (d, &c) in self.dependent.iter().enumerate() {
             let k = self.combination[(j, d)];
-            if k.abs() > NEGLIGIBLE_COEFFICIENT {
+            if k != 0.0 {
                 let sign = if k < 0.0 { '−' } else { '+' };
                 s.push_str(&format!(" {sign} {:.6}·{}", k.abs(), STANDARD[c].name));
             }
@@ -181,7 +194,9 @@ fn rank(m: &DMatrix<f64>) -> usize {
     if largest == 0.0 {
         return 0;
     }
-    diag.iter().filter(|&&d| d > RANK_TOLERANCE * largest).count()
+    diag.iter()
+        .filter(|&&d| d > RANK_TOLERANCE * largest)
+        .count()
 }
 
 /// The columns `cols` of `w`.
@@ -210,7 +225,11 @@ mod tests {
         let base = structural_base(&p).unwrap();
         assert_eq!(base.independent, vec![7, 8, 0, 3, 5]);
         assert_eq!(base.dependent, vec![6, 1, 2]);
-        assert!(base.dependency_residual < 1e-12, "{}", base.dependency_residual);
+        assert!(
+            base.dependency_residual < 1e-12,
+            "{}",
+            base.dependency_residual
+        );
         let d3_sq = p.d3_m * p.d3_m;
         let expected = [
             // rows: b, tc, J1, m2x, I2B; columns: J3, Jr, m2

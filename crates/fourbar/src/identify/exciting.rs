@@ -80,8 +80,9 @@ fn evaluate(
             .inverse_dynamics(sp.pos_rad, sp.vel_rad_s, sp.acc_rad_s2)
             .ok()?;
         peak = peak.max(tau.abs());
-        let row: [f64; STANDARD_PARAMETERS] =
-            model.regressor(sp.pos_rad, sp.vel_rad_s, sp.acc_rad_s2).ok()?;
+        let row: [f64; STANDARD_PARAMETERS] = model
+            .regressor(sp.pos_rad, sp.vel_rad_s, sp.acc_rad_s2)
+            .ok()?;
         for (j, v) in base.row(&row).into_iter().enumerate() {
             w[(i, j)] = v;
         }
@@ -156,7 +157,11 @@ fn fit_into_limits(
 /// # Errors
 /// [`IdentifyError::Invalid`] for limits that leave no room (an empty range, θ0 outside it, a
 /// torque limit ≤ 0) or a robot that cannot be evaluated.
-pub fn optimise(robot: &RobotParams, limits: &Limits, seed: u64) -> Result<Exciting, IdentifyError> {
+pub fn optimise(
+    robot: &RobotParams,
+    limits: &Limits,
+    seed: u64,
+) -> Result<Exciting, IdentifyError> {
     let invalid = |m: &str| Err(IdentifyError::Invalid(m.to_owned()));
     if !(limits.period_s.is_finite() && limits.period_s > 0.0) {
         return invalid("the period must be > 0 s");

@@ -182,7 +182,10 @@ pub fn structural_base(params: &RobotParams) -> Result<BaseParameters, IdentifyE
         let row = model
             .regressor(theta, vel, acc)
             .map_err(|e| IdentifyError::Invalid(e.to_string()))?;
-        w.set_row(i, &nalgebra::RowSVector::<f64, STANDARD_PARAMETERS>::from(row));
+        w.set_row(
+            i,
+            &nalgebra::RowSVector::<f64, STANDARD_PARAMETERS>::from(row),
+        );
     }
     BaseParameters::from_regressor(&w, &PREFERENCE)
         .ok_or_else(|| IdentifyError::Invalid("non-finite regressor".to_owned()))
@@ -303,9 +306,9 @@ pub fn identify(
         for i in 1..n - 1 {
             let vel = (theta[i + 1] - theta[i - 1]) / (2.0 * h);
             let acc = (theta[i + 1] - 2.0 * theta[i] + theta[i - 1]) / (h * h);
-            let row = model.regressor(theta[i], vel, acc).map_err(|e| {
-                IdentifyError::Invalid(format!("at t = {} s: {e}", seg[i].t_s))
-            })?;
+            let row = model
+                .regressor(theta[i], vel, acc)
+                .map_err(|e| IdentifyError::Invalid(format!("at t = {} s: {e}", seg[i].t_s)))?;
             for (c, v) in columns.iter_mut().zip(row) {
                 c[i] = v;
             }
@@ -430,7 +433,7 @@ pub fn identify(
     let units: Vec<&'static str> = base.independent.iter().map(|&c| STANDARD[c].unit).collect();
     for j in 0..p {
         let rel = std_dev[j] / estimate[j].abs();
-        if !(rel <= BADLY_EXCITED_REL_STD) {
+        if rel.is_nan() || rel > BADLY_EXCITED_REL_STD {
             warnings.push(format!(
                 "badly excited: {} = {:.6e} ± {:.2e} {} (relative std {:.0} % > {:.0} %)",
                 names[j],
