@@ -163,6 +163,14 @@ fn toml_value(v: &Json) -> Option<toml_edit::Value> {
             None => n.as_f64()?.into(),
         },
         Json::String(s) => s.as_str().into(),
+        // A table-valued field's example, as an inline table.
+        Json::Object(map) => {
+            let mut t = toml_edit::InlineTable::new();
+            for (k, v) in map {
+                t.insert(k, toml_value(v)?);
+            }
+            t.into()
+        }
         _ => return None,
     })
 }

@@ -381,6 +381,7 @@ pub struct PlantEffects {
     /// effects above still add to it. Used by `simulate`, `run --drive sim` and the virtual
     /// drive; ignored with `model.file`.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schemars(example = serde_json::json!({"m2_kg": 0.1494, "viscous_nms_per_rad": 0.004}))]
     pub robot: Option<RobotParams>,
 }
 
