@@ -894,6 +894,99 @@ impl PlanarModel {
     }
 }
 
+/// Standard parameters per body of [`PlanarModel::regressor`]: mass, first moment (x, y, in
+/// the world frame at the reference configuration), inertia about the image of the world
+/// origin (I_com + m·|c|²), and the joint's armature (link side), viscous and Coulomb friction.
+pub const BODY_STANDARD_PARAMETERS: usize = 7;
+
+/// Names of the [`BODY_STANDARD_PARAMETERS`], in order.
+pub const BODY_STANDARD_NAMES: [&str; BODY_STANDARD_PARAMETERS] =
+    ["m", "mcx", "mcy", "Io", "armature", "damping", "friction"];
+
+impl PlanarModel {
+    /// The standard parameters, [`BODY_STANDARD_PARAMETERS`] per body in joint order, in
+    /// which [`PlanarModel::regressor`] is linear.
+    #[must_use]
+    pub fn standard_parameters(&self) -> Vec<f64> {
+        let mut p = Vec::with_capacity(self.n * BODY_STANDARD_PARAMETERS);
+        for b in &self.bodies[..self.n] {
+            let c = b.com0_m;
+            p.extend_from_slice(&[
+                b.mass_kg,
+                b.mass_kg * c.x,
+                b.mass_kg * c.y,
+                b.inertia_kgm2 + b.mass_kg * c.norm_squared(),
+                b.armature,
+                b.damping,
+                b.friction,
+            ]);
+        }
+        p
+    }
+
+    /// The regressor row at (θ1, θ̇1, θ̈1): `row · standard_parameters()` is
+    /// [`Model::inverse_dynamics`]. Column j is the inverse dynamics of this mechanism with
+    /// the unit parameter vector e_j (every other body massless and frictionless), from the
+    /// kinematics of [`PlanarModel::evaluate`]: each body's kinetic energy is linear in its
+    /// (m, m·c, I_o) and each joint term in its coefficient.
+    ///
+    /// # Errors
+    /// As [`PlanarModel::evaluate`]; [`ModelError::NonFinite`] for a non-finite acceleration.
+    pub fn regressor(
+        &self,
+        input: f64,
+        input_rate: f64,
+        input_acc: f64,
+    ) -> Result<Vec<f64>, ModelError> {
+        if !input_acc.is_finite() {
+            return Err(ModelError::NonFinite);
+        }
+        let ev = self.evaluate(input, input_rate)?;
+        let (qd, qdd) = (&ev.velocity_ratios, &ev.acceleration_ratios);
+        let fr = self.frames(&ev.positions);
+        let vel = self.velocities(&fr, qd);
+        let acc = self.accelerations(&fr, &vel, qd, qdd);
+        let (a1, v1_sq) = (input_acc, input_rate * input_rate);
+        let direction = if self.coulomb_smoothing_rad_s > 0.0 {
+            (input_rate / self.coulomb_smoothing_rad_s).tanh()
+        } else if input_rate > 0.0 {
+            1.0
+        } else if input_rate < 0.0 {
+            -1.0
+        } else {
+            0.0
+        };
+        let mut row = Vec::with_capacity(self.n * BODY_STANDARD_PARAMETERS);
+        for k in 0..self.n {
+            let (w, alpha) = (vel.w[k], acc.w[k]);
+            let (vt, at) = (vel.v[k], acc.v[k]);
+            // Mass and bias coefficients (per θ̇1², per θ̇1²) of a unit first moment along the
+            // body's image u of a reference axis: r = R·c enters v = v_t + perp(r)·w and
+            // a = a_t + perp(r)·α − r·w².
+            let moment = |u: V2| {
+                let pu = perp(u);
+                (
+                    2.0 * w * vt.dot(&pu),
+                    alpha * vt.dot(&pu) - w * w * vt.dot(&u) + w * at.dot(&pu),
+                )
+            };
+            let (c, s) = (fr.cos[k], fr.sin[k]);
+            let (mx_mass, mx_bias) = moment(V2::new(c, s));
+            let (my_mass, my_bias) = moment(V2::new(-s, c));
+            row.extend_from_slice(&[
+                vt.norm_squared() * a1 + vt.dot(&at) * v1_sq,
+                mx_mass * a1 + mx_bias * v1_sq,
+                my_mass * a1 + my_bias * v1_sq,
+                w * w * a1 + w * alpha * v1_sq,
+                qd[k] * qd[k] * a1 + qd[k] * qdd[k] * v1_sq,
+                qd[k] * qd[k] * input_rate,
+                qd[k].abs() * direction,
+            ]);
+        }
+        Ok(row)
+    }
+}
+
 impl Model for PlanarModel {
     #[inline]
     fn reduced(&self, theta1_rad: f64, theta1d_rad_s: f64) -> Result<Reduced, ModelError> {
