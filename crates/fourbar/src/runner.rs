@@ -1028,4 +1028,37 @@ mod tests {
         let s = r.series.unwrap();
         assert!(s.tau_link_nm.iter().all(|t| t.abs() <= 0.02 + 1e-15));
     }
+
+    #[test]
+    fn a_plant_robot_of_its_own_leaves_the_controller_on_the_robot_section() {
+        let mut cfg = short(1);
+        cfg.controller.model_error.link1_inertia_offset_kgm2 = 0.0;
+        let plant = RobotParams {
+            m2_kg: 0.2,
+            viscous_nms_per_rad: 0.01,
+            ..RobotParams::THESIS
+        };
+        cfg.simulation.plant.robot = Some(plant);
+        cfg.simulation.plant.coulomb_nm = 0.003;
+        let p = plant_params(&cfg);
+        assert_eq!(p.m2_kg, 0.2);
+        assert_eq!(p.viscous_nms_per_rad, 0.01);
+        // The plant effects still add to the plant's robot.
+        assert_eq!(p.coulomb_nm, 0.003);
+        assert_eq!(controller_model(&cfg).unwrap().inner.params().m2_kg, 0.166);
+        // Exact controller on the robot section, so the plant's difference shows as error
+        // (2.2e-2 rad RMS against 2.1e-4 rad, the sampled loop's own, without the override).
+        let with = run(&cfg, &RunOptions::default(), &mut ()).unwrap();
+        cfg.simulation.plant.robot = None;
+        cfg.simulation.plant.coulomb_nm = 0.0;
+        let without = run(&cfg, &RunOptions::default(), &mut ()).unwrap();
+        let (a, b) = (with.metrics[0].rms_rad, without.metrics[0].rms_rad);
+        assert!(a > 10.0 * b, "{a:e} vs {b:e}");
+        cfg.simulation.plant.robot = Some(RobotParams {
+            m2_kg: -1.0,
+            ..RobotParams::THESIS
+        });
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("simulation.plant.robot.m2_kg"), "{e}");
+    }
 }
