@@ -3,6 +3,7 @@
 mod analyze;
 mod convert;
 mod error;
+mod identify;
 mod log;
 mod mechanism;
 mod robot;
@@ -38,6 +39,7 @@ fn fourbar_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
         wrap_pyfunction!(simulate::_thesis_cases, m)?,
     )?;
     m.setattr("_read_log", wrap_pyfunction!(log::_read_log, m)?)?;
+    m.setattr("_identify", wrap_pyfunction!(identify::_identify, m)?)?;
     m.setattr("_analyze", wrap_pyfunction!(analyze::_analyze, m)?)?;
     m.setattr(
         "_bench_inverse_dynamics_rust",

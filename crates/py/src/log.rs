@@ -14,7 +14,7 @@ use pyo3::types::{PyDict, PyList};
 use crate::convert::to_py;
 use crate::error::{Error, no_panic};
 
-fn log_error(e: LogError) -> Error {
+pub(crate) fn log_error(e: LogError) -> Error {
     match e {
         LogError::Io {
             path,

@@ -32,6 +32,7 @@ from ._analysis import (
     Prediction,
 )
 from ._api import analyze, config, read_log, simulate
+from ._identification import Identification, identify
 from ._fourbar import (
     ConfigError,
     FourbarModelError,
@@ -53,6 +54,7 @@ __all__ = [
     "FourbarModelError",
     "FrequencyReport",
     "FrequencyRow",
+    "Identification",
     "IlcCycle",
     "Kinematics",
     "LiftedReport",
@@ -67,6 +69,7 @@ __all__ = [
     "__version__",
     "analyze",
     "config",
+    "identify",
     "read_log",
     "simulate",
 ]

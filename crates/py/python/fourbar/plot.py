@@ -32,6 +32,7 @@ from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from ._fourbar import IlcCycle, Robot
+from ._identification import Identification
 from ._result import SimResult
 
 __all__ = [
@@ -44,6 +45,7 @@ __all__ = [
     "first_vs_last",
     "cycle_of",
     "robot_of",
+    "identification_fit",
 ]
 
 #: Nominal (continuous) torque of the thesis robot's motor, N·m (thesis 5.1.1).
@@ -240,3 +242,16 @@ def first_vs_last(
 def _kept(result: SimResult) -> NDArray[np.int64]:
     its = result.series_iteration
     return its if its is not None else result.iteration
+
+
+def identification_fit(result: "Identification", *, ax: Optional[Axes] = None) -> Figure:
+    """Measured (filtered) against predicted link torque at the rows of an identification
+    (:func:`fourbar.identify`), with the residual RMS in the title."""
+    fig, ax = _axes(ax)
+    ax.plot(result.t_s, result.measured_nm, lw=1.0, label="measured (filtered)")
+    ax.plot(result.t_s, result.predicted_nm, lw=1.0, ls="--", label="identified model")
+    ax.legend()
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("link torque (N·m)")
+    ax.set_title(f"Identification fit: residual RMS {result.residual_rms_nm:.3g} N·m")
+    return fig
