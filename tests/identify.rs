@@ -154,8 +154,13 @@ fn the_identified_model_cuts_the_first_cycle_error_tenfold() {
     let mut identified = thesis.clone();
     identified.robot = id.robot;
     let (_, rms_identified) = run(&identified);
+    // For reference, the floor of the sampled loop: the plant's own parameters as the model.
+    let mut exact = thesis.clone();
+    exact.robot = runner::plant_params(&thesis);
+    let (_, rms_exact) = run(&exact);
     eprintln!(
-        "first-cycle RMS: Table 2.1 {rms_table:.3e} rad, identified {rms_identified:.3e} rad"
+        "first-cycle RMS: Table 2.1 {rms_table:.3e} rad, identified {rms_identified:.3e} rad, \
+         plant's own parameters {rms_exact:.3e} rad"
     );
     assert!(
         rms_identified * 10.0 <= rms_table,
