@@ -1,0 +1,173 @@
+//! The identified model closing the loop over EtherCAT (SIL): the virtual drive's plant has
+//! hidden parameters (as in tests/identify.rs), the master runs the real-time loop over a veth
+//! pair, once with Table 2.1 as the controller's model and once with the robot identified from
+//! a simulated exciting run. Needs root and `ip`; otherwise the test prints why it is skipped.
+#![allow(missing_docs)]
+#![cfg(test)]
+
+#[path = "../crates/virtual-drive/tests/slave_common/net.rs"]
+mod net;
+
+use ethercat_drive::master::{Master, MasterConfig, Transport};
+use fourbar::config::Config;
+use fourbar::fourbar_core::RobotParams;
+use fourbar::fourbar_core::trajectory::CycleShape;
+use fourbar::identify::{self, Options, exciting};
+use fourbar::log::SampleRecord as LogSample;
+use fourbar::runner::{self, RunOptions, RunSink, SampleRecord};
+use fourbar_cli::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
+use fourbar_core::Plant;
+use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
+
+#[derive(Default)]
+struct Samples(Vec<LogSample>);
+
+impl RunSink for Samples {
+    fn wants_samples(&self) -> bool {
+        true
+    }
+    fn on_sample(&mut self, r: &SampleRecord) {
+        self.0.push(LogSample {
+            t_s: r.t_s,
+            measured_rad: r.measured_theta_rad,
+            tau_link_nm: r.applied_tau_link_nm,
+            ..LogSample::default()
+        });
+    }
+}
+
+fn hidden() -> RobotParams {
+    let t = RobotParams::THESIS;
+    RobotParams {
+        m1_kg: t.m1_kg * 1.1,
+        m2_kg: t.m2_kg * 0.9,
+        m3_kg: t.m3_kg * 1.1,
+        i2_kgm2: t.i2_kgm2 * 0.8,
+        rotor_inertia_kgm2: 2e-6,
+        viscous_nms_per_rad: 0.004,
+        coulomb_nm: 0.008,
+        ..t
+    }
+}
+
+fn base_config() -> Config {
+    let mut cfg = Config::default();
+    cfg.controller.model_error.link1_inertia_offset_kgm2 = 0.0;
+    cfg.simulation.plant.robot = Some(hidden());
+    cfg
+}
+
+/// The robot identified from three simulated cycles of the exciting trajectory.
+fn identified_robot() -> RobotParams {
+    let mut cfg = base_config();
+    cfg.simulation.iterations = 3;
+    let tr = cfg.trajectory;
+    let limits = exciting::Limits {
+        period_s: tr.period_s(),
+        theta0_rad: tr.theta0_rad,
+        theta_min_rad: tr.theta0_rad - core::f64::consts::FRAC_PI_2,
+        theta_max_rad: tr.theta0_rad + core::f64::consts::FRAC_PI_2,
+        torque_limit_link_nm: 0.512,
+    };
+    cfg.trajectory.shape = CycleShape::Exciting;
+    cfg.trajectory.exciting = exciting::optimise(&cfg.robot, &limits, 1).unwrap().series;
+    let mut sink = Samples::default();
+    runner::run(&cfg, &RunOptions::default(), &mut sink).unwrap();
+    identify::identify(&sink.0, &cfg, &Options::default())
+        .unwrap()
+        .robot
+}
+
+/// First-cycle RMS error over veth and in the pure simulation of the same drive, and the
+/// drive's position quantum.
+fn over_veth(cfg: &Config, tag: &str) -> (f64, f64, f64) {
+    let ctrl = controller_for(cfg).unwrap();
+    let model = runner::plant_model(cfg).unwrap();
+    let drive = DriveHandle::new(
+        VirtualDrive::new(
+            DriveConfig {
+                clock: PlantClock::Lockstep {
+                    dt_s: cfg.simulation.period_s,
+                },
+                ..DriveConfig::default()
+            },
+            Box::new(Plant::new(
+                model,
+                cfg.trajectory.theta0_rad,
+                cfg.simulation.integrator,
+            )),
+        )
+        .unwrap(),
+    );
+    let veth = net::Veth::new(tag).expect("create the veth pair and namespace");
+    let server = net::serve_in_namespace(&veth, drive.clone());
+    let master = Master::start(
+        MasterConfig::default(),
+        Transport::raw_socket(&veth.master_end),
+    )
+    .expect("bring-up over veth");
+    let q = master.units().position_quantum_rad();
+    let mut d = EthercatDrive::new(master);
+    let ec = run_loop(cfg, ctrl, &mut d, &RtOptions::default(), None, None).unwrap();
+    drive.stop();
+    let _ = server.join();
+    drop(veth);
+    assert!(ec.stop_reason.is_none(), "{ec}");
+    let stale_share = ec.stale_cycles as f64 / ec.cycles as f64;
+    assert!(stale_share < 0.05, "{ec}");
+    let mut sim = SimDrive::new(cfg, None).unwrap();
+    let fast = RtOptions {
+        realtime: false,
+        ..RtOptions::default()
+    };
+    let pure = run_loop(
+        cfg,
+        controller_for(cfg).unwrap(),
+        &mut sim,
+        &fast,
+        None,
+        None,
+    )
+    .unwrap();
+    (ec.iterations[0].rms_rad, pure.iterations[0].rms_rad, q)
+}
+
+#[test]
+fn the_identified_model_cuts_the_error_over_ethercat() {
+    if let Some(why) = net::veth_skip_reason() {
+        eprintln!("SKIPPED identify_veth: {why}");
+        return;
+    }
+    let robot = identified_robot();
+    std::thread::scope(|s| {
+        std::thread::Builder::new()
+            .stack_size(1 << 20)
+            .spawn_scoped(s, move || {
+                let mut table = base_config();
+                table.simulation.iterations = 1;
+                let mut ident = table.clone();
+                ident.robot = robot;
+                let (veth_table, pure_table, q) = over_veth(&table, "ia");
+                let (veth_ident, pure_ident, _) = over_veth(&ident, "ib");
+                eprintln!(
+                    "identify_veth: first-cycle RMS over veth: Table 2.1 {veth_table:.3e} rad \
+                     (pure {pure_table:.3e}), identified {veth_ident:.3e} rad (pure \
+                     {pure_ident:.3e}); quantum {q:.3e} rad"
+                );
+                let floor = q / 12f64.sqrt();
+                for (v, p) in [(veth_table, pure_table), (veth_ident, pure_ident)] {
+                    assert!(
+                        (v - p).abs() <= floor + 0.05 * p,
+                        "veth {v:e} vs pure {p:e}"
+                    );
+                }
+                assert!(
+                    veth_ident * 10.0 <= veth_table,
+                    "{veth_ident:e} vs {veth_table:e}"
+                );
+            })
+            .unwrap()
+            .join()
+            .unwrap();
+    });
+}
