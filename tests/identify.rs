@@ -186,3 +186,13 @@ fn too_few_samples_are_refused() {
     let e = identify::identify(&[], &cfg, &Options::default()).unwrap_err();
     assert!(e.to_string().contains("no per-sample records"), "{e}");
 }
+
+#[test]
+fn a_run_on_a_mechanism_file_is_refused() {
+    let cfg = exciting_config();
+    let (samples, _) = run(&cfg);
+    let mut on_file = cfg.clone();
+    on_file.model.file = Some("fourbar.urdf".into());
+    let e = identify::identify(&samples, &on_file, &Options::default()).unwrap_err();
+    assert!(e.to_string().contains("mechanism file"), "{e}");
+}

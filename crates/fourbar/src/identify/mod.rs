@@ -7,13 +7,14 @@
 //!
 //! 1. the applied torque, held over each control period, is taken at the sample instant as the
 //!    mean of the periods on either side (the zero-order hold's value at its step);
-//! 2. angle and torque pass the same zero-phase Butterworth low-pass (the ILC crate's
-//!    forward–backward filter, ends held), so the regression sees no phase lag between them;
-//! 3. velocity and acceleration are central differences of the filtered angle (the logged
-//!    velocity of a drive is a backward difference, half a period late, and is not used);
-//!    the regressor is formed at every sample and each of its columns passes the same
-//!    low-pass as the torque (parallel filtering: the filter is linear, so filtered torque =
-//!    filtered regressor · parameters even across the Coulomb step at a reversal);
+//! 2. the angle passes a zero-phase Butterworth low-pass at [`Options::state_cutoff_hz`] (the
+//!    ILC crate's forward–backward filter, ends held), and velocity and acceleration are its
+//!    central differences (the logged velocity of a drive is a backward difference, half a
+//!    period late, and is not used);
+//! 3. the regressor is formed at every sample, and each of its columns and the torque pass the
+//!    same zero-phase low-pass at [`Options::cutoff_hz`] (parallel filtering: the filter is
+//!    linear, so filtered torque = filtered regressor · parameters, with no phase lag between
+//!    them, even across the Coulomb step at a reversal);
 //! 4. the filter's end transients are cut ([`Options::trim_s`] at each end) and the rows are
 //!    decimated to about twice the cutoff, where the filtered errors are roughly independent;
 //! 5. ordinary least squares, then weighted least squares with each segment's rows weighted by
@@ -54,7 +55,7 @@ pub struct Options {
     pub state_cutoff_hz: f64,
     /// One-way order of the Butterworth (2, 4, 6 or 8).
     pub order: u8,
-    /// Samples cut at each end of a segment, s (the filter's transients).
+    /// Time cut at each end of a segment, s (the filters' transients).
     pub trim_s: f64,
     /// Keep every n-th row; 0 = about twice the cutoff (⌊1/(2·f_c·Ts)⌋).
     pub decimation: usize,
@@ -88,7 +89,7 @@ pub struct Fit {
 pub struct Identification {
     /// The base parameters: which standard parameters combine into each.
     pub base: BaseParameters,
-    /// Each base parameter in words (`J1 + 16·Jr + …`) and its unit.
+    /// Each base parameter in words (`J1 + 16·Jr + …`).
     pub names: Vec<String>,
     /// SI unit of each base parameter.
     pub units: Vec<&'static str>,
@@ -244,6 +245,13 @@ pub fn identify(
         .find(|s| !(s.measured_rad.is_finite() && s.tau_link_nm.is_finite() && s.t_s.is_finite()))
     {
         return Err(IdentifyError::NonFinite { t_s: s.t_s });
+    }
+    if let Some(file) = &cfg.model.file {
+        return Err(IdentifyError::Invalid(format!(
+            "the run used the mechanism file {} (model.file): identification works on the \
+             hand-derived model of [robot] only",
+            file.display()
+        )));
     }
     let h = cfg.simulation.period_s;
     let reference_robot = RobotParams {
