@@ -77,52 +77,67 @@ pub struct Location {
 }
 
 /// Why a mechanism file was refused. Variants carry the offending values.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ErrorKind {
     /// The file could not be read.
+    #[error("cannot read the file: {message}")]
     Io {
         /// The operating system's message.
         message: String,
     },
     /// The file is not well-formed XML.
+    #[error("malformed XML: {message}")]
     Xml {
         /// roxmltree's message.
         message: String,
     },
     /// The root element is neither `<robot>` (URDF) nor `<mujoco>` (MJCF).
+    #[error("root element <{root}> is neither <robot> (URDF) nor <mujoco> (MJCF)")]
     UnknownFormat {
         /// The root element's name.
         root: String,
     },
     /// A joint type this crate does not know at all.
+    #[error(
+        "unknown joint type \"{found}\" (URDF: revolute, continuous, prismatic, fixed; MJCF: \
+         hinge, slide)"
+    )]
     UnknownJointType {
         /// The type as written.
         found: String,
     },
     /// A joint type that exists in the format but has no place in a planar one-DOF closed chain
     /// (floating, planar, ball, free).
+    #[error("joint type \"{found}\" cannot be part of a planar one-degree-of-freedom chain")]
     UnsupportedJointType {
         /// The type as written.
         found: String,
     },
     /// A feature of the format this importer does not implement; refused rather than ignored
     /// because ignoring it would change the model silently.
+    #[error("not supported: {what}")]
     Unsupported {
         /// What is not supported and what to do instead.
         what: String,
     },
     /// A required child element is absent.
+    #[error("missing required element <{name}>")]
     MissingElement {
         /// The element's name.
         name: &'static str,
     },
     /// A required attribute is absent.
+    #[error("missing required attribute \"{name}\"")]
     MissingAttribute {
         /// The attribute's name.
         name: &'static str,
     },
     /// An attribute's value could not be read or is out of its domain.
+    #[error(
+        "attribute \"{attribute}\" = \"{}\": expected {expected}",
+        readable(value)
+    )]
     BadValue {
         /// The attribute's name.
         attribute: &'static str,
@@ -132,43 +147,63 @@ pub enum ErrorKind {
         expected: &'static str,
     },
     /// Two links, bodies, joints or sites share a name.
+    #[error("the name \"{}\" is used twice", readable(name))]
     DuplicateName {
         /// The name.
         name: String,
     },
     /// A reference to a link, body, joint or site that does not exist.
+    #[error("refers to \"{}\", which does not exist", readable(name))]
     UnknownName {
         /// The name referred to.
         name: String,
     },
     /// The links and joints do not form one tree rooted at the ground.
+    #[error("the joints do not form a tree: {reason}")]
     BadTree {
         /// What is wrong.
         reason: String,
     },
     /// A moving link has no inertial properties.
+    #[error("moving link \"{link}\" has no inertial properties (mass, centre of mass, inertia)")]
     MissingInertial {
         /// The link or body.
         link: String,
     },
     /// Mass zero, negative or not finite.
+    #[error("mass {mass_kg} kg is not positive and finite")]
     NonPositiveMass {
         /// The mass as written, kg.
         mass_kg: f64,
     },
     /// The inertia tensor has an eigenvalue ≤ 0 (or is not finite).
+    #[error(
+        "inertia tensor is not positive definite: principal moments {} kg·m²",
+        V3(principal_kgm2)
+    )]
     InertiaNotPositiveDefinite {
         /// Its eigenvalues (principal moments), kg·m², ascending.
         principal_kgm2: [f64; 3],
     },
     /// The principal moments violate the triangle inequality (I_a + I_b ≥ I_c): no real mass
     /// distribution has this tensor.
+    #[error(
+        "principal moments {} kg·m² violate the triangle inequality I_a + I_b >= I_c: no \
+         physical body has this inertia",
+        V3(principal_kgm2)
+    )]
     TriangleInequality {
         /// The principal moments, kg·m², ascending.
         principal_kgm2: [f64; 3],
     },
     /// A joint axis is not perpendicular to the plane of motion (revolute axes must be parallel
     /// to its normal, prismatic axes perpendicular to it).
+    #[error(
+        "joint axis {} is not perpendicular to the plane of motion with normal {} (revolute axes \
+         must be parallel to the normal, prismatic axes in the plane)",
+        V3(axis),
+        V3(normal)
+    )]
     NotPlanar {
         /// The joint axis in the world frame at the file's configuration.
         axis: [f64; 3],
@@ -176,9 +211,15 @@ pub enum ErrorKind {
         normal: [f64; 3],
     },
     /// The mechanism has no revolute joint to define the plane of motion.
+    #[error("the mechanism has no revolute joint, so it defines no plane of motion")]
     NoPlane,
     /// The chain cannot be assembled (Newton on the closure equations fails) at this input
     /// position.
+    #[error(
+        "the loop cannot close at input position {input}: closure residual {residual_m} m after \
+         Newton (link lengths incompatible, or the input range passes a dead point; give the \
+         input joint limits inside the range where the chain assembles)"
+    )]
     LoopCannotClose {
         /// Input coordinate where closure failed, rad or m.
         input: f64,
@@ -187,22 +228,35 @@ pub enum ErrorKind {
     },
     /// The closure Jacobian with respect to the dependent joints is singular (a parallel
     /// singularity, where the chain can move with the input locked).
+    #[error(
+        "parallel singularity at input position {input}: the closure Jacobian of the dependent \
+         joints is singular there"
+    )]
     ParallelSingularity {
         /// Input coordinate, rad or m.
         input: f64,
     },
     /// After a full turn of the input the chain does not come back to its starting assembly.
+    #[error(
+        "after a full turn of the input the chain does not return to its starting assembly \
+         (mismatch {mismatch}); give the input joint limits"
+    )]
     NotPeriodic {
         /// Largest difference in a dependent coordinate after one turn (modulo 2π for
         /// revolute joints).
         mismatch: f64,
     },
     /// Degrees of freedom (movable joints − 2 × loop closures) other than the one supported.
+    #[error(
+        "the mechanism has {dof} degrees of freedom (movable joints - 2 x loop closures); only 1 \
+         is supported"
+    )]
     UnsupportedDof {
         /// The mobility found.
         dof: i64,
     },
     /// More movable joints or loops than the fixed-size evaluation buffers hold.
+    #[error("{found} {what}; at most {max} are supported")]
     TooLarge {
         /// What there is too much of.
         what: &'static str,
@@ -214,7 +268,8 @@ pub enum ErrorKind {
 }
 
 /// A refused mechanism file: file, element, line and reason.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{file}{location}: {kind}")]
 pub struct ImportError {
     /// The file's path as given.
     pub file: String,
@@ -224,127 +279,25 @@ pub struct ImportError {
     pub kind: ErrorKind,
 }
 
-fn v3(f: &mut fmt::Formatter<'_>, v: &[f64; 3]) -> fmt::Result {
-    write!(f, "({}, {}, {})", v[0], v[1], v[2])
-}
+/// A vector printed as `(x, y, z)`.
+struct V3<'a>(&'a [f64; 3]);
 
-impl fmt::Display for ErrorKind {
+impl fmt::Display for V3<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Io { message } => write!(f, "cannot read the file: {message}"),
-            Self::Xml { message } => write!(f, "malformed XML: {message}"),
-            Self::UnknownFormat { root } => write!(
-                f,
-                "root element <{root}> is neither <robot> (URDF) nor <mujoco> (MJCF)"
-            ),
-            Self::UnknownJointType { found } => write!(
-                f,
-                "unknown joint type \"{found}\" (URDF: revolute, continuous, prismatic, fixed; \
-                 MJCF: hinge, slide)"
-            ),
-            Self::UnsupportedJointType { found } => write!(
-                f,
-                "joint type \"{found}\" cannot be part of a planar one-degree-of-freedom chain"
-            ),
-            Self::Unsupported { what } => write!(f, "not supported: {what}"),
-            Self::MissingElement { name } => write!(f, "missing required element <{name}>"),
-            Self::MissingAttribute { name } => write!(f, "missing required attribute \"{name}\""),
-            Self::BadValue {
-                attribute,
-                value,
-                expected,
-            } => write!(
-                f,
-                "attribute \"{attribute}\" = \"{}\": expected {expected}",
-                readable(value)
-            ),
-            Self::DuplicateName { name } => {
-                write!(f, "the name \"{}\" is used twice", readable(name))
-            }
-            Self::UnknownName { name } => {
-                write!(f, "refers to \"{}\", which does not exist", readable(name))
-            }
-            Self::BadTree { reason } => write!(f, "the joints do not form a tree: {reason}"),
-            Self::MissingInertial { link } => write!(
-                f,
-                "moving link \"{link}\" has no inertial properties (mass, centre of mass, inertia)"
-            ),
-            Self::NonPositiveMass { mass_kg } => {
-                write!(f, "mass {mass_kg} kg is not positive and finite")
-            }
-            Self::InertiaNotPositiveDefinite { principal_kgm2 } => {
-                write!(
-                    f,
-                    "inertia tensor is not positive definite: principal moments "
-                )?;
-                v3(f, principal_kgm2)?;
-                write!(f, " kg·m²")
-            }
-            Self::TriangleInequality { principal_kgm2 } => {
-                write!(f, "principal moments ")?;
-                v3(f, principal_kgm2)?;
-                write!(
-                    f,
-                    " kg·m² violate the triangle inequality I_a + I_b >= I_c: no physical body \
-                     has this inertia"
-                )
-            }
-            Self::NotPlanar { axis, normal } => {
-                write!(f, "joint axis ")?;
-                v3(f, axis)?;
-                write!(
-                    f,
-                    " is not perpendicular to the plane of motion with normal "
-                )?;
-                v3(f, normal)?;
-                write!(
-                    f,
-                    " (revolute axes must be parallel to the normal, prismatic axes in the plane)"
-                )
-            }
-            Self::NoPlane => write!(
-                f,
-                "the mechanism has no revolute joint, so it defines no plane of motion"
-            ),
-            Self::LoopCannotClose { input, residual_m } => write!(
-                f,
-                "the loop cannot close at input position {input}: closure residual {residual_m} m \
-                 after Newton (link lengths incompatible, or the input range passes a dead point; \
-                 give the input joint limits inside the range where the chain assembles)"
-            ),
-            Self::ParallelSingularity { input } => write!(
-                f,
-                "parallel singularity at input position {input}: the closure Jacobian of the \
-                 dependent joints is singular there"
-            ),
-            Self::NotPeriodic { mismatch } => write!(
-                f,
-                "after a full turn of the input the chain does not return to its starting \
-                 assembly (mismatch {mismatch}); give the input joint limits"
-            ),
-            Self::UnsupportedDof { dof } => write!(
-                f,
-                "the mechanism has {dof} degrees of freedom (movable joints - 2 x loop \
-                 closures); only 1 is supported"
-            ),
-            Self::TooLarge { what, found, max } => {
-                write!(f, "{found} {what}; at most {max} are supported")
-            }
-        }
+        let [x, y, z] = self.0;
+        write!(f, "({x}, {y}, {z})")
     }
 }
 
-impl fmt::Display for ImportError {
+impl fmt::Display for Location {
+    /// `:line:column: element`, each part only when known (what follows a file name).
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file)?;
-        if self.location.line > 0 {
-            write!(f, ":{}:{}", self.location.line, self.location.column)?;
+        if self.line > 0 {
+            write!(f, ":{}:{}", self.line, self.column)?;
         }
-        if !self.location.element.is_empty() {
-            write!(f, ": {}", self.location.element)?;
+        if !self.element.is_empty() {
+            write!(f, ": {}", self.element)?;
         }
-        write!(f, ": {}", self.kind)
+        Ok(())
     }
 }
-
-impl std::error::Error for ImportError {}

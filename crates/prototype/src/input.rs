@@ -11,10 +11,11 @@ use std::path::Path;
 pub const MAX_TEXT_BYTES: u64 = 16 * 1024 * 1024;
 
 /// Why a file was not read.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[non_exhaustive]
 pub enum InputError {
     /// The operating system refused (missing file, permissions, …).
+    #[error("{message}")]
     Io {
         /// The OS error kind (`NotFound` for a missing file).
         kind: std::io::ErrorKind,
@@ -22,8 +23,10 @@ pub enum InputError {
         message: String,
     },
     /// A directory, device, FIFO or socket.
+    #[error("not a regular file ({0})")]
     NotRegular(&'static str),
     /// Larger than the limit.
+    #[error("too large ({})", TooLargeSize(*size, *limit))]
     TooLarge {
         /// The file's size, bytes (`None` when it grew past the limit while being read).
         size: Option<u64>,
@@ -31,32 +34,24 @@ pub enum InputError {
         limit: u64,
     },
     /// Not UTF-8 text.
+    #[error("not UTF-8 text (invalid byte at offset {offset})")]
     NotText {
         /// Byte offset of the first invalid byte.
         offset: usize,
     },
 }
 
-impl fmt::Display for InputError {
+/// The size part of [`InputError::TooLarge`]'s message.
+struct TooLargeSize(Option<u64>, u64);
+
+impl fmt::Display for TooLargeSize {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Io { message, .. } => write!(f, "{message}"),
-            Self::NotRegular(what) => write!(f, "not a regular file ({what})"),
-            Self::TooLarge {
-                size: Some(size),
-                limit,
-            } => write!(f, "too large ({size} bytes; the limit is {limit} bytes)"),
-            Self::TooLarge { size: None, limit } => {
-                write!(f, "too large (more than the limit of {limit} bytes)")
-            }
-            Self::NotText { offset } => {
-                write!(f, "not UTF-8 text (invalid byte at offset {offset})")
-            }
+        match *self {
+            Self(Some(size), limit) => write!(f, "{size} bytes; the limit is {limit} bytes"),
+            Self(None, limit) => write!(f, "more than the limit of {limit} bytes"),
         }
     }
 }
-
-impl std::error::Error for InputError {}
 
 fn io(e: std::io::Error) -> InputError {
     InputError::Io {

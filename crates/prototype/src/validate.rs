@@ -113,7 +113,8 @@ impl ValidationReport {
 }
 
 /// A model failure at one sample.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error("the {model} model failed at t = {t_s} s: {source}")]
 pub struct SampleError {
     /// Which model failed: "imported" or "hand-derived".
     pub model: &'static str,
@@ -122,18 +123,6 @@ pub struct SampleError {
     /// The model's error.
     pub source: ModelError,
 }
-
-impl std::fmt::Display for SampleError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "the {} model failed at t = {} s: {}",
-            self.model, self.t_s, self.source
-        )
-    }
-}
-
-impl std::error::Error for SampleError {}
 
 /// Most samples along the cycle `validate-model` evaluates (as many as a simulated cycle may
 /// have): a tiny `--period-s` would otherwise allocate without bound.

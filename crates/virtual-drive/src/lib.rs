@@ -92,9 +92,11 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 /// Errors of the virtual drive and its transports. `Copy`, with the offending values.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum SlaveError {
     /// A configuration value is out of range.
+    // Callers name the virtual drive (their configuration error's origin).
+    #[error("invalid setting {field} = {value}")]
     InvalidConfig {
         /// The [`DriveConfig`] field.
         field: &'static str,
@@ -103,11 +105,16 @@ pub enum SlaveError {
     },
     /// The operation needs a privilege this process does not have (raw sockets need
     /// CAP_NET_RAW, i.e. root).
+    #[error("virtual drive: not permitted to {what} (raw sockets need root or CAP_NET_RAW)")]
     NotPermitted {
         /// What was attempted.
         what: &'static str,
     },
     /// An operating-system call failed.
+    #[error(
+        "virtual drive: {what} failed: {}",
+        std::io::Error::from_raw_os_error(*errno)
+    )]
     Os {
         /// What was being done.
         what: &'static str,
@@ -115,52 +122,27 @@ pub enum SlaveError {
         errno: i32,
     },
     /// The network interface name is not valid or does not exist.
+    #[error("virtual drive: no such network interface (name of {name_len} bytes)")]
     NoSuchInterface {
         /// Length of the name given (the name itself is not `Copy`).
         name_len: usize,
     },
     /// Another thread panicked while holding the drive.
+    #[error("virtual drive: a thread panicked while holding it")]
     Poisoned,
     /// The ethercrab PDU loop rejected a frame.
+    #[error("virtual drive: ethercrab PDU loop: {0}")]
     EtherCrab(ethercrab::error::Error),
     /// The robot parameters do not describe a valid four-bar.
+    #[error("virtual drive: plant parameters: {0}")]
     Params(fourbar_core::ParamError),
     /// [`testing::bring_to_op_cst`]: the drive refused a bring-up step.
+    #[error("virtual drive: bring-up step refused: {step}")]
     BringUp {
         /// The step.
         step: &'static str,
     },
 }
-
-impl fmt::Display for SlaveError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            // Callers name the virtual drive (their configuration error's origin).
-            Self::InvalidConfig { field, value } => {
-                write!(f, "invalid setting {field} = {value}")
-            }
-            Self::NotPermitted { what } => write!(
-                f,
-                "virtual drive: not permitted to {what} (raw sockets need root or CAP_NET_RAW)"
-            ),
-            Self::Os { what, errno } => write!(
-                f,
-                "virtual drive: {what} failed: {}",
-                std::io::Error::from_raw_os_error(*errno)
-            ),
-            Self::NoSuchInterface { name_len } => write!(
-                f,
-                "virtual drive: no such network interface (name of {name_len} bytes)"
-            ),
-            Self::Poisoned => f.write_str("virtual drive: a thread panicked while holding it"),
-            Self::EtherCrab(e) => write!(f, "virtual drive: ethercrab PDU loop: {e}"),
-            Self::Params(e) => write!(f, "virtual drive: plant parameters: {e}"),
-            Self::BringUp { step } => write!(f, "virtual drive: bring-up step refused: {step}"),
-        }
-    }
-}
-
-impl std::error::Error for SlaveError {}
 
 /// Settings of the virtual drive. `Default` is an Elmo-like CST drive for the thesis robot.
 #[derive(Debug, Clone, PartialEq)]
