@@ -159,7 +159,11 @@ impl FourBarModel {
     /// θ̈1 under the link torque `tau` at velocity `theta1d_rad_s`, from M̄ and F̄/θ̇1².
     #[inline(always)]
     fn acceleration(&self, (mass, bias_coef): (f64, f64), theta1d_rad_s: f64, tau: f64) -> f64 {
-        (tau - bias_coef * theta1d_rad_s * theta1d_rad_s - self.friction_nm(theta1d_rad_s)) / mass
+        // Multiplying by 1/M̄ rather than dividing by it lets the division start as soon as M̄
+        // is known instead of after the numerator: the four RK4 stages are a chain of these.
+        let inv_mass = 1.0 / mass;
+        (tau - (bias_coef * theta1d_rad_s * theta1d_rad_s + self.friction_nm(theta1d_rad_s)))
+            * inv_mass
     }
 
     /// M̄ and F̄/θ̇1² of the assembled chain.
@@ -217,9 +221,10 @@ impl Model for FourBarModel {
     }
 
     /// One classical RK4 step with the four stages evaluated together: one `sincos` of θ1,
-    /// the stage angles by angle addition (`rotate`) from the nearest angle already known
-    /// (offsets h/2·θ̇1 and h·θ̇1, then the second-order h²/4·θ̈1 and h²/2·θ̈2). Otherwise the arithmetic of [`crate::Integrator::step`]; a property test
-    /// holds the two to round-off.
+    /// the stage angles by angle addition from the nearest angle already known (`rotate` for
+    /// the offsets h/2·θ̇1 and h·θ̇1, `rotate_small` for the second-order h²/4·θ̈1 and
+    /// h²/2·θ̈2). Otherwise the arithmetic of [`crate::Integrator::step`]; a property test holds
+    /// the two to round-off.
     #[inline]
     fn step_rk4(
         &self,
@@ -247,11 +252,11 @@ impl Model for FourBarModel {
         let a2 = self.acceleration(mb2, v2, tau);
         let v3 = v1 + half * a2;
         let (theta3, e3) = (theta + d2, half * (half * a1));
-        let (s3, c3) = rotate(s2, c2, theta3, e3);
+        let (s3, c3) = rotate_small(s2, c2, theta3, e3);
         let a3 = self.acceleration(self.mass_and_bias_sc(s3, c3, theta3 + e3)?, v3, tau);
         let v4 = v1 + h * a3;
         let (theta4, e4) = (theta + d4, h * (half * a2));
-        let (s4, c4) = rotate(s4, c4, theta4, e4);
+        let (s4, c4) = rotate_small(s4, c4, theta4, e4);
         let a4 = self.acceleration(self.mass_and_bias_sc(s4, c4, theta4 + e4)?, v4, tau);
         // x + h·(k1/6 + k2/3 + k3/3 + k4/6), summed in the order of Integrator::step.
         let (h6, h3) = (h * (1.0 / 6.0), h * (1.0 / 3.0));
@@ -265,6 +270,29 @@ impl Model for FourBarModel {
 /// Offsets up to this use the series in [`rotate`]; its first omitted terms (δ¹¹/11!,
 /// δ¹²/12!) are below 2e-22 there, far under one ulp of sin and cos.
 const SERIES_ANGLE_RAD: f64 = 0.05;
+
+/// Second-order offsets up to this use the short series in [`rotate_small`]: its first
+/// omitted terms, ε⁴/4! and ε⁵/5!, are below 5e-18 there, under one ulp of sin and cos.
+const TINY_ANGLE_RAD: f64 = 1e-4;
+
+/// [`rotate`] for the offsets ε = O(h²·θ̈1) of stages 3 and 4 (about 1e-5 rad at 1 ms): sin ε
+/// = ε − ε³/6 and cos ε − 1 = −ε²/2. These offsets depend on the previous stage's acceleration,
+/// so the series sits on the step's critical path, where three terms cost a third of ten.
+#[inline(always)]
+fn rotate_small(s: f64, c: f64, theta_rad: f64, eps: f64) -> (f64, f64) {
+    if eps.abs() > TINY_ANGLE_RAD || eps.is_nan() {
+        return rotate(s, c, theta_rad, eps);
+    }
+    if eps.abs() < NEGLIGIBLE_ANGLE_RAD {
+        return (s + c * eps, c - s * eps);
+    }
+    let e2 = eps * eps;
+    let (half_e2, sixth_e3) = (0.5 * e2, eps * e2 * (1.0 / 6.0));
+    (
+        s + (c * eps - (s * half_e2 + c * sixth_e3)),
+        c - (s * eps + (c * half_e2 - s * sixth_e3)),
+    )
+}
 
 /// Below this offset sin δ = δ and cos δ = 1 to far under one ulp; the series is skipped so
 /// that its powers never go subnormal (slow) as a plant comes to rest.
