@@ -12,6 +12,7 @@ pub mod error;
 pub mod models;
 pub mod reproduce;
 pub mod runner;
+pub mod sweep;
 
 pub use config::Config;
 pub use error::Error;
