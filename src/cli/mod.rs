@@ -16,6 +16,7 @@ pub mod inverse_dynamics;
 pub mod log_cmd;
 pub mod reproduce_cmd;
 pub mod simulate;
+pub mod sweep_cmd;
 pub mod validate_model_cmd;
 pub mod virtual_drive_cmd;
 
@@ -53,6 +54,8 @@ pub enum Command {
     /// Compare a model built from a URDF/MJCF file with the hand-derived four-bar along the
     /// thesis cycle (thesis 2.6, Fig 2.11–2.12); fails (exit code 1) beyond the tolerance.
     ValidateModel(validate_model_cmd::ValidateModelArgs),
+    /// Run a grid or Monte Carlo study of a spec on all cores, one CSV row per run.
+    Sweep(sweep_cmd::SweepArgs),
     /// Log a paced test load (crash-safety tests, throughput runs).
     #[command(name = "__log-selftest", hide = true)]
     LogSelftest(log_cmd::SelftestArgs),
@@ -102,6 +105,7 @@ pub fn run(cli: Cli) -> Result<(), CommandError> {
         Some(Command::Run(a)) => crate::rt::cli::run(&a),
         Some(Command::VirtualDrive(a)) => virtual_drive_cmd::run(&a),
         Some(Command::Report(a)) => log_cmd::run_report(&a),
+        Some(Command::Sweep(a)) => sweep_cmd::run(&a),
         Some(Command::LogSelftest(a)) => log_cmd::run_selftest(&a),
         Some(Command::ValidateModel(a)) => {
             return validate_model_cmd::run(&a)

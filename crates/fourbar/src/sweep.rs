@@ -687,3 +687,31 @@ pub fn execute<F: FnMut(SweepRow)>(
 pub fn all_indices(sweep: &Sweep) -> Vec<usize> {
     (0..sweep.len()).collect()
 }
+
+/// The summary columns of a row after its parameters, as `fourbar sweep` and `fourbar.sweep`
+/// name them (`index` and the swept fields' dotted names come first).
+pub const SUMMARY_COLUMNS: [&str; 13] = [
+    "completed_iterations",
+    "first_rms_rad",
+    "last_rms_rad",
+    "min_rms_rad",
+    "max_abs_rad",
+    "last_over_first",
+    "iterations_to_10x",
+    "iterations_to_100x",
+    "watchdog_events",
+    "final_state",
+    "diverged",
+    "error",
+    "rms_rad",
+];
+
+/// The spelling of a learner state in the rows (as in the configuration's enumerations).
+#[must_use]
+pub fn state_name(s: ilc::LearningState) -> &'static str {
+    match s {
+        ilc::LearningState::Learning => "learning",
+        ilc::LearningState::Frozen => "frozen",
+        ilc::LearningState::RolledBack => "rolled_back",
+    }
+}
