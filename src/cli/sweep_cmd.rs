@@ -106,7 +106,7 @@ pub fn run(args: &SweepArgs) -> Result<(), Error> {
         reason: e.to_string(),
     };
     let mut out = csv::Writer::from_path(&args.output).map_err(|e| write_err(&e))?;
-    let mut header = vec!["index".to_owned()];
+    let mut header = vec!["run".to_owned()];
     header.extend(sweep.fields().iter().cloned());
     // The per-iteration RMS is a Python-only column (an array per row).
     header.extend(

@@ -46,6 +46,27 @@ use crate::config::Config;
 use crate::error::{ConfigError, Error};
 use crate::runner::{self, IterationMetrics, RunOptions, RunSink};
 
+/// Reads a spec file without checking it against the configuration (a relative
+/// `base.model.file` is made relative to the spec's directory).
+///
+/// # Errors
+/// [`Error::Io`] when it cannot be read; [`Error::Config`] with the line and column when it is
+/// not a spec.
+pub fn read_spec(path: &Path) -> Result<SweepSpec, Error> {
+    let text = crate::error::read_text(path)?;
+    let origin = path.display().to_string();
+    let mut spec: SweepSpec =
+        toml::from_str(&text).map_err(|e| crate::config::toml_error(&text, &origin, &e))?;
+    if let Some(toml::Value::Table(model)) = spec.base.get_mut("model")
+        && let Some(toml::Value::String(file)) = model.get_mut("file")
+        && Path::new(file.as_str()).is_relative()
+        && let Some(dir) = path.parent()
+    {
+        *file = dir.join(file.as_str()).display().to_string();
+    }
+    Ok(spec)
+}
+
 /// Dotted field name → value, in the order written.
 pub type FieldMap<V> = indexmap::IndexMap<String, V>;
 
@@ -366,18 +387,7 @@ impl Sweep {
     /// # Errors
     /// [`Error::Io`] when it cannot be read; [`Error::Config`] as [`Sweep::from_toml_str`].
     pub fn from_file(path: &Path) -> Result<Self, Error> {
-        let text = crate::error::read_text(path)?;
-        let origin = path.display().to_string();
-        let mut spec: SweepSpec =
-            toml::from_str(&text).map_err(|e| crate::config::toml_error(&text, &origin, &e))?;
-        if let Some(toml::Value::Table(model)) = spec.base.get_mut("model")
-            && let Some(toml::Value::String(file)) = model.get_mut("file")
-            && Path::new(file.as_str()).is_relative()
-            && let Some(dir) = path.parent()
-        {
-            *file = dir.join(file.as_str()).display().to_string();
-        }
-        Self::new(spec, &origin)
+        Self::new(read_spec(path)?, &path.display().to_string())
     }
 
     /// Sets `simulation.iterations` of every run.

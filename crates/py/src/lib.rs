@@ -7,6 +7,7 @@ mod log;
 mod mechanism;
 mod robot;
 mod simulate;
+mod sweep;
 mod trajectory;
 pub mod vectorize;
 
@@ -37,6 +38,9 @@ fn fourbar_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "_thesis_cases",
         wrap_pyfunction!(simulate::_thesis_cases, m)?,
     )?;
+    m.setattr("_sweep", wrap_pyfunction!(sweep::_sweep, m)?)?;
+    m.setattr("_sweep_info", wrap_pyfunction!(sweep::_sweep_info, m)?)?;
+    m.setattr("_sweep_spec", wrap_pyfunction!(sweep::_sweep_spec, m)?)?;
     m.setattr("_read_log", wrap_pyfunction!(log::_read_log, m)?)?;
     m.setattr("_analyze", wrap_pyfunction!(analyze::_analyze, m)?)?;
     m.setattr(

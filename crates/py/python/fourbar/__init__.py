@@ -45,6 +45,7 @@ from ._fourbar import (
     __version__,
 )
 from ._result import SimResult
+from ._sweep import Grid, MonteCarlo, sweep
 
 __all__ = [
     "Analysis",
@@ -53,10 +54,12 @@ __all__ = [
     "FourbarModelError",
     "FrequencyReport",
     "FrequencyRow",
+    "Grid",
     "IlcCycle",
     "Kinematics",
     "LiftedReport",
     "Mechanism",
+    "MonteCarlo",
     "Poly7",
     "PredictedIteration",
     "Prediction",
@@ -69,4 +72,5 @@ __all__ = [
     "config",
     "read_log",
     "simulate",
+    "sweep",
 ]

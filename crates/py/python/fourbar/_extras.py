@@ -7,7 +7,12 @@ import importlib
 from types import ModuleType
 
 #: Extra → what ``pip install`` needs (the package's optional-dependencies in pyproject.toml).
-_EXTRAS = {"plot": "matplotlib", "animate": "matplotlib, mcap and foxglove-schemas-protobuf"}
+_EXTRAS = {
+    "plot": "matplotlib",
+    "animate": "matplotlib, mcap and foxglove-schemas-protobuf",
+    "dask": "dask[distributed]",
+    "parquet": "pyarrow",
+}
 
 
 class MissingExtra(ImportError):

@@ -1,6 +1,6 @@
 # Hand-written stubs of the native module (crates/py/src), checked by `mypy.stubtest`.
 from os import PathLike
-from typing import Any, Literal, Mapping, final
+from typing import Any, Literal, Mapping, Sequence, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -213,3 +213,15 @@ def _analyze(
     radius_iterations: int = 400,
     predict_iterations: int | None = None,
 ) -> tuple[dict[str, Any], str, str]: ...
+def _sweep_spec(path: str | PathLike[str]) -> dict[str, Any]: ...
+def _sweep_info(
+    spec: Mapping[str, Any], origin: str = "sweep spec", iterations: int | None = None
+) -> tuple[int, list[str]]: ...
+def _sweep(
+    spec: Mapping[str, Any],
+    indices: Sequence[int] | None = None,
+    origin: str = "sweep spec",
+    iterations: int | None = None,
+    threads: int | None = None,
+    keep_rms: bool = False,
+) -> dict[str, Any]: ...
