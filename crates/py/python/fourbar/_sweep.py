@@ -148,7 +148,7 @@ def sweep(
     ``iterations_to_10x`` and ``iterations_to_100x`` (first iteration at or below a tenth /
     hundredth of the first RMS; ``<NA>`` if never), ``watchdog_events``, ``final_state`` (the
     learner's), ``diverged`` (a watchdog fired, the simulation failed, or the last RMS is above
-    the first), ``error`` (why the run failed, else ``None``: a failed run is a row) and, with
+    the first), ``error`` (why the run failed, else missing: a failed run is a row) and, with
     ``keep=("rms_rad",)``, the per-iteration RMS as an array per row.
 
     >>> import fourbar
@@ -226,8 +226,7 @@ def _gather(
     batches: List[List[int]],
     n: int,
 ) -> List[Dict[str, Any]]:
-    from dask.distributed import as_completed
-
+    distributed = require("dask.distributed", "fourbar.sweep(client=...)", "dask")
     futures = client.map(
         _run_batch,
         [spec] * len(batches),
@@ -238,9 +237,9 @@ def _gather(
         [keep_rms] * len(batches),
         pure=False,
     )
-    seen = set()
+    seen: set[int] = set()
     parts: List[Dict[str, Any]] = []
-    for _future, columns in as_completed(futures, with_results=True):
+    for _future, columns in distributed.as_completed(futures, with_results=True):
         # Each run is taken once, whichever attempt of its batch delivered it first.
         fresh = [i for i, run in enumerate(columns["index"]) if int(run) not in seen]
         if not fresh:
@@ -302,7 +301,8 @@ def _frame(pd: Any, parts: List[Dict[str, Any]], keep_rms: bool) -> "pandas.Data
         data[name] = values
     if keep_rms:
         data["rms_rad"] = pd.array(take(cat("rms_rad")), dtype=object)
-    return pd.DataFrame(data)
+    frame: "pandas.DataFrame" = pd.DataFrame(data)
+    return frame
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
