@@ -19,7 +19,7 @@ files should select ``Agg`` first (``python -m fourbar.figures`` does).
 
 from __future__ import annotations
 
-from typing import Mapping, Optional, Sequence, Union
+from typing import Any, Dict, Mapping, Optional, Sequence, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +44,8 @@ __all__ = [
     "first_vs_last",
     "cycle_of",
     "robot_of",
+    "robustness_map",
+    "predicted_radius",
 ]
 
 #: Nominal (continuous) torque of the thesis robot's motor, N·m (thesis 5.1.1).
@@ -240,3 +242,141 @@ def first_vs_last(
 def _kept(result: SimResult) -> NDArray[np.int64]:
     its = result.series_iteration
     return its if its is not None else result.iteration
+
+
+def _with_field(base: Optional[Mapping[str, Any]], path: str, value: Any) -> Dict[str, Any]:
+    """A copy of the configuration dict ``base`` with the dotted field ``path`` set."""
+    import copy
+
+    cfg: Dict[str, Any] = copy.deepcopy(dict(base or {}))
+    node = cfg
+    *parents, leaf = path.split(".")
+    for name in parents:
+        node = node.setdefault(name, {})
+    node[leaf] = value
+    return cfg
+
+
+def predicted_radius(
+    x: str,
+    xs: Sequence[Any],
+    y: str,
+    ys: Sequence[Any],
+    *,
+    base: Optional[Mapping[str, Any]] = None,
+) -> NDArray[np.float64]:
+    """The spectral radius :func:`fourbar.analyze` predicts for the learning map (the one with
+    the state carried from cycle to cycle in continuous operation, else the lifted map's) at
+    every (``y``, ``x``) pair of values: a ``len(ys) × len(xs)`` array; above 1 the error is
+    predicted to grow. NaN where the analysis refuses the configuration."""
+    from ._api import analyze
+
+    out = np.full((len(ys), len(xs)), np.nan)
+    for i, yv in enumerate(ys):
+        for j, xv in enumerate(xs):
+            cfg = _with_field(_with_field(base, x, _plain(xv)), y, _plain(yv))
+            try:
+                a = analyze(cfg, stride_samples=30, norm_iterations=20, radius_iterations=60)
+            except (ValueError, RuntimeError):
+                continue
+            lifted = a.lifted
+            r = lifted.spectral_radius_carry_over
+            out[i, j] = lifted.spectral_radius if r is None else r
+    return out
+
+
+def _plain(v: Any) -> Any:
+    item = getattr(v, "item", None)
+    return item() if callable(item) and not isinstance(v, str) else v
+
+
+def _edges(values: NDArray[np.float64], log: bool) -> NDArray[np.float64]:
+    """Cell edges around sorted centres (geometric midpoints on a log axis)."""
+    v = np.log(values) if log else values
+    if len(v) == 1:
+        e = np.array([v[0] - 0.5, v[0] + 0.5]) if not log else np.array([v[0] - 0.1, v[0] + 0.1])
+    else:
+        mid = (v[1:] + v[:-1]) / 2
+        e = np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+    return np.exp(e) if log else e
+
+
+def _log_spaced(values: NDArray[np.float64]) -> bool:
+    return bool(len(values) > 2 and values[0] > 0 and values[-1] / values[0] >= 10.0)
+
+
+def robustness_map(
+    df: Any,
+    x: str,
+    y: str,
+    value: str = "last_over_first",
+    *,
+    boundary: bool = True,
+    ax: Optional[Axes] = None,
+    base: Optional[Mapping[str, Any]] = None,
+    mark: Optional[str] = "diverged",
+) -> Figure:
+    """A heatmap of ``value`` over two swept fields of a :func:`fourbar.sweep` frame (log
+    colour scale; runs that failed are grey), with the boundary :func:`fourbar.analyze`
+    predicts drawn over it: the contour where :func:`predicted_radius` crosses 1 (``base`` is
+    the sweep's base configuration, for the analysis). Several rows per cell (other swept
+    fields, Monte Carlo repeats) are averaged geometrically. Cells where the boolean column
+    ``mark`` holds for any row (by default ``diverged``: a watchdog fired, the run failed, or
+    its error grew) get a white ×, so that a run the watchdog rolled back to its best
+    iteration (last/first RMS below 1) still shows.
+
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import fourbar, fourbar.plot
+    >>> df = fourbar.sweep({"ilc.kp": [0.1, 0.3], "controller.model_error.inertia_scale": [0.8, 1.2]}, iterations=3)
+    >>> fig = fourbar.plot.robustness_map(df, "ilc.kp", "controller.model_error.inertia_scale", boundary=False)
+    >>> fig.axes[0].get_xlabel()
+    'ilc.kp'
+    """
+    import matplotlib.colors as mcolors
+
+    for name in (x, y, value):
+        if name not in df.columns:
+            raise ValueError(f"robustness_map: no column {name!r} in the frame (columns: {', '.join(map(str, df.columns))})")
+    xs = np.array(sorted(df[x].unique()), dtype=float)
+    ys = np.array(sorted(df[y].unique()), dtype=float)
+    v = np.asarray(df[value], dtype=float)
+    v = np.where(np.isfinite(v) & (v > 0), v, np.nan)
+    logv = np.log(v)
+    grid = np.full((len(ys), len(xs)), np.nan)
+    xi = np.searchsorted(xs, np.asarray(df[x], dtype=float))
+    yi = np.searchsorted(ys, np.asarray(df[y], dtype=float))
+    for i in range(len(ys)):
+        for j in range(len(xs)):
+            cell = logv[(yi == i) & (xi == j)]
+            cell = cell[np.isfinite(cell)]
+            if len(cell):
+                grid[i, j] = np.exp(cell.mean())
+    fig, ax = _axes(ax, figsize=(6.4, 4.8))
+    xlog, ylog = _log_spaced(xs), _log_spaced(ys)
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_bad("0.75")
+    finite = grid[np.isfinite(grid)]
+    norm = mcolors.LogNorm(vmin=float(finite.min()), vmax=float(finite.max())) if len(finite) else None
+    mesh = ax.pcolormesh(_edges(xs, xlog), _edges(ys, ylog), np.ma.masked_invalid(grid), cmap=cmap, norm=norm, shading="flat")
+    fig.colorbar(mesh, ax=ax, label=value)
+    if xlog:
+        ax.set_xscale("log")
+    if ylog:
+        ax.set_yscale("log")
+    if mark is not None and mark in df.columns:
+        flagged = np.asarray(df[mark], dtype=bool)
+        cells = {(int(a), int(b)) for a, b, f in zip(xi, yi, flagged) if f}
+        if cells:
+            ax.scatter(
+                [xs[j] for j, _ in cells], [ys[i] for _, i in cells], marker="x", s=14, c="white", linewidths=0.8, label=mark
+            )
+            ax.legend(loc="upper left", fontsize=8, framealpha=0.6)
+    if boundary and len(xs) > 1 and len(ys) > 1:
+        radius = predicted_radius(x, list(xs), y, list(ys), base=base)
+        if np.nanmin(radius) < 1.0 < np.nanmax(radius):
+            cs = ax.contour(xs, ys, radius, levels=[1.0], colors="white", linewidths=2.0)
+            ax.clabel(cs, fmt={1.0: "predicted ρ = 1"}, fontsize=8)
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    return fig
