@@ -22,13 +22,18 @@ import numpy as np
 import fourbar
 
 
-def _median(f: Callable[[], Any], repeats: int) -> tuple[float, List[float]]:
+def _median(f: Callable[[], Any], repeats: int) -> tuple[float, List[float], float]:
+    """Median wall time, every wall time, and the median of this process's CPU time over the
+    wall time (the cores it got: on a loaded machine less than the threads it ran)."""
     times = []
+    cores = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         f()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), times
+        wall = time.perf_counter() - t
+        times.append(wall)
+        cores.append((time.process_time() - c) / wall)
+    return statistics.median(times), times, statistics.median(cores)
 
 
 def main() -> None:
@@ -46,17 +51,20 @@ def main() -> None:
     )
     k = args.iterations
     print(f"load average before: {os.getloadavg()}")
-    one, t1 = _median(lambda: fourbar.sweep(space, iterations=k, threads=1), args.repeats)
-    two, t2 = _median(lambda: fourbar.sweep(space, iterations=k, threads=2), args.repeats)
-    print(f"native, 1 thread : median {one:.2f} s  {[round(t, 2) for t in t1]}")
-    print(f"native, 2 threads: median {two:.2f} s  {[round(t, 2) for t in t2]}  speed-up {one / two:.2f}x (target >= 1.8x)")
+    one, t1, c1 = _median(lambda: fourbar.sweep(space, iterations=k, threads=1), args.repeats)
+    two, t2, c2 = _median(lambda: fourbar.sweep(space, iterations=k, threads=2), args.repeats)
+    print(f"native, 1 thread : median {one:.2f} s  {[round(t, 2) for t in t1]}  cores used {c1:.2f}  CPU {one * c1:.2f} s")
+    print(
+        f"native, 2 threads: median {two:.2f} s  {[round(t, 2) for t in t2]}  cores used {c2:.2f}  CPU {two * c2:.2f} s  "
+        f"speed-up {one / two:.2f}x (target >= 1.8x)"
+    )
     from dask.distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0") as cluster:
         with Client(cluster) as client:
             # One warm-up sweep: the workers import fourbar on their first task.
             fourbar.sweep(fourbar.Grid({"ilc.kp": [0.1, 0.2]}), iterations=1, client=client)
-            dask, td = _median(lambda: fourbar.sweep(space, iterations=k, client=client), args.repeats)
+            dask, td, _ = _median(lambda: fourbar.sweep(space, iterations=k, client=client), args.repeats)
     print(f"LocalCluster(2)  : median {dask:.2f} s  {[round(t, 2) for t in td]}  {dask / two:.2f}x the native 2-thread time (target <= 1.2x)")
     print(f"load average after: {os.getloadavg()}")
 
