@@ -233,3 +233,33 @@ def test_importing_the_command_module_keeps_sweep_callable() -> None:
     importlib.import_module("fourbar.sweep")
     df = fourbar.sweep({"ilc.kp": [0.1]}, iterations=2)
     assert list(df["run"]) == [0] and list(df["completed_iterations"]) == [2]
+
+
+def test_robustness_map_draws_the_frame_and_the_predicted_boundary() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import fourbar.plot
+
+    x, y = "ilc.kp", "controller.model_error.inertia_scale"
+    df = fourbar.sweep({x: [0.05, 0.2, 3.0], y: [0.5, 1.0, 1.5]}, iterations=4)
+    fig = fourbar.plot.robustness_map(df, x, y)
+    ax = fig.axes[0]
+    mesh = ax.collections[0]
+    cells = np.asarray(mesh.get_array()).reshape(3, 3)  # rows: y, columns: x
+    for _, row in df.iterrows():
+        i = [0.5, 1.0, 1.5].index(row[y])
+        j = [0.05, 0.2, 3.0].index(row[x])
+        assert cells[i, j] == pytest.approx(row["last_over_first"], rel=1e-12)
+    # kp = 3 diverges: the predicted radius is above 1 there and below 1 at kp = 0.05, so the
+    # contour of 1 is drawn; the diverged runs are marked.
+    radius = fourbar.plot.predicted_radius(x, [0.05, 3.0], y, [1.0])
+    assert radius[0, 0] < 1.0 < radius[0, 1]
+    assert df.loc[df[x] == 3.0, "diverged"].all() and not df.loc[df[x] == 0.05, "diverged"].any()
+    assert ax.get_legend() is not None
+    assert any(t.get_text() == "predicted ρ = 1" for t in ax.texts)
+    with pytest.raises(ValueError, match="no column 'ilc.kd'"):
+        fourbar.plot.robustness_map(df, "ilc.kd", y)
+    plt.close("all")

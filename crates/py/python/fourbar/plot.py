@@ -354,8 +354,7 @@ def robustness_map(
                 grid[i, j] = np.exp(cell.mean())
     fig, ax = _axes(ax, figsize=(6.4, 4.8))
     xlog, ylog = _log_spaced(xs), _log_spaced(ys)
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("0.75")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.75")
     finite = grid[np.isfinite(grid)]
     norm = mcolors.LogNorm(vmin=float(finite.min()), vmax=float(finite.max())) if len(finite) else None
     mesh = ax.pcolormesh(_edges(xs, xlog), _edges(ys, ylog), np.ma.masked_invalid(grid), cmap=cmap, norm=norm, shading="flat")
