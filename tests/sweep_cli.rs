@@ -53,7 +53,7 @@ fn writes_one_row_per_run_in_index_order() {
     assert_eq!(
         header[..4],
         [
-            "index",
+            "run",
             "ilc.kp",
             "controller.model_error.inertia_scale",
             "completed_iterations"
