@@ -21,8 +21,9 @@ a configuration file) and either a [grid] of dotted field names and their values
 \"ilc.kp\" = { dist = \"uniform\", low = 0.05, high = 0.3 }\n  \
 \"simulation.plant.seed\" = { dist = \"uniform_int\", low = 0, high = 1000000 }\n\n\
 Distributions: uniform (low, high), normal (mean, std), log_uniform (low, high), uniform_int \
-(low, high), choice (values). A run that fails is a row with its error; the exit code is 0 \
-unless the spec or the output is refused (2) or the sweep is interrupted (130). See docs/sweeps.md."
+(low, high), choice (values). Rows are written in run order as the runs finish. A run that \
+fails is a row with its error; the exit code is 0 unless the spec or the output name is refused \
+(2), the output cannot be written (1) or the sweep is interrupted (130). See docs/sweeps.md."
 )]
 pub struct SweepArgs {
     /// The sweep spec (TOML).
