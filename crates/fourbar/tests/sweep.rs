@@ -285,3 +285,42 @@ fn a_failing_run_is_a_row_with_its_reason() {
     // The iterations before the failure are summarised.
     assert!(bad.first_rms_rad.is_some());
 }
+
+#[test]
+fn a_combination_the_configuration_refuses_is_a_row_with_its_reason() {
+    // law = "p" and kd = 0.2 are each accepted on the base (law pd, kd 0); together they are
+    // refused, which only the run finds.
+    let s = sweep(
+        "[base.simulation]\niterations = 2\n[base.ilc]\nlaw = \"pd\"\nkd = 0.0\n\
+         [grid]\n\"ilc.law\" = [\"pd\", \"p\"]\n\"ilc.kd\" = [0.0, 0.2]\n",
+    );
+    let r = rows(&s, &(0..4).collect::<Vec<_>>(), 2);
+    let errors: Vec<Option<&str>> = r.iter().map(|r| r.error.as_deref()).collect();
+    assert!(errors[..3].iter().all(Option::is_none), "{errors:?}");
+    let msg = errors[3].unwrap_or_default();
+    assert!(
+        msg.contains("spec.toml run 3") && msg.contains("`ilc.kd`"),
+        "{msg}"
+    );
+    assert!(msg.contains("has no kd term"), "{msg}");
+    assert_eq!(r[3].completed_iterations, 0);
+    assert_eq!(r[3].first_rms_rad, None);
+    assert!(!r[3].diverged);
+}
+
+#[test]
+fn a_cancelled_sweep_delivers_no_more_rows() {
+    let s = sweep(GRID);
+    let cancel = std::sync::atomic::AtomicBool::new(true);
+    let options = ExecOptions {
+        cancel: Some(&cancel),
+        ..ExecOptions::default()
+    };
+    let mut n = 0;
+    let outcome = execute(&s, &[0, 1, 2, 3], &options, |_| n += 1);
+    assert!(
+        matches!(outcome, Err(Error::Cancelled { completed: 0 })),
+        "{outcome:?}"
+    );
+    assert_eq!(n, 0);
+}
