@@ -182,7 +182,7 @@ def sweep_spec(
     ``monte_carlo``); ``origin`` names it in errors."""
     import pandas as pd
 
-    keep = tuple(keep)
+    keep = (keep,) if isinstance(keep, str) else tuple(keep)
     unknown = [k for k in keep if k not in KEEP_COLUMNS]
     if unknown:
         raise ValueError(f"keep: unknown column {unknown[0]!r}, expected one of {', '.join(KEEP_COLUMNS)}")
