@@ -13,6 +13,7 @@ pub mod identify;
 pub mod models;
 pub mod reproduce;
 pub mod runner;
+pub mod sweep;
 
 pub use config::Config;
 pub use error::Error;

@@ -46,6 +46,7 @@ from ._fourbar import (
     __version__,
 )
 from ._result import SimResult
+from ._sweep import Grid, MonteCarlo, sweep
 
 __all__ = [
     "Analysis",
@@ -55,10 +56,12 @@ __all__ = [
     "FrequencyReport",
     "FrequencyRow",
     "Identification",
+    "Grid",
     "IlcCycle",
     "Kinematics",
     "LiftedReport",
     "Mechanism",
+    "MonteCarlo",
     "Poly7",
     "PredictedIteration",
     "Prediction",
@@ -72,4 +75,5 @@ __all__ = [
     "identify",
     "read_log",
     "simulate",
+    "sweep",
 ]
