@@ -153,10 +153,11 @@ fn run(dc: bool, norm_optimal: bool) {
         None if !dc => {}
         other => panic!("DC {dc}, SYNC0 offsets {other:?}"),
     }
-    // With the defaults a cycle waits half a period for its reply: one that comes later (a
-    // loaded machine) is used a cycle late, so those cycles see a one-sample-older
-    // measurement and the run is no longer sample-identical to the simulation. Every reply
-    // fresh: equal within quantisation; a few stale (under 5 %): within 5 % more.
+    // With the defaults a cycle waits half a period for its reply: on one that comes later (a
+    // loaded machine) the controller works from the state predicted from the last fresh
+    // measurement, and the drive holds the previous command, so the run is no longer
+    // sample-identical to the simulation. Every reply fresh: equal within quantisation; a few
+    // stale (under 5 %): within 5 % more.
     let stale_share = ec.stale_cycles as f64 / ec.cycles as f64;
     assert!(stale_share < 0.05, "{ec}");
     for (e, p) in ec.iterations.iter().zip(&pure.iterations) {

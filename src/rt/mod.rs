@@ -37,6 +37,7 @@
 //! ```
 
 pub mod cli;
+mod stale;
 pub mod timing;
 
 use std::fmt;
@@ -482,6 +483,7 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
     let mut tau = 0.0;
     let mut cycle: u64 = 0;
     let mut stale: u64 = 0;
+    let mut predictor = stale::StalePredictor::default();
     let mut stop_reason: Option<DriveError> = None;
     let mut model_failure: Option<Error> = None;
     let mut interrupted = false;
@@ -516,7 +518,10 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
                 sync0.record(i64::try_from(dc.sync0_offset_ns).unwrap_or(i64::MAX), false);
             }
             stale += u64::from(!m.fresh);
-            let out = match ctrl.step(i, m.theta_rad, m.theta_rad_s) {
+            // A late reply repeats an old measurement: the controller gets the prediction.
+            let (theta_rad, theta_rad_s) =
+                predictor.state(m.theta_rad, m.theta_rad_s, m.fresh, period_s);
+            let out = match ctrl.step(i, theta_rad, theta_rad_s) {
                 Ok(o) => o,
                 Err(source) => {
                     model_failure = Some(Error::Simulation {
@@ -528,6 +533,7 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
                 }
             };
             tau = out.tau_link_nm;
+            predictor.commanded(out.terms.u_rad_s2);
             let done = now_ns();
             // On the host's clock, or, with distributed clocks, on the drive's: the next cycle
             // starts where the drive's next SYNC0 pulse (plus the shift) falls, measured from
@@ -548,8 +554,8 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
                         desired_rad: out.desired.pos_rad,
                         desired_vel_rad_s: out.desired.vel_rad_s,
                         reference_rad: out.reference.pos_rad,
-                        measured_rad: m.theta_rad,
-                        measured_vel_rad_s: m.theta_rad_s,
+                        measured_rad: theta_rad,
+                        measured_vel_rad_s: theta_rad_s,
                         error_rad: out.error_rad,
                         tau_link_nm: out.tau_link_nm,
                         tau_motor_nm: out.tau_motor_nm,

@@ -74,10 +74,11 @@ pub struct SampleRecord {
     /// structure), rad.
     #[serde(deserialize_with = "f64_or_nan")]
     pub reference_rad: f64,
-    /// Measured crank angle, rad.
+    /// Measured crank angle, rad (on a cycle whose reply came late: the state the controller
+    /// predicted from the last fresh measurement and used).
     #[serde(deserialize_with = "f64_or_nan")]
     pub measured_rad: f64,
-    /// Measured crank velocity, rad/s.
+    /// Measured crank velocity, rad/s (late reply: predicted, as the angle).
     #[serde(deserialize_with = "f64_or_nan")]
     pub measured_vel_rad_s: f64,
     /// Tracking error desired − measured, rad.
