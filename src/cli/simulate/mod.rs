@@ -84,6 +84,8 @@ pub fn run(args: &SimulateArgs) -> Result<(), Error> {
             &info,
             fourbar::log::LoggerOptions {
                 compress: !args.log_uncompressed,
+                // Reproducible by rerunning: the OS's write-back suffices.
+                sync_on_close: false,
                 ..fourbar::log::LoggerOptions::default()
             },
             Some(scene),

@@ -264,6 +264,8 @@ pub(crate) struct TailFile {
     failed: Option<(io::ErrorKind, String)>,
     /// The crash-test hook of `LoggerOptions::slow_writes`.
     slow: Option<std::time::Duration>,
+    /// `LoggerOptions::sync_on_close`: [`TailFile::close`] waits for the disk.
+    pub(crate) sync_on_close: bool,
 }
 
 impl TailFile {
@@ -290,6 +292,7 @@ impl TailFile {
             planner: Planner::default(),
             failed: None,
             slow,
+            sync_on_close: true,
         })
     }
 
@@ -346,14 +349,16 @@ impl TailFile {
     }
 
     /// Commits everything (the writer's summary, footer and magic last) without a provisional
-    /// end, cuts the file at its logical end and asks the OS to put it on disk. Returns the
-    /// file's length.
+    /// end, cuts the file at its logical end and, with `sync_on_close`, asks the OS to put it on
+    /// disk. Returns the file's length.
     pub(crate) fn close(mut self) -> io::Result<u64> {
         self.check_failed()?;
         let ops = self.planner.plan(&self.pending, true);
         self.run(&ops)?;
         self.pending.clear();
-        self.file.sync_data()?;
+        if self.sync_on_close {
+            self.file.sync_data()?;
+        }
         Ok(self.planner.committed)
     }
 

@@ -57,6 +57,11 @@ pub struct LoggerOptions {
     /// even before the flush period (bounds what a full disk or a kill loses when records come
     /// faster than real time).
     pub chunk_size_bytes: u64,
+    /// Ask the OS to put the file on disk (`fdatasync`) before reporting it finished (on by
+    /// default): the log then survives a power loss right after the run. It costs about 20 ms
+    /// for a 10 MB log on a VM disk; `fourbar simulate`, whose runs are reproducible bit for
+    /// bit, leaves the write-back to the OS.
+    pub sync_on_close: bool,
     /// Crash-test hook (`None` in normal use): write every flush page by page and step by step
     /// with this pause before each piece, so that a test killing the process at random instants
     /// lands in the middle of flushes, where the kernel may stop a write.
@@ -74,6 +79,7 @@ impl Default for LoggerOptions {
             flush_period: Duration::from_millis(500),
             compress: true,
             chunk_size_bytes: 4 << 20,
+            sync_on_close: true,
             slow_writes: None,
             time_origin_unix_ns: None,
         }
@@ -236,8 +242,9 @@ impl Logger {
                 value: format!("{:?} (allowed 1 ms to 60 s)", options.flush_period),
             });
         }
-        let sink = TailFile::create(&path, options.slow_writes)
+        let mut sink = TailFile::create(&path, options.slow_writes)
             .map_err(|e| LogError::io(&path, "create", &e))?;
+        sink.sync_on_close = options.sync_on_close;
         let started = Instant::now();
         let mut writer = RecordWriter::new(&path, sink, &options, scene, live)?;
         writer.write_header(config_toml, run_info)?;
