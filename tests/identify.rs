@@ -6,54 +6,19 @@
 #![cfg(test)]
 
 use fourbar::config::Config;
-use fourbar::fourbar_core::RobotParams;
 use fourbar::fourbar_core::regressor::standard_parameters;
 use fourbar::fourbar_core::trajectory::CycleShape;
 use fourbar::identify::{self, Identification, Options, exciting, structural_base};
 use fourbar::log::SampleRecord as LogSample;
-use fourbar::runner::{self, RunOptions, RunSink, SampleRecord};
+use fourbar::runner::{self, RunOptions};
 
-/// Collects every sample as the log records it.
-#[derive(Default)]
-struct Samples(Vec<LogSample>);
-
-impl RunSink for Samples {
-    fn wants_samples(&self) -> bool {
-        true
-    }
-    fn on_sample(&mut self, r: &SampleRecord) {
-        self.0.push(LogSample {
-            t_s: r.t_s,
-            iteration: u32::try_from(r.iteration).unwrap(),
-            sample: u32::try_from(r.step.sample_index).unwrap(),
-            measured_rad: r.measured_theta_rad,
-            measured_vel_rad_s: r.measured_theta_d_rad_s,
-            tau_link_nm: r.applied_tau_link_nm,
-            ..LogSample::default()
-        });
-    }
-}
-
-/// The hidden plant.
-fn hidden() -> RobotParams {
-    let t = RobotParams::THESIS;
-    RobotParams {
-        m1_kg: t.m1_kg * 1.1,
-        m2_kg: t.m2_kg * 0.9,
-        m3_kg: t.m3_kg * 1.1,
-        i2_kgm2: t.i2_kgm2 * 0.8,
-        rotor_inertia_kgm2: 2e-6,
-        viscous_nms_per_rad: 0.004,
-        coulomb_nm: 0.008,
-        ..t
-    }
-}
+#[path = "common/identify.rs"]
+mod identify_common;
+use identify_common::{Samples, hidden_plant_config};
 
 /// The controller knows Table 2.1 exactly (no model error of its own); the plant is hidden.
 fn base_config() -> Config {
-    let mut cfg = Config::default();
-    cfg.controller.model_error.link1_inertia_offset_kgm2 = 0.0;
-    cfg.simulation.plant.robot = Some(hidden());
+    let mut cfg = hidden_plant_config();
     cfg.simulation.iterations = 3;
     cfg
 }

@@ -5,61 +5,25 @@
 #![allow(missing_docs)]
 #![cfg(test)]
 
+#[path = "common/identify.rs"]
+mod identify_common;
 #[path = "../crates/virtual-drive/tests/slave_common/net.rs"]
 mod net;
+use identify_common::{Samples, hidden_plant_config};
 
 use ethercat_drive::master::{Master, MasterConfig, Transport};
 use fourbar::config::Config;
 use fourbar::fourbar_core::RobotParams;
 use fourbar::fourbar_core::trajectory::CycleShape;
 use fourbar::identify::{self, Options, exciting};
-use fourbar::log::SampleRecord as LogSample;
-use fourbar::runner::{self, RunOptions, RunSink, SampleRecord};
+use fourbar::runner::{self, RunOptions};
 use fourbar_cli::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
 use fourbar_core::Plant;
 use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
-#[derive(Default)]
-struct Samples(Vec<LogSample>);
-
-impl RunSink for Samples {
-    fn wants_samples(&self) -> bool {
-        true
-    }
-    fn on_sample(&mut self, r: &SampleRecord) {
-        self.0.push(LogSample {
-            t_s: r.t_s,
-            measured_rad: r.measured_theta_rad,
-            tau_link_nm: r.applied_tau_link_nm,
-            ..LogSample::default()
-        });
-    }
-}
-
-fn hidden() -> RobotParams {
-    let t = RobotParams::THESIS;
-    RobotParams {
-        m1_kg: t.m1_kg * 1.1,
-        m2_kg: t.m2_kg * 0.9,
-        m3_kg: t.m3_kg * 1.1,
-        i2_kgm2: t.i2_kgm2 * 0.8,
-        rotor_inertia_kgm2: 2e-6,
-        viscous_nms_per_rad: 0.004,
-        coulomb_nm: 0.008,
-        ..t
-    }
-}
-
-fn base_config() -> Config {
-    let mut cfg = Config::default();
-    cfg.controller.model_error.link1_inertia_offset_kgm2 = 0.0;
-    cfg.simulation.plant.robot = Some(hidden());
-    cfg
-}
-
 /// The robot identified from three simulated cycles of the exciting trajectory.
 fn identified_robot() -> RobotParams {
-    let mut cfg = base_config();
+    let mut cfg = hidden_plant_config();
     cfg.simulation.iterations = 3;
     let tr = cfg.trajectory;
     let limits = exciting::Limits {
@@ -143,7 +107,7 @@ fn the_identified_model_cuts_the_error_over_ethercat() {
         std::thread::Builder::new()
             .stack_size(1 << 20)
             .spawn_scoped(s, move || {
-                let mut table = base_config();
+                let mut table = hidden_plant_config();
                 table.simulation.iterations = 1;
                 let mut ident = table.clone();
                 ident.robot = robot;

@@ -110,15 +110,7 @@ pub fn run_trajectory(a: &TrajectoryArgs) -> Result<(), Error> {
     };
     let tr = cfg.trajectory;
     let ratio = cfg.robot.transmission_ratio;
-    let torque_limit_link_nm = cfg
-        .controller
-        .torque_limit_link_nm
-        .or(cfg
-            .simulation
-            .plant
-            .motor_torque_limit_nm
-            .map(|m| m * ratio))
-        .unwrap_or(0.128 * ratio);
+    let torque_limit_link_nm = cfg.torque_limit_link_nm(ratio);
     let half = core::f64::consts::FRAC_PI_2;
     let limits = exciting::Limits {
         period_s: tr.period_s(),

@@ -83,7 +83,7 @@ fn record(row: &SweepRow) -> Vec<String> {
         opt(row.iterations_to_10x),
         opt(row.iterations_to_100x),
         row.watchdog_events.to_string(),
-        opt(row.final_state.map(fourbar::sweep::state_name)),
+        opt(row.final_state.map(ilc::LearningState::as_str)),
         row.diverged.to_string(),
         row.error.clone().unwrap_or_default(),
     ]);

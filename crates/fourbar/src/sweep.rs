@@ -715,13 +715,3 @@ pub const SUMMARY_COLUMNS: [&str; 13] = [
     "error",
     "rms_rad",
 ];
-
-/// The spelling of a learner state in the rows (as in the configuration's enumerations).
-#[must_use]
-pub fn state_name(s: ilc::LearningState) -> &'static str {
-    match s {
-        ilc::LearningState::Learning => "learning",
-        ilc::LearningState::Frozen => "frozen",
-        ilc::LearningState::RolledBack => "rolled_back",
-    }
-}

@@ -138,6 +138,19 @@ pub enum LearningState {
     RolledBack,
 }
 
+impl LearningState {
+    /// The lower-case name used in files, tables and logs (`learning`, `frozen`,
+    /// `rolled_back`), as serde spells it.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Learning => "learning",
+            Self::Frozen => "frozen",
+            Self::RolledBack => "rolled_back",
+        }
+    }
+}
+
 /// Why the watchdog fired, with the values it compared.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]

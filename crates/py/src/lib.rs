@@ -42,6 +42,12 @@ fn fourbar_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.setattr("_sweep", wrap_pyfunction!(sweep::_sweep, m)?)?;
     m.setattr("_sweep_info", wrap_pyfunction!(sweep::_sweep_info, m)?)?;
     m.setattr("_sweep_spec", wrap_pyfunction!(sweep::_sweep_spec, m)?)?;
+    // The summary columns of a sweep row, in order (`fourbar sweep`'s CSV header after the
+    // run and its fields; the last, `rms_rad`, only on request).
+    m.setattr(
+        "_SWEEP_SUMMARY_COLUMNS",
+        fourbar::sweep::SUMMARY_COLUMNS.to_vec(),
+    )?;
     m.setattr("_read_log", wrap_pyfunction!(log::_read_log, m)?)?;
     m.setattr("_identify", wrap_pyfunction!(identify::_identify, m)?)?;
     m.setattr("_analyze", wrap_pyfunction!(analyze::_analyze, m)?)?;

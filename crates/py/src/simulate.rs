@@ -192,14 +192,6 @@ fn run_detached(py: Python<'_>, cfg: &Config, keep_series: bool) -> PyResult<Run
     Ok(result?)
 }
 
-fn state_name(s: ilc::LearningState) -> &'static str {
-    match s {
-        ilc::LearningState::Learning => "learning",
-        ilc::LearningState::Frozen => "frozen",
-        ilc::LearningState::RolledBack => "rolled_back",
-    }
-}
-
 fn column<'py>(
     py: Python<'py>,
     metrics: &[IterationMetrics],
@@ -267,7 +259,7 @@ fn result_dict<'py>(
             .collect::<Vec<_>>()
             .into_pyarray(py),
     )?;
-    let states: Vec<&str> = m.iter().map(|x| state_name(x.learning)).collect();
+    let states: Vec<&str> = m.iter().map(|x| x.learning.as_str()).collect();
     d.set_item("learning_state", PyList::new(py, states)?.to_tuple())?;
     let events = r
         .watchdog_events

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use fourbar::sweep::{ExecOptions, Sweep, SweepRow, SweepSpec, execute, state_name};
+use fourbar::sweep::{ExecOptions, Sweep, SweepRow, SweepSpec, execute};
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -163,7 +163,7 @@ fn columns<'py>(
     d.set_item(
         "final_state",
         rows.iter()
-            .map(|r| r.final_state.map(state_name))
+            .map(|r| r.final_state.map(ilc::LearningState::as_str))
             .collect::<Vec<_>>(),
     )?;
     d.set_item(

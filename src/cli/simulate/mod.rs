@@ -18,7 +18,7 @@ mod progress;
 
 pub use args::{SimulateArgs, effective_config};
 use output::MetricsCsv;
-pub use output::{METRICS_CSV_HEADER, metrics_csv, metrics_csv_row, state_name, summary_table};
+pub use output::{METRICS_CSV_HEADER, metrics_csv, metrics_csv_row, summary_table};
 use progress::{PLOT_ITERATIONS, Progress};
 
 /// Runs `fourbar simulate`.

@@ -33,20 +33,10 @@ pub fn summary_table(metrics: &[IterationMetrics]) -> String {
             m.rms_rad / first.rms_rad,
             m.max_abs_rad,
             m.max_abs_rad / first.max_abs_rad,
-            state_name(m.learning)
+            m.learning.as_str()
         );
     }
     out
-}
-
-/// Lower-case name of a learning state.
-#[must_use]
-pub fn state_name(s: ilc::LearningState) -> &'static str {
-    match s {
-        ilc::LearningState::Learning => "learning",
-        ilc::LearningState::Frozen => "frozen",
-        ilc::LearningState::RolledBack => "rolled_back",
-    }
 }
 
 /// The metrics CSV's header line.
@@ -85,7 +75,7 @@ pub fn metrics_csv_row(m: &IterationMetrics, r1: f64, m1: f64) -> String {
             m.max_abs_tau_motor_nm,
             m.rms_correction,
             m.saturated_samples,
-            state_name(m.learning)
+            m.learning.as_str()
         );
     }
     s

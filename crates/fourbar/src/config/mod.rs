@@ -465,7 +465,25 @@ impl Default for LogConfig {
     }
 }
 
+/// The thesis motor's nominal torque, motor side, N·m (thesis 5.1.1).
+pub const THESIS_MOTOR_NOMINAL_NM: f64 = 0.128;
+
 impl Config {
+    /// The link-side torque a run is limited to, N·m, for a transmission of
+    /// `transmission_ratio`: the controller's limit, else the plant motor's limit through the
+    /// transmission, else the thesis motor's nominal torque through it.
+    #[must_use]
+    pub fn torque_limit_link_nm(&self, transmission_ratio: f64) -> f64 {
+        self.controller
+            .torque_limit_link_nm
+            .or(self
+                .simulation
+                .plant
+                .motor_torque_limit_nm
+                .map(|m| m * transmission_ratio))
+            .unwrap_or(THESIS_MOTOR_NOMINAL_NM * transmission_ratio)
+    }
+
     /// Reads and validates a configuration file.
     ///
     /// # Errors

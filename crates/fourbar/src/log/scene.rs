@@ -264,16 +264,7 @@ fn l_scale(l: &Linkage) -> f64 {
 pub fn source_for(model: &crate::models::AnyModel, cfg: &crate::config::Config) -> SceneSource {
     use fourbar_core::Model;
     let ratio = model.transmission_ratio();
-    let torque_limit_nm = cfg
-        .controller
-        .torque_limit_link_nm
-        .or(cfg
-            .simulation
-            .plant
-            .motor_torque_limit_nm
-            .map(|m| m * ratio))
-        .unwrap_or(0.128 * ratio)
-        .abs();
+    let torque_limit_nm = cfg.torque_limit_link_nm(ratio).abs();
     let period = cfg.simulation.period_s;
     let every = if period > 0.0 {
         (0.02 / period).round().max(1.0) as u32

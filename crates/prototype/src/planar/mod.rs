@@ -247,6 +247,21 @@ fn conditioning(a: &DepMat, n_dep: usize) -> f64 {
 }
 
 impl PlanarModel {
+    /// The Coulomb friction per unit torque at input rate `input_rate`: the same law as
+    /// fourbar-core's `FourBarModel`, sign(θ̇1) with sign(0) = 0, or tanh(θ̇1 / smoothing) when
+    /// a smoothing speed is set.
+    fn coulomb_direction(&self, input_rate: f64) -> f64 {
+        if self.coulomb_smoothing_rad_s > 0.0 {
+            (input_rate / self.coulomb_smoothing_rad_s).tanh()
+        } else if input_rate > 0.0 {
+            1.0
+        } else if input_rate < 0.0 {
+            -1.0
+        } else {
+            0.0
+        }
+    }
+
     fn cond_of(&self, jac: &Jac) -> f64 {
         if self.n_dep == 0 {
             return 1.0;
@@ -644,17 +659,7 @@ impl PlanarModel {
             viscous += b.damping * qd[k] * qd[k];
             coulomb += b.friction * qd[k].abs();
         }
-        // Same Coulomb law as fourbar-core's FourBarModel: sign(θ̇1) with sign(0) = 0, or
-        // tanh(θ̇1 / smoothing) when a smoothing speed is set.
-        let direction = if self.coulomb_smoothing_rad_s > 0.0 {
-            (input_rate / self.coulomb_smoothing_rad_s).tanh()
-        } else if input_rate > 0.0 {
-            1.0
-        } else if input_rate < 0.0 {
-            -1.0
-        } else {
-            0.0
-        };
+        let direction = self.coulomb_direction(input_rate);
         let mut positions = q;
         positions[self.input] = input;
         Ok(Evaluation {
@@ -947,15 +952,7 @@ impl PlanarModel {
         let vel = self.velocities(&fr, qd);
         let acc = self.accelerations(&fr, &vel, qd, qdd);
         let (a1, v1_sq) = (input_acc, input_rate * input_rate);
-        let direction = if self.coulomb_smoothing_rad_s > 0.0 {
-            (input_rate / self.coulomb_smoothing_rad_s).tanh()
-        } else if input_rate > 0.0 {
-            1.0
-        } else if input_rate < 0.0 {
-            -1.0
-        } else {
-            0.0
-        };
+        let direction = self.coulomb_direction(input_rate);
         let mut row = Vec::with_capacity(self.n * BODY_STANDARD_PARAMETERS);
         for k in 0..self.n {
             let (w, alpha) = (vel.w[k], acc.w[k]);

@@ -214,6 +214,8 @@ def _analyze(
     radius_iterations: int = 400,
     predict_iterations: int | None = None,
 ) -> tuple[dict[str, Any], str, str]: ...
+_SWEEP_SUMMARY_COLUMNS: list[str]
+
 def _sweep_spec(path: str | PathLike[str]) -> dict[str, Any]: ...
 def _sweep_info(
     spec: Mapping[str, Any], origin: str = "sweep spec", iterations: int | None = None

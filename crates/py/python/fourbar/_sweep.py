@@ -27,21 +27,9 @@ __all__ = ["Grid", "MonteCarlo", "sweep", "sweep_spec", "main"]
 #: The optional per-run columns ``keep`` may ask for.
 KEEP_COLUMNS = ("rms_rad",)
 
-#: The summary columns after ``run`` and the swept fields, in order.
-SUMMARY_COLUMNS = (
-    "completed_iterations",
-    "first_rms_rad",
-    "last_rms_rad",
-    "min_rms_rad",
-    "max_abs_rad",
-    "last_over_first",
-    "iterations_to_10x",
-    "iterations_to_100x",
-    "watchdog_events",
-    "final_state",
-    "diverged",
-    "error",
-)
+#: The summary columns after ``run`` and the swept fields, in order (the native sweep's, as
+#: ``fourbar sweep`` writes them, without the optional ones).
+SUMMARY_COLUMNS = tuple(c for c in _fourbar._SWEEP_SUMMARY_COLUMNS if c not in KEEP_COLUMNS)
 
 
 @dataclass(frozen=True)
