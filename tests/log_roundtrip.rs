@@ -95,6 +95,7 @@ fn round_trip_exact_values() {
             wake_latency_ns: 5_000 - c as i64 * 1_000,
             compute_ns: 20_000 + c,
             overrun: c == 7,
+            measurement_age_cycles: u32::from(c == 8),
             // Present in DC mode only: both forms must survive the round trip.
             sync0_offset_ns: (c % 2 == 0).then_some(250_000 + c),
             learning_update_ns: (c == 9).then_some(180_000),

@@ -159,14 +159,14 @@ fn norm_optimal_over_ethercat_learns_as_in_simulation_down_to_the_quantisation_f
         // Built (and its loop linearised) before the bus runs, as `fourbar run` does: the
         // drive's sync-manager watchdog does not wait for it.
         let ctrl = controller_for(&cfg).unwrap();
-        let (master, handle) = start_virtual(&cfg, lockstep_master(), None, 0.0).unwrap();
-        let units = *master.units();
-        let q = units.position_quantum_rad();
+        let master_cfg = lockstep_master();
+        let (master, handle) = start_virtual(&cfg, master_cfg, None, 0.0).unwrap();
+        let q = master.units().position_quantum_rad();
         let mut d = EthercatDrive::new(master);
         let ec = run_loop(&cfg, ctrl, &mut d, &fast(), None, None).unwrap();
         handle.stop();
         assert!(ec.stop_reason.is_none(), "{ec}");
-        let mut sim = SimDrive::new(&cfg, Some(units)).unwrap();
+        let mut sim = SimDrive::new(&cfg, Some(&master_cfg)).unwrap();
         let quantised = run_loop(
             &cfg,
             controller_for(&cfg).unwrap(),

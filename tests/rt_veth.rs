@@ -14,7 +14,9 @@ mod relay;
 
 use ethercat_drive::master::{Master, MasterConfig, Transport};
 use fourbar::config::Config;
-use fourbar_cli::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
+use fourbar_cli::rt::{
+    Drive, DriveError, EthercatDrive, Measurement, RtOptions, SimDrive, controller_for, run_loop,
+};
 use fourbar_core::Plant;
 use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
@@ -37,11 +39,21 @@ fn norm_optimal_over_veth_learns_as_in_simulation() {
     on_veth(false, true);
 }
 
+/// One real-time run at a time: two in parallel on a 2-core machine would make each other's
+/// cycles late, which is not what these tests look at.
+fn realtime_turn() -> std::sync::MutexGuard<'static, ()> {
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn on_veth(dc: bool, norm_optimal: bool) {
     if let Some(why) = net::veth_skip_reason() {
         eprintln!("SKIPPED rt_veth: {why}");
         return;
     }
+    let _turn = realtime_turn();
     std::thread::scope(|s| {
         std::thread::Builder::new()
             .stack_size(1 << 20)
@@ -70,9 +82,18 @@ fn run(dc: bool, norm_optimal: bool) {
     }
     // Built (its loop linearised) before the bus runs, as `fourbar run` does.
     let ctrl = controller_for(&cfg).unwrap();
-    let priority: Option<i32> = std::env::var("FOURBAR_VETH_PRIORITY")
+    // The loop's defaults (SCHED_FIFO at the default priority when permitted), as `fourbar
+    // run`; FOURBAR_VETH_PRIORITY=N sets another priority, 0 normal scheduling.
+    let opts = match std::env::var("FOURBAR_VETH_PRIORITY")
         .ok()
-        .and_then(|v| v.parse().ok());
+        .and_then(|v| v.parse::<i32>().ok())
+    {
+        Some(p) => RtOptions {
+            fifo_priority: (p > 0).then_some(p),
+            ..RtOptions::default()
+        },
+        None => RtOptions::default(),
+    };
     let model = fourbar::runner::plant_model(&cfg).unwrap();
     let drive = DriveHandle::new(
         VirtualDrive::new(
@@ -103,17 +124,12 @@ fn run(dc: bool, norm_optimal: bool) {
         ..MasterConfig::default()
     };
     let mut transport = Transport::raw_socket(&veth.master_end);
-    if let Some(p) = priority {
+    if let Some(p) = opts.fifo_priority {
         transport = transport.with_fifo_priority(p);
     }
     let master = Master::start(master_cfg, transport).expect("bring-up over veth");
     let q = master.units().position_quantum_rad();
-    let mut d = EthercatDrive::new(master);
-    let opts = RtOptions {
-        fifo_priority: priority,
-        ..RtOptions::default()
-    };
-    let units = *d.master().unwrap().units();
+    let mut d = Recording::new(EthercatDrive::new(master));
     let ec = run_loop(&cfg, ctrl, &mut d, &opts, None, None).unwrap();
     drive.stop();
     let _ = server.join();
@@ -121,15 +137,22 @@ fn run(dc: bool, norm_optimal: bool) {
     eprintln!("rt_veth: {ec}");
     assert!(ec.stop_reason.is_none(), "{ec}");
     assert!(ec.drive_safe, "{ec}");
-    let report = d.report().unwrap();
+    let report = d.inner.report().unwrap();
     assert_eq!(
         report.final_al_state,
         Some(ethercat_drive::error::AlState::Init)
     );
     // The plant steps once per frame: the same run as in process, so the same comparison
     // (for the norm-optimal law, whose learning reaches the quantisation, against the
-    // simulated drive that quantises as the virtual one does).
-    let mut sim = SimDrive::new(&cfg, norm_optimal.then_some(units)).unwrap();
+    // simulated drive that quantises as the virtual one does). A cycle waits half a period for
+    // its reply; one that comes later (a busy host stalls the loop or the drive for
+    // milliseconds) leaves the controller an older measurement, which the loop predicts
+    // forward. The simulation answers each cycle with a measurement exactly as old as the
+    // veth run's was: whatever the host did, the two runs then agree within quantisation.
+    let mut sim = Replaying::new(
+        SimDrive::new(&cfg, norm_optimal.then_some(&master_cfg)).unwrap(),
+        d.ages.clone(),
+    );
     let fast = RtOptions {
         realtime: false,
         ..RtOptions::default()
@@ -153,40 +176,125 @@ fn run(dc: bool, norm_optimal: bool) {
         None if !dc => {}
         other => panic!("DC {dc}, SYNC0 offsets {other:?}"),
     }
-    // With the defaults a cycle waits half a period for its reply: on one that comes later (a
-    // loaded machine) the controller works from the state predicted from the last fresh
-    // measurement, and the drive holds the previous command, so the run is no longer
-    // sample-identical to the simulation. Every reply fresh: equal within quantisation; a few
-    // stale (under 5 %): within 5 % more.
-    let stale_share = ec.stale_cycles as f64 / ec.cycles as f64;
-    assert!(stale_share < 0.05, "{ec}");
+    assert_eq!(pure.stale_cycles, ec.stale_cycles, "{ec}");
     for (e, p) in ec.iterations.iter().zip(&pure.iterations) {
-        let slack = if ec.stale_cycles == 0 {
-            0.0
-        } else {
-            0.05 * p.rms_rad
-        };
         assert!(
-            (e.rms_rad - p.rms_rad).abs() <= q / 12f64.sqrt() + slack,
-            "iteration {}: veth {} vs pure {}",
+            (e.rms_rad - p.rms_rad).abs() <= q / 12f64.sqrt(),
+            "iteration {}: veth {} vs simulation {} ({} old measurements): {ec}\nsimulation: \
+             {pure}",
             e.iteration,
             e.rms_rad,
-            p.rms_rad
+            p.rms_rad,
+            ec.stale_cycles,
         );
     }
     if norm_optimal {
+        // The law learns down to the quantisation floor (q/√12) from measurements on time: the
+        // same simulation without the late replies. Each late reply costs some of that (the
+        // prediction is only as good as the model, and the torque computed from it acts on the
+        // plant), in the veth run as in its replay above.
+        let mut on_time = SimDrive::new(&cfg, Some(&master_cfg)).unwrap();
+        let learned = run_loop(
+            &cfg,
+            controller_for(&cfg).unwrap(),
+            &mut on_time,
+            &fast,
+            None,
+            None,
+        )
+        .unwrap();
         let floor = q / 12f64.sqrt();
-        let first = ec.iterations[0].rms_rad;
-        let last = ec.iterations.last().unwrap().rms_rad;
-        assert!(first > 100.0 * floor, "{ec}");
+        let first = learned.iterations[0].rms_rad;
+        let last = learned.iterations.last().unwrap().rms_rad;
+        assert!(first > 100.0 * floor, "{learned}");
         assert!(
             last <= 2.0 * floor,
-            "RMS {last} at the end, floor {floor}: {ec}"
+            "RMS {last} at the end, floor {floor}: {learned}"
+        );
+        eprintln!(
+            "rt_veth: norm-optimal, last RMS {:.3e} with {} late replies, {last:.3e} without (floor {floor:.3e})",
+            ec.iterations.last().unwrap().rms_rad,
+            ec.stale_cycles
         );
     }
     // Over a veth pair no frame is lost; a loaded machine can delay one (counted as late).
+    // Nor does a veth pair reorder frames: a reply overtaken by a newer one would mean the
+    // master's frames left out of order (the drive then applies an old torque after a newer
+    // one), which frames queued while the TX/RX thread was held up used to do.
     assert_eq!(report.counters.lost_frames, 0, "{report}");
+    assert_eq!(report.counters.reordered, 0, "{report}");
     assert_eq!(report.counters.wkc_errors, 0, "{report}");
+}
+
+/// The EtherCAT drive, with the age of every measurement it returned.
+struct Recording {
+    inner: EthercatDrive,
+    ages: Vec<u32>,
+}
+
+impl Recording {
+    fn new(inner: EthercatDrive) -> Self {
+        Self {
+            inner,
+            ages: Vec::new(),
+        }
+    }
+}
+
+impl Drive for Recording {
+    fn exchange(&mut self, tau_link_nm: f64) -> Result<Measurement, DriveError> {
+        let m = self.inner.exchange(tau_link_nm)?;
+        self.ages.push(m.age_cycles);
+        Ok(m)
+    }
+
+    fn stop(&mut self, reason: Option<DriveError>) -> (String, bool) {
+        self.inner.stop(reason)
+    }
+
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+}
+
+/// The simulated drive answering cycle c with the measurement it took `ages[c]` cycles before,
+/// as a drive whose reply came late.
+struct Replaying {
+    inner: SimDrive,
+    ages: Vec<u32>,
+    taken: Vec<Measurement>,
+}
+
+impl Replaying {
+    fn new(inner: SimDrive, ages: Vec<u32>) -> Self {
+        Self {
+            inner,
+            ages,
+            taken: Vec::new(),
+        }
+    }
+}
+
+impl Drive for Replaying {
+    fn exchange(&mut self, tau_link_nm: f64) -> Result<Measurement, DriveError> {
+        let now = self.inner.exchange(tau_link_nm)?;
+        self.taken.push(now);
+        let c = self.taken.len() - 1;
+        let age = self.ages.get(c).copied().unwrap_or(0);
+        // Older than the run: the plant was at rest where the run started.
+        Ok(Measurement {
+            age_cycles: age,
+            ..self.taken[c.saturating_sub(age as usize)]
+        })
+    }
+
+    fn stop(&mut self, reason: Option<DriveError>) -> (String, bool) {
+        self.inner.stop(reason)
+    }
+
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
 }
 
 /// What one `fourbar run` through the relay gave.
@@ -228,16 +336,34 @@ impl std::fmt::Display for CliRun {
 /// Three shortened thesis cycles (0.9 s each at 1 kHz); the master and drive defaults.
 const CLI_CONFIG: &str = "[trajectory]\ndwell_s = 0.1\nmove_s = 0.35\n";
 
+/// How the virtual drive's plant keeps time.
+#[derive(Clone, Copy, PartialEq)]
+enum PlantTime {
+    /// One period per frame received (`fourbar virtual-drive --lockstep`): what the faults on
+    /// the bus do to the learning, apart from what the host's scheduling does to the loop.
+    Lockstep,
+    /// On the wall clock, as a real drive (the default).
+    Wall,
+}
+
 /// `fourbar virtual-drive` in the drive namespace, the relay with `faults`, and
 /// `fourbar run --drive ethercat` (3 iterations, log on) in the master namespace;
 /// `cut_after`: take the relay's master-side link down that long after the run started.
+///
+/// A stalled master leaves a plant on the wall clock to coast on the held torque; a VM with
+/// no real-time guarantees stalls a 1-kHz thread for 1–13 ms on 1–3 % of its cycles (a bare
+/// C loop at SCHED_FIFO 80 measured so on the 2-core test VM), and in some runs on a third of
+/// them. Those excursions are real errors that no learning law removes, so the tests that
+/// judge the learning under bus faults run the plant in lock-step with the frames; the
+/// timing of the stop (blackout, link loss) is judged on the wall clock.
 fn cli_through_relay(
     tag: &str,
     faults: virtual_drive::inprocess::Faults,
     ethercat_toml: Option<&str>,
     cut_after: Option<std::time::Duration>,
+    plant: PlantTime,
 ) -> Option<CliRun> {
-    cli_run(tag, faults, ethercat_toml, cut_after, 3, CLI_CONFIG)
+    cli_run(tag, faults, ethercat_toml, cut_after, 3, CLI_CONFIG, plant)
 }
 
 fn cli_run(
@@ -247,6 +373,7 @@ fn cli_run(
     cut_after: Option<std::time::Duration>,
     iterations: u32,
     config: &str,
+    plant: PlantTime,
 ) -> Option<CliRun> {
     use std::io::BufRead;
     use std::process::{Command, Stdio};
@@ -254,12 +381,7 @@ fn cli_run(
         eprintln!("SKIPPED rt_veth relay {tag}: {why}");
         return None;
     }
-    // One real-time run at a time: two in parallel on a 2-core machine would make each
-    // other's cycles late, which is not what these tests look at.
-    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    let _turn = ONE_AT_A_TIME
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _turn = realtime_turn();
     // The soak runs a release build of the commands.
     let exe_override = std::env::var("FOURBAR_EXE").ok();
     let exe = exe_override
@@ -285,6 +407,7 @@ fn cli_run(
         ])
         .args(["--iface", &chain.drive_if, "--config"])
         .arg(&cfg_path)
+        .args((plant == PlantTime::Lockstep).then_some("--lockstep"))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -311,9 +434,16 @@ fn cli_run(
     .arg(&cfg_path)
     .arg("--log")
     .arg(&log);
-    // scripts/soak can run the master at SCHED_FIFO (`--priority`) to compare.
-    if let Ok(p) = std::env::var("FOURBAR_SOAK_PRIORITY") {
-        cmd.args(["--priority", &p]);
+    // scripts/soak can run the master at another priority, or at normal scheduling (0), to
+    // compare with the default.
+    match std::env::var("FOURBAR_SOAK_PRIORITY").as_deref() {
+        Ok("0") => {
+            cmd.arg("--normal-scheduling");
+        }
+        Ok(p) => {
+            cmd.args(["--priority", p]);
+        }
+        Err(_) => {}
     }
     if let Some(t) = ethercat_toml {
         let p = dir.join("ethercat.toml");
@@ -361,8 +491,7 @@ fn cli_run(
 }
 
 /// The run completed with rc 0 and the ILC still learned: the third iteration's RMS below
-/// 0.8 of the first's (≈0.3 on a quiet machine; a heavily loaded one also makes the loop
-/// itself late, which costs tracking whatever the bus does).
+/// 0.8 of the first's (≈0.25 measured).
 fn assert_completed_and_learned(r: &CliRun) {
     eprintln!("rt_veth relay: rms {:?}; {:?}", r.rms, r.injected);
     assert_eq!(r.rc, 0, "{r}");
@@ -388,6 +517,7 @@ fn relay_loss_1_percent() {
         },
         None,
         None,
+        PlantTime::Lockstep,
     ) else {
         return;
     };
@@ -412,6 +542,7 @@ fn relay_delay_3_ms_jitter_2_ms() {
         },
         None,
         None,
+        PlantTime::Lockstep,
     ) else {
         return;
     };
@@ -434,6 +565,7 @@ fn relay_duplicate_1_percent() {
         },
         None,
         None,
+        PlantTime::Lockstep,
     ) else {
         return;
     };
@@ -452,6 +584,7 @@ fn relay_reorder() {
         },
         None,
         None,
+        PlantTime::Lockstep,
     ) else {
         return;
     };
@@ -472,6 +605,7 @@ fn relay_corrupt_half_percent() {
         },
         None,
         None,
+        PlantTime::Lockstep,
     ) else {
         return;
     };
@@ -501,13 +635,14 @@ fn relay_blackout_50_ms() {
         ..faults()
     };
     let tolerant = "max_consecutive_bad_cycles = 60\n";
-    let Some(r) = cli_through_relay("bt", blackout, Some(tolerant), None) else {
+    let Some(r) = cli_through_relay("bt", blackout, Some(tolerant), None, PlantTime::Lockstep)
+    else {
         return;
     };
     assert_completed_and_learned(&r);
     assert_eq!(r.injected.lost, 50, "{r}");
     assert!(r.count("lost frames") >= 50, "{r}");
-    let r = cli_through_relay("bd", blackout, None, None).unwrap();
+    let r = cli_through_relay("bd", blackout, None, None, PlantTime::Wall).unwrap();
     assert_eq!(r.rc, 1, "{r}");
     assert!(
         r.stderr
@@ -528,8 +663,13 @@ fn relay_blackout_50_ms() {
 /// answers and that its SM watchdog stops it, and the log is readable with the reason.
 #[test]
 fn relay_link_down_mid_run() {
-    let Some(r) = cli_through_relay("k", faults(), None, Some(std::time::Duration::from_secs(2)))
-    else {
+    let Some(r) = cli_through_relay(
+        "k",
+        faults(),
+        None,
+        Some(std::time::Duration::from_secs(2)),
+        PlantTime::Wall,
+    ) else {
         return;
     };
     assert_eq!(r.rc, 1, "{r}");
@@ -567,7 +707,7 @@ fn soak_through_relay() {
         seed: 5,
         ..Default::default()
     };
-    let Some(r) = cli_run("s", faults, None, None, iterations, "") else {
+    let Some(r) = cli_run("s", faults, None, None, iterations, "", PlantTime::Wall) else {
         return;
     };
     println!("soak: relay {:?}\n{}\n{}", r.injected, r.stdout, r.stderr);

@@ -40,6 +40,12 @@ pub struct VirtualDriveArgs {
         allow_hyphen_values = true
     )]
     pub clock_drift_ppm: f64,
+    /// Advance the plant one period per process-data frame received instead of with the wall
+    /// clock: the run is then sample for sample the simulation's, whatever the host's
+    /// scheduling does to the master's timing (a stalled master freezes the plant rather
+    /// than leaving it to coast on the held torque). A real drive runs on its own clock.
+    #[arg(long)]
+    pub lockstep: bool,
 }
 
 fn slave_error(e: &SlaveError) -> Error {
@@ -72,8 +78,14 @@ pub fn run(args: &VirtualDriveArgs) -> Result<(), Error> {
         distributed_clocks: !args.no_dc,
         clock_drift_ppm: args.clock_drift_ppm,
         // A drive on a wire runs on its own clock, frames or not.
-        clock: PlantClock::RealTime {
-            max_step_s: cfg.simulation.period_s,
+        clock: if args.lockstep {
+            PlantClock::Lockstep {
+                dt_s: cfg.simulation.period_s,
+            }
+        } else {
+            PlantClock::RealTime {
+                max_step_s: cfg.simulation.period_s,
+            }
         },
         ..DriveConfig::default()
     };

@@ -10,7 +10,9 @@ use ethercat_drive::master::{Master, MasterConfig, Transport};
 use fourbar_core::Plant;
 use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive, inprocess};
 
-use super::{EthercatDrive, RtOptions, RtSummary, SimDrive, controller_for, run_loop};
+use super::{
+    DEFAULT_FIFO_PRIORITY, EthercatDrive, RtOptions, RtSummary, SimDrive, controller_for, run_loop,
+};
 use fourbar::config::Config;
 use fourbar::error::{ConfigError, Error};
 use fourbar::log::{LogSender, Logger, RunInfo};
@@ -52,9 +54,16 @@ pub struct RunArgs {
     /// Control and bus cycle period, s (0.001 = 1 kHz; 0.00025 = 4 kHz).
     #[arg(long, value_name = "S")]
     pub period_s: Option<f64>,
-    /// Request SCHED_FIFO at this priority (1–99).
-    #[arg(long, value_name = "PRIO", allow_negative_numbers = true)]
-    pub priority: Option<i32>,
+    /// SCHED_FIFO priority (1–99) of the loop thread and of the EtherCAT TX/RX thread. A 1-kHz
+    /// loop at normal scheduling wakes milliseconds late whenever the host is busy; when the
+    /// priority is not granted (needs root, CAP_SYS_NICE or an rtprio limit), the run goes on
+    /// with normal scheduling and says so.
+    #[arg(long, value_name = "PRIO", allow_negative_numbers = true,
+          default_value_t = DEFAULT_FIFO_PRIORITY, conflicts_with = "normal_scheduling")]
+    pub priority: i32,
+    /// Run the loop and the TX/RX thread with normal (SCHED_OTHER) scheduling instead.
+    #[arg(long)]
+    pub normal_scheduling: bool,
     /// Pin the loop thread to this CPU.
     #[arg(long, value_name = "N")]
     pub cpu: Option<usize>,
@@ -89,7 +98,8 @@ pub struct RunArgs {
     /// `sim`, `virtual`).
     #[arg(long)]
     pub no_realtime: bool,
-    /// With `--drive sim`: quantise angle, velocity and torque like the servo drive.
+    /// With `--drive sim`: quantise angle, velocity and torque, and clip the torque, like the
+    /// servo drive with the `--ethercat-config` settings.
     #[arg(long)]
     pub quantise: bool,
     /// With `--drive virtual`: let the drive's clock run this many parts per million faster
@@ -115,7 +125,8 @@ fn config_err(origin: &str, reason: String) -> Error {
 /// The flags whose values need no configuration to be refused: a FIFO priority out of range, a
 /// CPU that does not exist, an interface for a drive that has none.
 fn check_flags(args: &RunArgs) -> Result<(), Error> {
-    if let Some(p) = args.priority {
+    if !args.normal_scheduling {
+        let p = args.priority;
         // libc: neither rustix nor nix wraps the scheduling-policy calls.
         // SAFETY: no preconditions; -1 on an unknown policy.
         let (lo, hi) = unsafe {
@@ -262,7 +273,7 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
     }
     let opts = RtOptions {
         realtime: !args.no_realtime,
-        fifo_priority: args.priority,
+        fifo_priority: (!args.normal_scheduling).then_some(args.priority),
         cpu: args.cpu,
         lock_memory: args.lock_memory,
         ..RtOptions::default()
@@ -333,8 +344,7 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
             let ctrl = controller_for(&cfg)?;
             match drive {
                 DriveKind::Sim => {
-                    let units = quantise.then_some(master_cfg.units);
-                    let mut d = SimDrive::new(&cfg, units)?;
+                    let mut d = SimDrive::new(&cfg, quantise.then_some(&master_cfg))?;
                     run_loop(&cfg, ctrl, &mut d, &opts, sender.as_mut(), flag)
                 }
                 DriveKind::Ethercat => {

@@ -43,7 +43,7 @@ pub mod timing;
 use std::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use ethercat_drive::master::{DcCycle, Master, StopReport};
+use ethercat_drive::master::{DcCycle, Master, MasterConfig, StopReport};
 use ethercat_drive::units::DriveUnits;
 use fourbar_core::{ModelError, Plant};
 
@@ -62,9 +62,10 @@ pub struct Measurement {
     pub theta_rad: f64,
     /// Link angular velocity, rad/s.
     pub theta_rad_s: f64,
-    /// False when the drive could not deliver a new value this cycle (a tolerated lost frame)
-    /// and repeats the last one.
-    pub fresh: bool,
+    /// How many periods old the values are: 0 when measured for this cycle's frame; k when
+    /// they were latched for the frame of k cycles before (a reply that came late, or the
+    /// last good values repeated after a lost one).
+    pub age_cycles: u32,
     /// Where this cycle's frame fell on the drive's distributed clock (EtherCAT in DC mode):
     /// the loop then schedules its next wake-up from it, to stay on the drive's SYNC0.
     pub dc: Option<DcCycle>,
@@ -107,28 +108,31 @@ pub trait Drive {
 
 /// The simulated plant (fourbar-core) as a drive, in the loop in real time.
 ///
-/// With `units`, it quantises like the virtual servo drive: the angle to encoder counts, the
-/// velocity to counts/s and the torque to per mille of the torque basis.
+/// Given the EtherCAT master's configuration, it quantises and clips as that drive would: the
+/// angle to encoder counts, the velocity to counts/s, the torque to per mille of the torque
+/// basis within the master's torque limit.
 pub struct SimDrive {
     plant: Plant<fourbar::models::AnyModel>,
     dt_s: f64,
     substeps: u32,
-    units: Option<DriveUnits>,
+    /// The drive's units and the master's torque limit, per mille.
+    quantise: Option<(DriveUnits, u16)>,
 }
 
 impl SimDrive {
-    /// The plant of `cfg` (robot + plant effects) at rest at the cycle's first setpoint.
+    /// The plant of `cfg` (robot + plant effects) at rest at the cycle's first setpoint; with
+    /// `like`, quantised and clipped as the drive of that master configuration.
     ///
     /// # Errors
     /// [`Error::Config`] when the plant parameters are not a valid robot.
-    pub fn new(cfg: &Config, units: Option<DriveUnits>) -> Result<Self, Error> {
+    pub fn new(cfg: &Config, like: Option<&MasterConfig>) -> Result<Self, Error> {
         let model = fourbar::models::plant_model(cfg)?;
         let theta0 = cfg.trajectory.theta0_rad;
         Ok(Self {
             plant: Plant::new(model, theta0, cfg.simulation.integrator),
             dt_s: cfg.simulation.period_s,
             substeps: cfg.simulation.substeps.max(1),
-            units,
+            quantise: like.map(|m| (m.units, m.torque_limit_per_mille)),
         })
     }
 
@@ -142,17 +146,17 @@ impl SimDrive {
 impl Drive for SimDrive {
     fn exchange(&mut self, tau_link_nm: f64) -> Result<Measurement, DriveError> {
         let (theta, theta_d) = (self.plant.theta1_rad, self.plant.theta1d_rad_s);
-        let (m, tau) = match &self.units {
-            Some(u) => {
+        let (m, tau) = match &self.quantise {
+            Some((u, limit_per_mille)) => {
                 let m = Measurement {
                     theta_rad: u.counts_to_link_rad(u.link_rad_to_counts(theta)),
                     theta_rad_s: u
                         .counts_per_s_to_link_rad_s(u.link_rad_s_to_counts_per_s(theta_d)),
-                    fresh: true,
+                    age_cycles: 0,
                     dc: None,
                 };
                 let cmd = u
-                    .link_nm_to_command(tau_link_nm, i16::MAX.unsigned_abs())
+                    .link_nm_to_command(tau_link_nm, *limit_per_mille)
                     .map_err(DriveError::EtherCat)?;
                 (m, u.per_mille_to_link_nm(cmd.per_mille))
             }
@@ -160,7 +164,7 @@ impl Drive for SimDrive {
                 Measurement {
                     theta_rad: theta,
                     theta_rad_s: theta_d,
-                    fresh: true,
+                    age_cycles: 0,
                     dc: None,
                 },
                 tau_link_nm,
@@ -230,7 +234,7 @@ impl Drive for EthercatDrive {
         Ok(Measurement {
             theta_rad: fb.theta_rad,
             theta_rad_s: fb.theta_rad_s,
-            fresh: fb.fresh,
+            age_cycles: fb.age_cycles,
             dc: fb.dc,
         })
     }
@@ -256,13 +260,20 @@ impl Drive for EthercatDrive {
     }
 }
 
+/// The SCHED_FIFO priority a loop asks for unless told otherwise: above the threaded interrupt
+/// handlers of a PREEMPT_RT kernel (50) and below the kernel's own watchdog and migration
+/// threads (99). Not granted (no root, `CAP_SYS_NICE` or rtprio limit), the loop runs with
+/// normal scheduling and says so.
+pub const DEFAULT_FIFO_PRIORITY: i32 = 80;
+
 /// Settings of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RtOptions {
     /// Sleep until each deadline (false: run as fast as the drive answers — for tests whose
     /// drive runs in lock-step with the frames).
     pub realtime: bool,
-    /// SCHED_FIFO priority (1–99) to request, if any.
+    /// SCHED_FIFO priority (1–99) to request for the loop thread (and, by the callers that
+    /// start a master, its TX/RX thread); `None`: normal scheduling.
     pub fifo_priority: Option<i32>,
     /// CPU to pin the loop thread to, if any.
     pub cpu: Option<usize>,
@@ -282,7 +293,7 @@ impl Default for RtOptions {
     fn default() -> Self {
         Self {
             realtime: true,
-            fifo_priority: None,
+            fifo_priority: Some(DEFAULT_FIFO_PRIORITY),
             cpu: None,
             lock_memory: false,
             log_samples: true,
@@ -315,7 +326,8 @@ pub struct RtSummary {
     pub iterations: Vec<IterationResult>,
     /// Cycles run.
     pub cycles: u64,
-    /// Cycles whose measurement was stale (tolerated lost frames).
+    /// Cycles whose measurement was not this cycle's (a late reply, or a tolerated lost frame):
+    /// the controller got it predicted forward.
     pub stale_cycles: u64,
     /// Wake-latency statistics (all zero when `realtime` was off).
     pub latency: LatencySummary,
@@ -517,10 +529,10 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
             if let Some(dc) = m.dc {
                 sync0.record(i64::try_from(dc.sync0_offset_ns).unwrap_or(i64::MAX), false);
             }
-            stale += u64::from(!m.fresh);
-            // A late reply repeats an old measurement: the controller gets the prediction.
+            stale += u64::from(m.age_cycles > 0);
+            // An old measurement (a late or lost reply): the controller gets the prediction.
             let (theta_rad, theta_rad_s) =
-                predictor.state(m.theta_rad, m.theta_rad_s, m.fresh, period_s);
+                predictor.state(m.theta_rad, m.theta_rad_s, m.age_cycles, period_s);
             let out = match ctrl.step(i, theta_rad, theta_rad_s) {
                 Ok(o) => o,
                 Err(source) => {
@@ -575,6 +587,7 @@ pub fn run_loop<M: fourbar_core::Model, D: Drive>(
                         wake_latency_ns: latency_ns,
                         compute_ns: done - woke,
                         overrun,
+                        measurement_age_cycles: m.age_cycles,
                         sync0_offset_ns: m.dc.map(|d| d.sync0_offset_ns),
                         learning_update_ns: None,
                         learning_update_late: None,

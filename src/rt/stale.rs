@@ -1,50 +1,70 @@
-//! What the controller sees on a cycle whose reply came late.
+//! What the controller sees on a cycle whose measurement is not this cycle's.
 //!
-//! A drive that could not deliver a new measurement this cycle repeats the last one, which is
-//! a period (or several) old: at 10 rad/s and 1 ms that is 10 mrad behind, as large as the
-//! whole tracking error early in learning. Handed to the controller as it is, that old sample
-//! becomes an error spike the learning law stores and "corrects" in the next cycle, where the
-//! correction itself is the error. Instead the loop predicts the state from the last fresh
-//! measurement with the acceleration it commanded since (computed torque makes θ̈1 follow the
-//! commanded u up to the model error): θ ← θ + T·θ̇ + T²/2·u, θ̇ ← θ̇ + T·u per missed period,
-//! wrong by O(T²·(θ̈1 − u)), micro-radians.
+//! A reply that comes late carries the state the drive latched when an earlier frame passed,
+//! and a cycle with no new reply repeats the last good values: either way the values are
+//! `age` periods old — at 10 rad/s and 1 ms, 10 mrad behind per period, as large as the whole
+//! tracking error early in learning. Handed to the controller as they are, they become an
+//! error spike the learning law stores and "corrects" in the next cycle, where the correction
+//! itself is the error. Instead the loop predicts the state from the old measurement with the
+//! accelerations it commanded since (computed torque makes θ̈1 follow the commanded u up to the
+//! model error): θ ← θ + T·θ̇ + T²/2·u, θ̇ ← θ̇ + T·u per period, wrong by O(T²·(θ̈1 − u)),
+//! micro-radians.
+//!
+//! The command computed in cycle j leaves with the frame of cycle j + 1 and drives the plant
+//! from then on: over the period that starts at cycle j the plant follows u(j − 1).
 
-/// Bridges missed measurements by a constant-acceleration prediction per period.
-#[derive(Clone, Copy, Debug, Default)]
+/// Periods of commanded acceleration kept: a measurement older than this (a run of stale
+/// cycles the fault policy has long stopped) is predicted with the oldest one kept.
+const HISTORY: usize = 64;
+
+/// Bridges old measurements by a constant-acceleration prediction per period.
+#[derive(Clone, Debug)]
 pub(crate) struct StalePredictor {
-    /// The state handed to the controller last cycle (measured or predicted), rad and rad/s.
-    state: Option<(f64, f64)>,
-    /// The acceleration commanded last cycle, rad/s².
-    commanded_rad_s2: f64,
+    /// The acceleration commanded in cycle j, rad/s², at `j % HISTORY`.
+    commanded_rad_s2: [f64; HISTORY],
+    /// The current cycle (the number of `commanded` calls so far).
+    cycle: usize,
+}
+
+impl Default for StalePredictor {
+    fn default() -> Self {
+        Self {
+            commanded_rad_s2: [0.0; HISTORY],
+            cycle: 0,
+        }
+    }
 }
 
 impl StalePredictor {
-    /// The state for the controller this cycle: the measurement when `fresh` (or when nothing
-    /// was measured before), else the prediction one period `period_s` on from last cycle's.
+    /// The state for the controller this cycle from a measurement `age_cycles` periods of
+    /// `period_s` old (0: this cycle's, passed through).
     pub(crate) fn state(
-        &mut self,
+        &self,
         theta_rad: f64,
         theta_rad_s: f64,
-        fresh: bool,
+        age_cycles: u32,
         period_s: f64,
     ) -> (f64, f64) {
-        let next = match self.state {
-            Some((theta, thetad)) if !fresh => {
-                let u = self.commanded_rad_s2;
-                (
-                    theta + period_s * thetad + 0.5 * period_s * period_s * u,
-                    thetad + period_s * u,
-                )
-            }
-            _ => (theta_rad, theta_rad_s),
-        };
-        self.state = Some(next);
-        next
+        let now = self.cycle;
+        // Nothing was commanded before the first cycle: the plant was at rest.
+        let from = now.saturating_sub(age_cycles as usize);
+        let oldest_kept = now.saturating_sub(HISTORY);
+        let (mut theta, mut thetad) = (theta_rad, theta_rad_s);
+        for j in from..now {
+            let u = match j.checked_sub(1) {
+                Some(by) => self.commanded_rad_s2[by.max(oldest_kept) % HISTORY],
+                None => 0.0,
+            };
+            theta += period_s * thetad + 0.5 * period_s * period_s * u;
+            thetad += period_s * u;
+        }
+        (theta, thetad)
     }
 
-    /// Records the acceleration the controller commanded this cycle.
+    /// Records the acceleration the controller commanded this cycle and moves to the next.
     pub(crate) fn commanded(&mut self, u_rad_s2: f64) {
-        self.commanded_rad_s2 = u_rad_s2;
+        self.commanded_rad_s2[self.cycle % HISTORY] = u_rad_s2;
+        self.cycle += 1;
     }
 }
 
@@ -53,46 +73,46 @@ mod tests {
     use super::StalePredictor;
 
     #[test]
-    fn fresh_measurements_pass_through() {
+    fn this_cycles_measurement_passes_through() {
         let mut p = StalePredictor::default();
-        assert_eq!(p.state(0.3, -2.0, true, 1e-3), (0.3, -2.0));
+        assert_eq!(p.state(0.3, -2.0, 0, 1e-3), (0.3, -2.0));
         p.commanded(50.0);
-        assert_eq!(p.state(0.1, 4.0, true, 1e-3), (0.1, 4.0));
+        assert_eq!(p.state(0.1, 4.0, 0, 1e-3), (0.1, 4.0));
     }
 
+    /// A plant that does what it is told, one period behind (the command of cycle j acts from
+    /// cycle j + 1 on), sampled every T: the prediction from a measurement k periods old
+    /// lands on the true state for every k, whatever the commands were.
     #[test]
-    fn missed_periods_follow_the_commanded_acceleration() {
-        // A plant that does what it is told: θ(t) = θ0 + v0·t + a·t²/2, sampled every T.
-        let (theta0, v0, a, t) = (0.2, 3.0, -40.0, 1e-3);
-        let exact = |k: f64| {
-            (
-                theta0 + v0 * k * t + 0.5 * a * (k * t).powi(2),
-                v0 + a * k * t,
-            )
-        };
-        let mut p = StalePredictor::default();
-        assert_eq!(p.state(theta0, v0, true, t), (theta0, v0));
-        for k in 1..=3 {
-            p.commanded(a);
-            // The drive repeats the last good values; the prediction moves on.
-            let (theta, thetad) = p.state(theta0, v0, false, t);
-            let (want_theta, want_thetad) = exact(f64::from(k));
-            assert!(
-                (theta - want_theta).abs() < 1e-15,
-                "{k}: {theta} vs {want_theta}"
-            );
-            assert!(
-                (thetad - want_thetad).abs() < 1e-12,
-                "{k}: {thetad} vs {want_thetad}"
-            );
+    fn old_measurements_follow_the_commanded_accelerations() {
+        let t = 1e-3;
+        let commands = [40.0, -25.0, 10.0, 0.0, -60.0, 35.0, 5.0];
+        // True states: x[0] at rest at 0.2 rad, then the delayed commands.
+        let mut truth = vec![(0.2, 0.0)];
+        for j in 0..commands.len() {
+            let u = if j == 0 { 0.0 } else { commands[j - 1] };
+            let (theta, thetad) = truth[j];
+            truth.push((theta + t * thetad + 0.5 * t * t * u, thetad + t * u));
         }
-        // The next fresh measurement replaces the prediction.
-        assert_eq!(p.state(0.5, 1.0, true, t), (0.5, 1.0));
+        let mut p = StalePredictor::default();
+        for (c, &u) in commands.iter().enumerate() {
+            for age in 0..=c {
+                let (theta0, thetad0) = truth[c - age];
+                let (theta, thetad) = p.state(theta0, thetad0, age as u32, t);
+                let (want, want_d) = truth[c];
+                assert!(
+                    (theta - want).abs() < 1e-15,
+                    "c {c} age {age}: {theta} vs {want}"
+                );
+                assert!((thetad - want_d).abs() < 1e-12, "c {c} age {age}");
+            }
+            p.commanded(u);
+        }
     }
 
     #[test]
-    fn a_stale_first_cycle_uses_what_the_drive_returned() {
-        let mut p = StalePredictor::default();
-        assert_eq!(p.state(0.25, 0.0, false, 1e-3), (0.25, 0.0));
+    fn an_old_measurement_at_the_start_is_predicted_from_rest() {
+        let p = StalePredictor::default();
+        assert_eq!(p.state(0.25, 0.0, 3, 1e-3), (0.25, 0.0));
     }
 }

@@ -24,7 +24,7 @@
 //! reply is never dropped silently.
 
 use crate::{DriveHandle, FrameOutcome, SlaveError};
-use ethercat_drive::master::Replies;
+use ethercat_drive::master::{Replies, take_in_queued_order};
 use ethercrab::{PduRx, PduTx};
 use std::sync::Arc;
 use std::task::{Wake, Waker};
@@ -279,6 +279,7 @@ pub fn run_replies<'sto>(
     }
     let waker = Waker::from(Arc::new(Unpark(thread::current())));
     let mut buf: Vec<u8> = Vec::with_capacity(1514);
+    let mut outbox: Vec<Vec<u8>> = Vec::new();
     let mut injector = (!faults.is_none()).then(|| Injector::new(faults));
     // Replies on their way back, with the time each is due.
     let mut pending: Vec<(Instant, Vec<u8>)> = Vec::new();
@@ -294,17 +295,12 @@ pub fn run_replies<'sto>(
                 .unwrap_or_default();
             return Ok((tx.release(), replies, injected));
         }
-        let mut sent_any = false;
-        while let Some(frame) = tx.next_sendable_frame() {
-            sent_any = true;
-            frame
-                .send_blocking(|data| {
-                    buf.clear();
-                    buf.extend_from_slice(data);
-                    replies.sent(data);
-                    Ok(data.len())
-                })
-                .map_err(SlaveError::EtherCrab)?;
+        let frames = take_in_queued_order(&mut tx, &mut outbox);
+        let sent_any = !frames.is_empty();
+        for data in frames {
+            buf.clear();
+            buf.extend_from_slice(data);
+            replies.sent(data);
             let mut outcome = FrameOutcome::Reply;
             for d in drives {
                 outcome = d.process_frame(&mut buf)?;
@@ -314,7 +310,7 @@ pub fn run_replies<'sto>(
             }
             if outcome == FrameOutcome::Reply {
                 match injector.as_mut() {
-                    // The frame is marked sent before `send_blocking` returns: it is awaited.
+                    // The frame was marked sent when it was taken: it is awaited.
                     None => {
                         replies.deliver(&buf);
                     }

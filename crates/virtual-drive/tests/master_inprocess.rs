@@ -199,6 +199,29 @@ fn dropped_frames_beyond_tolerance_stop_with_a_readable_reason() {
     );
 }
 
+/// Frames lost during the stop sequence count as in the cyclic exchange, frame by frame: two
+/// lost replies, each a whole 5-ms deadline, do not make the link "dead" — the sequence goes
+/// on and confirms the stop.
+#[test]
+fn frames_lost_in_the_stop_sequence_are_ridden_out() {
+    let cfg = MasterConfig {
+        cycle_timeout_s: 0.005,
+        ..fast_config()
+    };
+    let (mut master, drive) = bus(DriveConfig::default(), cfg).unwrap();
+    master.cycle(0.0).unwrap();
+    drive.inject(Fault::DropReplies { frames: 2 }).unwrap();
+    let report = master.stop(None);
+    assert!(report.drive_answered, "{report}");
+    assert!(report.quick_stopped && report.disabled, "{report}");
+    assert_eq!(report.final_al_state, Some(AlState::Init), "{report}");
+    assert_eq!(report.counters.lost_frames, 2, "{report}");
+    assert_eq!(
+        drive.status().unwrap().power_state,
+        PowerState::SwitchOnDisabled
+    );
+}
+
 #[test]
 fn wrong_working_counter_is_detected_tolerated_then_fatal() {
     let cfg = MasterConfig {

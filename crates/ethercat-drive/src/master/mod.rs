@@ -46,7 +46,9 @@ mod policy;
 mod transport;
 
 pub use policy::{BadCycle, BadCycleKind, Counters, FaultPolicy};
-pub use transport::{FrameCounts, RTT_BUCKETS_US, Replies, ReplyKind, Transport, TxRxFn};
+pub use transport::{
+    FrameCounts, RTT_BUCKETS_US, Replies, ReplyKind, Transport, TxRxFn, take_in_queued_order,
+};
 
 use crate::cia402::{
     Cia402Master, Controlword, ErrorCode, ModeOfOperation, PowerState, Target, object,
@@ -276,6 +278,11 @@ pub struct Feedback {
     pub state: PowerState,
     /// False when this cycle's frame was lost and the values are the last good ones.
     pub fresh: bool,
+    /// How many cycles before this one the frame was sent whose reply these values are: 0 for
+    /// this cycle's own frame; 1 or more for a reply that came late (in this cycle, for an
+    /// earlier frame) or for the last good values repeated (`fresh = false`). The drive
+    /// latched them when that frame passed, so they are this many periods old.
+    pub age_cycles: u32,
     /// The torque command sent this cycle, after clipping.
     pub command: TorqueCommand,
     /// This cycle's place on the distributed clock (DC mode, frame answered), else `None`.
@@ -684,6 +691,7 @@ impl Master {
                 inputs: CstInputs::default(),
                 state: PowerState::NotReadyToSwitchOn,
                 fresh: false,
+                age_cycles: 0,
                 command: TorqueCommand {
                     per_mille: 0,
                     saturated: false,
@@ -1126,6 +1134,7 @@ impl Master {
     /// command and, if the frame came back at all, its place on the distributed clock.
     fn stale(&mut self, command: TorqueCommand, dc: Option<DcCycle>) -> Feedback {
         self.last.fresh = false;
+        self.last.age_cycles = self.age_of_newest();
         self.last.command = command;
         self.last.dc = dc;
         self.last
@@ -1146,8 +1155,17 @@ impl Master {
             inputs,
             state: inputs.statusword.state(),
             fresh: true,
+            age_cycles: self.age_of_newest(),
             command,
         }
+    }
+
+    /// Cycles between the newest frame sent and the newest frame answered (0: the same).
+    fn age_of_newest(&self) -> u32 {
+        let sent = self.seq.saturating_sub(1);
+        self.newest_answered.map_or(0, |answered| {
+            u32::try_from(sent.saturating_sub(answered)).unwrap_or(u32::MAX)
+        })
     }
 
     /// Cycles zero-torque frames at the cycle period until the drive is in OP.
@@ -1360,10 +1378,14 @@ impl Master {
         self.stopped = true;
         let period = self.config.period();
         let deadline = Instant::now() + Duration::from_secs_f64(self.config.stop_timeout_s);
-        // No reply at all for this long: the link is gone (a frame's deadline, plus as many
-        // periods as bad cycles are tolerated).
-        let silence = Duration::from_secs_f64(self.config.cycle_timeout_s)
-            + period * (self.config.max_consecutive_bad_cycles.max(3) + 1);
+        // The link is gone when more frames in a row than the cyclic policy tolerates (at least
+        // 3) went unanswered — counted in frames, as in the cyclic exchange, not in time: one
+        // lost frame costs a whole frame deadline, and a host that stalls stretches any time
+        // window. The time bound is a backstop for frames that are never resolved at all.
+        let tolerated = u64::from(self.config.max_consecutive_bad_cycles.max(3));
+        let silence = (Duration::from_secs_f64(self.config.cycle_timeout_s) + period)
+            * (2 * (self.config.max_consecutive_bad_cycles.max(3) + 1));
+        let mut lost_at_last_answer = self.counters().lost_frames;
         let stop_started = Instant::now();
         let mut link_dead = false;
         let mut last_al = None;
@@ -1405,6 +1427,9 @@ impl Master {
                 let sent_at = Instant::now();
                 match self.exchange(&out) {
                     Ok(x) => {
+                        if x.inputs.is_some() || !matches!(x.al, AlState::Unknown(0)) {
+                            lost_at_last_answer = self.counters().lost_frames;
+                        }
                         if let Some(i) = x.inputs {
                             last_al = Some(x.al);
                             confirmed |= self.newest_answered.is_some_and(|s| s >= first_seq);
@@ -1426,7 +1451,10 @@ impl Master {
                             }
                         }
                         self.last.fresh = x.inputs.is_some();
-                        if self.last_answer.max(stop_started).elapsed() > silence {
+                        let lost_in_a_row = self.counters().lost_frames - lost_at_last_answer;
+                        if lost_in_a_row > tolerated
+                            || self.last_answer.max(stop_started).elapsed() > silence
+                        {
                             link_dead = true;
                             report
                                 .stop_errors

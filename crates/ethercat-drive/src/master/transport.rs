@@ -11,7 +11,9 @@
 //! and an eventfd (ethercrab's TX waker) with a short timeout, hands each reply to
 //! [`Replies::deliver`], which sorts what ethercrab refuses into late, duplicated, foreign
 //! and malformed frames and counts each kind, and keeps running until the master tells it
-//! to end. A failed send (link down) is counted and retried after a pause, never fatal.
+//! to end. Frames that waited together leave in the order they were queued
+//! ([`take_in_queued_order`]). A failed send (link down) is counted and the frame lost (the
+//! master gives it up at its deadline); sending resumes after a pause, never fatal.
 
 use crate::error::Error;
 use crate::packet::{OpenError, PacketSocket, Received};
@@ -403,6 +405,39 @@ const POLL_MS: i32 = 2;
 /// Pause after a refused send before frames are offered to the interface again.
 const SEND_BACKOFF: Duration = Duration::from_millis(1);
 
+/// Takes every frame ethercrab has waiting (marking each sent) and returns copies of them in
+/// the order the master queued them, for a TX/RX loop to send (`outbox` keeps the buffers
+/// from one call to the next: no allocation once it has grown).
+///
+/// ethercrab offers the frames waiting in its slots lowest slot first and reuses the slots
+/// round-robin, so after the TX/RX thread was held up (a busy host) a newer frame can sit in a
+/// lower slot than an older one and would leave first: the drive would apply an old torque
+/// after a newer one. The copies are ordered by their first PDU's index, which ethercrab
+/// numbers in sequence (a u8 that wraps; the frames in flight span far less than half its
+/// range).
+pub fn take_in_queued_order<'o>(tx: &mut PduTx<'_>, outbox: &'o mut Vec<Vec<u8>>) -> &'o [Vec<u8>] {
+    let mut taken = 0;
+    while let Some(frame) = tx.next_sendable_frame() {
+        if outbox.len() == taken {
+            outbox.push(Vec::with_capacity(128));
+        }
+        let copy = &mut outbox[taken];
+        let r = frame.send_blocking(|data| {
+            copy.clear();
+            copy.extend_from_slice(data);
+            Ok(data.len())
+        });
+        taken += usize::from(r.is_ok());
+    }
+    let ready = &mut outbox[..taken];
+    let base = ready
+        .first()
+        .and_then(|f| f.get(FIRST_PDU_INDEX))
+        .map_or(0, |&i| i.wrapping_sub(128));
+    ready.sort_by_key(|f| f.get(FIRST_PDU_INDEX).map_or(0, |&i| i.wrapping_sub(base)));
+    ready
+}
+
 /// The non-blocking raw socket of the TX/RX loop, its failures as the master's errors.
 fn open_socket(interface: &str) -> Result<PacketSocket, Error> {
     PacketSocket::open(interface, true).map_err(|e| match e {
@@ -451,6 +486,7 @@ fn raw_loop(
     let waker = Waker::from(Arc::clone(&wake));
     let mut buf = [0u8; 1600];
     let mut send_paused_until: Option<Instant> = None;
+    let mut outbox: Vec<Vec<u8>> = Vec::new();
     loop {
         tx.replace_waker(&waker);
         if tx.should_exit() || replies.exit_requested() {
@@ -458,17 +494,11 @@ fn raw_loop(
         }
         if send_paused_until.is_none_or(|t| Instant::now() >= t) {
             send_paused_until = None;
-            while let Some(frame) = tx.next_sendable_frame() {
-                let r = frame.send_blocking(|data| {
-                    replies.sent(data);
-                    socket
-                        .send(data, true)
-                        .map(|()| data.len())
-                        .map_err(|_| ethercrab::error::Error::SendFrame)
-                });
-                if r.is_err() {
-                    // The frame is sendable again; offering it at once would spin while the
-                    // link is down.
+            for frame in take_in_queued_order(&mut tx, &mut outbox) {
+                replies.sent(frame);
+                if socket.send(frame, true).is_err() {
+                    // The frame is lost (the master gives it up at its deadline); offering
+                    // the next at once would spin while the link is down.
                     replies.send_failed();
                     send_paused_until = Some(Instant::now() + SEND_BACKOFF);
                     break;

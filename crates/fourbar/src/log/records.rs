@@ -176,6 +176,11 @@ pub struct TimingRecord {
     pub compute_ns: u64,
     /// Whether the cycle missed its deadline.
     pub overrun: bool,
+    /// How many periods old the drive's measurement was (0: this cycle's frame's; k: a late
+    /// or lost reply, the controller got it predicted k periods forward). Logs written before
+    /// the field existed read as 0.
+    #[serde(default)]
+    pub measurement_age_cycles: u32,
     /// With distributed clocks: how long after the drive's SYNC0 pulse this cycle's frame
     /// passed it, ns (steady when the loop follows the drive's clock). Left out of the message
     /// without them (not `null`: viewers that compile the schema to a typed decoder refuse a

@@ -110,6 +110,7 @@ pub fn run_with(
             wake_latency_ns: i64::try_from(latency.as_nanos()).unwrap_or(i64::MAX),
             compute_ns: u64::try_from(woke.elapsed().as_nanos()).unwrap_or(u64::MAX),
             overrun: latency > period,
+            measurement_age_cycles: 0,
             sync0_offset_ns: None,
             learning_update_ns: None,
             learning_update_late: None,
