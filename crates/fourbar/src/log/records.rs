@@ -318,7 +318,10 @@ pub fn schema_name<T: JsonSchema>() -> String {
 /// compile the schema to a typed decoder refuse them): an absent value is left out.
 #[must_use]
 pub fn json_schema<T: JsonSchema>() -> String {
+    // The schema of what is written (a field read with a default for older logs is still
+    // always written, so required).
     let mut schema = SchemaSettings::draft2020_12()
+        .for_serialize()
         .with(|s| s.inline_subschemas = true)
         .into_generator()
         .into_root_schema_for::<T>()
