@@ -9,6 +9,8 @@
 mod identify_common;
 #[path = "../crates/virtual-drive/tests/slave_common/net.rs"]
 mod net;
+#[path = "common/replay.rs"]
+mod replay;
 use identify_common::{Samples, hidden_plant_config};
 
 use ethercat_drive::master::{Master, MasterConfig, Transport};
@@ -19,6 +21,7 @@ use fourbar::identify::{self, Options, exciting};
 use fourbar::runner::{self, RunOptions};
 use fourbar_cli::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
 use fourbar_core::Plant;
+use replay::{Recording, Replaying};
 use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
 /// The robot identified from three simulated cycles of the exciting trajectory.
@@ -42,8 +45,8 @@ fn identified_robot() -> RobotParams {
         .robot
 }
 
-/// First-cycle RMS error over veth and in the pure simulation of the same drive, and the
-/// drive's position quantum.
+/// First-cycle RMS error over veth and in the simulation of the same drive with the veth
+/// run's late replies (see `common/replay.rs`), and the drive's position quantum.
 fn over_veth(cfg: &Config, tag: &str) -> (f64, f64, f64) {
     let ctrl = controller_for(cfg).unwrap();
     let model = runner::plant_model(cfg).unwrap();
@@ -71,15 +74,16 @@ fn over_veth(cfg: &Config, tag: &str) -> (f64, f64, f64) {
     )
     .expect("bring-up over veth");
     let q = master.units().position_quantum_rad();
-    let mut d = EthercatDrive::new(master);
+    let mut d = Recording::new(EthercatDrive::new(master));
     let ec = run_loop(cfg, ctrl, &mut d, &RtOptions::default(), None, None).unwrap();
     drive.stop();
     let _ = server.join();
     drop(veth);
     assert!(ec.stop_reason.is_none(), "{ec}");
-    let stale_share = ec.stale_cycles as f64 / ec.cycles as f64;
-    assert!(stale_share < 0.05, "{ec}");
-    let mut sim = SimDrive::new(cfg, None).unwrap();
+    let report = d.inner.report().unwrap();
+    assert_eq!(report.counters.lost_frames, 0, "{report}");
+    assert_eq!(report.counters.reordered, 0, "{report}");
+    let mut sim = Replaying::new(SimDrive::new(cfg, None).unwrap(), d.ages.clone());
     let fast = RtOptions {
         realtime: false,
         ..RtOptions::default()
@@ -115,15 +119,12 @@ fn the_identified_model_cuts_the_error_over_ethercat() {
                 let (veth_ident, pure_ident, _) = over_veth(&ident, "ib");
                 eprintln!(
                     "identify_veth: first-cycle RMS over veth: Table 2.1 {veth_table:.3e} rad \
-                     (pure {pure_table:.3e}), identified {veth_ident:.3e} rad (pure \
+                     (simulation {pure_table:.3e}), identified {veth_ident:.3e} rad (simulation \
                      {pure_ident:.3e}); quantum {q:.3e} rad"
                 );
                 let floor = q / 12f64.sqrt();
                 for (v, p) in [(veth_table, pure_table), (veth_ident, pure_ident)] {
-                    assert!(
-                        (v - p).abs() <= floor + 0.05 * p,
-                        "veth {v:e} vs pure {p:e}"
-                    );
+                    assert!((v - p).abs() <= floor, "veth {v:e} vs simulation {p:e}");
                 }
                 assert!(
                     veth_ident * 10.0 <= veth_table,

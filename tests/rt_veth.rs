@@ -11,13 +11,14 @@
 mod net;
 #[path = "../crates/virtual-drive/tests/slave_common/relay.rs"]
 mod relay;
+#[path = "common/replay.rs"]
+mod replay;
 
 use ethercat_drive::master::{Master, MasterConfig, Transport};
 use fourbar::config::Config;
-use fourbar_cli::rt::{
-    Drive, DriveError, EthercatDrive, Measurement, RtOptions, SimDrive, controller_for, run_loop,
-};
+use fourbar_cli::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
 use fourbar_core::Plant;
+use replay::{Recording, Replaying};
 use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
 #[test]
@@ -224,77 +225,6 @@ fn run(dc: bool, norm_optimal: bool) {
     assert_eq!(report.counters.lost_frames, 0, "{report}");
     assert_eq!(report.counters.reordered, 0, "{report}");
     assert_eq!(report.counters.wkc_errors, 0, "{report}");
-}
-
-/// The EtherCAT drive, with the age of every measurement it returned.
-struct Recording {
-    inner: EthercatDrive,
-    ages: Vec<u32>,
-}
-
-impl Recording {
-    fn new(inner: EthercatDrive) -> Self {
-        Self {
-            inner,
-            ages: Vec::new(),
-        }
-    }
-}
-
-impl Drive for Recording {
-    fn exchange(&mut self, tau_link_nm: f64) -> Result<Measurement, DriveError> {
-        let m = self.inner.exchange(tau_link_nm)?;
-        self.ages.push(m.age_cycles);
-        Ok(m)
-    }
-
-    fn stop(&mut self, reason: Option<DriveError>) -> (String, bool) {
-        self.inner.stop(reason)
-    }
-
-    fn name(&self) -> &'static str {
-        self.inner.name()
-    }
-}
-
-/// The simulated drive answering cycle c with the measurement it took `ages[c]` cycles before,
-/// as a drive whose reply came late.
-struct Replaying {
-    inner: SimDrive,
-    ages: Vec<u32>,
-    taken: Vec<Measurement>,
-}
-
-impl Replaying {
-    fn new(inner: SimDrive, ages: Vec<u32>) -> Self {
-        Self {
-            inner,
-            ages,
-            taken: Vec::new(),
-        }
-    }
-}
-
-impl Drive for Replaying {
-    fn exchange(&mut self, tau_link_nm: f64) -> Result<Measurement, DriveError> {
-        let now = self.inner.exchange(tau_link_nm)?;
-        self.taken.push(now);
-        let c = self.taken.len() - 1;
-        let age = self.ages.get(c).copied().unwrap_or(0);
-        // Older than the run: the plant was at rest where the run started.
-        Ok(Measurement {
-            age_cycles: age,
-            ..self.taken[c.saturating_sub(age as usize)]
-        })
-    }
-
-    fn stop(&mut self, reason: Option<DriveError>) -> (String, bool) {
-        self.inner.stop(reason)
-    }
-
-    fn name(&self) -> &'static str {
-        self.inner.name()
-    }
 }
 
 /// What one `fourbar run` through the relay gave.

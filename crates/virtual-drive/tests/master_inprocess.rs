@@ -199,9 +199,9 @@ fn dropped_frames_beyond_tolerance_stop_with_a_readable_reason() {
     );
 }
 
-/// Frames lost during the stop sequence count as in the cyclic exchange, frame by frame: two
-/// lost replies, each a whole 5-ms deadline, do not make the link "dead" — the sequence goes
-/// on and confirms the stop.
+/// Frames lost during the stop sequence count as in the cyclic exchange, frame by frame: lost
+/// replies, each a whole 5-ms deadline, do not make the link "dead" while fewer than the
+/// tolerance — the sequence goes on and confirms the stop.
 #[test]
 fn frames_lost_in_the_stop_sequence_are_ridden_out() {
     let cfg = MasterConfig {
@@ -210,12 +210,14 @@ fn frames_lost_in_the_stop_sequence_are_ridden_out() {
     };
     let (mut master, drive) = bus(DriveConfig::default(), cfg).unwrap();
     master.cycle(0.0).unwrap();
-    drive.inject(Fault::DropReplies { frames: 2 }).unwrap();
+    // 3 frames: at least 2 of them the stop sequence's process data (one may be the master's
+    // periodic AL state read).
+    drive.inject(Fault::DropReplies { frames: 3 }).unwrap();
     let report = master.stop(None);
     assert!(report.drive_answered, "{report}");
     assert!(report.quick_stopped && report.disabled, "{report}");
     assert_eq!(report.final_al_state, Some(AlState::Init), "{report}");
-    assert_eq!(report.counters.lost_frames, 2, "{report}");
+    assert!((2..=3).contains(&report.counters.lost_frames), "{report}");
     assert_eq!(
         drive.status().unwrap().power_state,
         PowerState::SwitchOnDisabled
