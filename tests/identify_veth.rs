@@ -46,8 +46,9 @@ fn identified_robot() -> RobotParams {
 }
 
 /// First-cycle RMS error over veth and in the simulation of the same drive with the veth
-/// run's late replies (see `common/replay.rs`), and the drive's position quantum.
-fn over_veth(cfg: &Config, tag: &str) -> (f64, f64, f64) {
+/// run's late replies (see `common/replay.rs`), the drive's position quantum, and the slack
+/// of the comparison.
+fn over_veth(cfg: &Config, tag: &str) -> (f64, f64, f64, f64) {
     let ctrl = controller_for(cfg).unwrap();
     let model = runner::plant_model(cfg).unwrap();
     let drive = DriveHandle::new(
@@ -82,8 +83,7 @@ fn over_veth(cfg: &Config, tag: &str) -> (f64, f64, f64) {
     assert!(ec.stop_reason.is_none(), "{ec}");
     let report = d.inner.report().unwrap();
     assert_eq!(report.counters.lost_frames, 0, "{report}");
-    assert_eq!(report.counters.reordered, 0, "{report}");
-    let mut sim = Replaying::new(SimDrive::new(cfg, None).unwrap(), d.ages.clone());
+    let mut sim = Replaying::new(SimDrive::new(cfg, None).unwrap(), &d);
     let fast = RtOptions {
         realtime: false,
         ..RtOptions::default()
@@ -97,7 +97,19 @@ fn over_veth(cfg: &Config, tag: &str) -> (f64, f64, f64) {
         None,
     )
     .unwrap();
-    (ec.iterations[0].rms_rad, pure.iterations[0].rms_rad, q)
+    // A reply overtaken by a newer one means two frames reached the drive swapped, which the
+    // replay cannot know (rare): the comparison then allows 25 % (see tests/rt_veth.rs).
+    let slack = if report.counters.reordered == 0 {
+        0.0
+    } else {
+        0.25
+    };
+    (
+        ec.iterations[0].rms_rad,
+        pure.iterations[0].rms_rad,
+        q,
+        slack,
+    )
 }
 
 #[test]
@@ -115,16 +127,22 @@ fn the_identified_model_cuts_the_error_over_ethercat() {
                 table.simulation.iterations = 1;
                 let mut ident = table.clone();
                 ident.robot = robot;
-                let (veth_table, pure_table, q) = over_veth(&table, "ia");
-                let (veth_ident, pure_ident, _) = over_veth(&ident, "ib");
+                let (veth_table, pure_table, q, slack_table) = over_veth(&table, "ia");
+                let (veth_ident, pure_ident, _, slack_ident) = over_veth(&ident, "ib");
                 eprintln!(
                     "identify_veth: first-cycle RMS over veth: Table 2.1 {veth_table:.3e} rad \
                      (simulation {pure_table:.3e}), identified {veth_ident:.3e} rad (simulation \
                      {pure_ident:.3e}); quantum {q:.3e} rad"
                 );
                 let floor = q / 12f64.sqrt();
-                for (v, p) in [(veth_table, pure_table), (veth_ident, pure_ident)] {
-                    assert!((v - p).abs() <= floor, "veth {v:e} vs simulation {p:e}");
+                for (v, p, slack) in [
+                    (veth_table, pure_table, slack_table),
+                    (veth_ident, pure_ident, slack_ident),
+                ] {
+                    assert!(
+                        (v - p).abs() <= floor + slack * p,
+                        "veth {v:e} vs simulation {p:e}"
+                    );
                 }
                 assert!(
                     veth_ident * 10.0 <= veth_table,

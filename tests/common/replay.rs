@@ -1,12 +1,15 @@
-//! A veth run's measurement ages, and a simulation that answers with measurements exactly as
-//! old: the two then agree within quantisation whatever the host's scheduling did.
+//! A veth run's measurement ages and held commands, and a simulation that answers with
+//! measurements exactly as old and applies the same held commands: the two then agree within
+//! quantisation whatever the host's scheduling did.
 
 use fourbar_cli::rt::{Drive, DriveError, EthercatDrive, Measurement, SimDrive};
 
-/// The EtherCAT drive, with the age of every measurement it returned.
+/// The EtherCAT drive, with the age of every measurement it returned and, on each cycle where
+/// the master held the previous command (after a bad cycle), the torque it sent instead.
 pub struct Recording {
     pub inner: EthercatDrive,
     pub ages: Vec<u32>,
+    pub held_nm: Vec<Option<f64>>,
 }
 
 impl Recording {
@@ -14,6 +17,7 @@ impl Recording {
         Self {
             inner,
             ages: Vec::new(),
+            held_nm: Vec::new(),
         }
     }
 }
@@ -22,6 +26,16 @@ impl Drive for Recording {
     fn exchange(&mut self, tau_link_nm: f64) -> Result<Measurement, DriveError> {
         let m = self.inner.exchange(tau_link_nm)?;
         self.ages.push(m.age_cycles);
+        let held = self.inner.master().and_then(|master| {
+            let units = master.units();
+            let sent = master.last_feedback().command.per_mille;
+            let asked = units
+                .link_nm_to_command(tau_link_nm, master.config().torque_limit_per_mille)
+                .ok()?
+                .per_mille;
+            (sent != asked).then(|| units.per_mille_to_link_nm(sent))
+        });
+        self.held_nm.push(held);
         Ok(m)
     }
 
@@ -35,18 +49,20 @@ impl Drive for Recording {
 }
 
 /// The simulated drive answering cycle c with the measurement it took `ages[c]` cycles before,
-/// as a drive whose reply came late.
+/// as a drive whose reply came late, and applying the recorded torque where the master held it.
 pub struct Replaying {
     inner: SimDrive,
     ages: Vec<u32>,
+    held_nm: Vec<Option<f64>>,
     taken: Vec<Measurement>,
 }
 
 impl Replaying {
-    pub fn new(inner: SimDrive, ages: Vec<u32>) -> Self {
+    pub fn new(inner: SimDrive, recorded: &Recording) -> Self {
         Self {
             inner,
-            ages,
+            ages: recorded.ages.clone(),
+            held_nm: recorded.held_nm.clone(),
             taken: Vec::new(),
         }
     }
@@ -54,9 +70,15 @@ impl Replaying {
 
 impl Drive for Replaying {
     fn exchange(&mut self, tau_link_nm: f64) -> Result<Measurement, DriveError> {
-        let now = self.inner.exchange(tau_link_nm)?;
+        let c = self.taken.len();
+        let tau = self
+            .held_nm
+            .get(c)
+            .copied()
+            .flatten()
+            .unwrap_or(tau_link_nm);
+        let now = self.inner.exchange(tau)?;
         self.taken.push(now);
-        let c = self.taken.len() - 1;
         let age = self.ages.get(c).copied().unwrap_or(0);
         // Older than the run: the plant was at rest where the run started.
         Ok(Measurement {
