@@ -178,21 +178,12 @@ fn run(dc: bool, norm_optimal: bool) {
         other => panic!("DC {dc}, SYNC0 offsets {other:?}"),
     }
     assert_eq!(pure.stale_cycles, ec.stale_cycles, "{ec}");
-    // Two things the replay cannot know. With distributed clocks a cycle gives its reply up
-    // at half a period (a lost frame), and that frame may or may not have reached the drive: a
-    // lock-step drive then stood still or stepped. And a reply overtaken by a newer one means
-    // two frames reached the drive swapped (frames waiting together leave in order; a few
-    // runs in twenty still show one, cause not found). With neither the runs agree within
-    // quantisation; with either, within 25 % (measured 3.8-7.4 % with 6-91 DC frames given up
-    // of 2 400), and the learning must still have cut the error.
-    let counters = d.inner.report().map(|r| r.counters);
-    let given_up = counters.map_or(0, |c| c.lost_frames);
-    let reordered = counters.map_or(0, |c| c.reordered);
-    let slack = if (dc && given_up > 0) || reordered > 0 {
-        0.25
-    } else {
-        0.0
-    };
+    // One thing the replay cannot know: a reply overtaken by a newer one means two frames
+    // reached the drive swapped (frames waiting together leave in order; a few runs in twenty
+    // still show one, cause not found). The runs then agree within 25 % and the learning must
+    // still have cut the error; otherwise within quantisation.
+    let reordered = d.inner.report().map_or(0, |r| r.counters.reordered);
+    let slack = if reordered > 0 { 0.25 } else { 0.0 };
     if slack > 0.0 {
         let (first, last) = (
             ec.iterations[0].rms_rad,
@@ -240,12 +231,8 @@ fn run(dc: bool, norm_optimal: bool) {
             ec.stale_cycles
         );
     }
-    // Over a veth pair no frame is lost; a loaded machine can delay one (counted as late, or,
-    // with distributed clocks, whose cycle gives its reply up at half a period, a lost frame
-    // the master rides out holding the command).
-    if !dc {
-        assert_eq!(report.counters.lost_frames, 0, "{report}");
-    }
+    // Over a veth pair no frame is lost; a loaded machine can delay one (counted as late).
+    assert_eq!(report.counters.lost_frames, 0, "{report}");
     assert_eq!(report.counters.wkc_errors, 0, "{report}");
 }
 

@@ -377,34 +377,6 @@ fn distributed_clocks_bring_up_and_cycle() {
     assert!(report.disabled, "{report}");
 }
 
-/// With distributed clocks and the defaults, a lost frame is one bad cycle, as without them:
-/// the cycle waits half a period for its reply, not the 100-ms frame deadline, which kept
-/// every frame off the bus for longer than the drive's SM watchdog and took it out of OP.
-#[test]
-fn distributed_clocks_ride_out_a_lost_frame() {
-    let cfg = MasterConfig {
-        distributed_clocks: true,
-        state_timeout_s: 2.0,
-        ..MasterConfig::default()
-    };
-    let plant = Box::new(InertiaPlant::new(J_KGM2, 4.0));
-    let drive = DriveHandle::new(VirtualDrive::new(DriveConfig::default(), plant).unwrap());
-    let d = drive.clone();
-    let transport = Transport::custom(move |tx, replies| {
-        inprocess::run_replies(tx, replies, &[d], Faults::default())
-            .map(|_| ())
-            .map_err(|e| e.to_string())
-    });
-    let mut master = Master::start(cfg, transport).unwrap();
-    run_cycles(&mut master, 5).unwrap();
-    drive.inject(Fault::DropReplies { frames: 1 }).unwrap();
-    let stale = run_cycles(&mut master, 200).unwrap();
-    assert_eq!(stale, 1);
-    let report = master.stop(None);
-    assert!(report.reason.is_none() && report.disabled, "{report}");
-    assert_eq!(report.counters.lost_frames, 1, "{report}");
-}
-
 #[test]
 fn refused_sync0_cycle_is_reported_with_the_al_status_code() {
     let cfg = MasterConfig {

@@ -1064,22 +1064,14 @@ impl Master {
     }
 
     /// The DC variant: ethercrab's `tx_rx_dc` (one frame, which also reads the DC system
-    /// time). Its future borrows the group, so it cannot stay in flight into the next cycle as
-    /// the pipelined frames do: the cycle waits for its reply as long as they do (half a period,
-    /// at most the frame deadline) and a later reply is a bad cycle. Waiting the whole frame
-    /// deadline would keep every frame off the bus that long, and with the defaults (100 ms)
-    /// one lost frame would outlast the drive's SM watchdog and take it out of OP.
+    /// time), bounded by the frame deadline.
     fn exchange_dc(&mut self, out: &CstOutputs) -> Result<Exchanged, Error> {
         let md = self.md()?;
         let Some(OpGroup::Dc(g)) = self.group.as_ref() else {
             return Err(Error::TransportEnded);
         };
         let expected = self.expected_wkc;
-        let deadline = if self.config.wait_for_reply {
-            Duration::from_secs_f64(self.config.cycle_timeout_s)
-        } else {
-            (self.config.period() / 2).min(Duration::from_secs_f64(self.config.cycle_timeout_s))
-        };
+        let deadline = Duration::from_secs_f64(self.config.cycle_timeout_s);
         let sd = g.subdevice(md, 0)?;
         out.pack(&mut sd.outputs_raw_mut())?;
         let seq = self.seq;
@@ -1087,9 +1079,7 @@ impl Master {
         let resp = within(deadline, g.tx_rx_dc(md));
         let mut x = Exchanged::none();
         let bad = match resp {
-            None => BadCycle::NoAnswer(Error::FrameTimeout {
-                timeout_us: u32::try_from(deadline.as_micros()).unwrap_or(u32::MAX),
-            }),
+            None => BadCycle::NoAnswer(self.frame_timeout()),
             Some(Err(e)) => BadCycle::NoAnswer(Error::EtherCat(e)),
             Some(Ok(r)) => {
                 x.dc = Some(dc_cycle(&r.extra));
