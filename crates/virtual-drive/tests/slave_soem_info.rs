@@ -22,6 +22,13 @@ fn run_master(tag: &str, module: &str, script: &str) -> Result<String, String> {
             "python3 with {module} is missing (pip install {module})"
         ));
     }
+    // One master at a time: SOEM and KickCAT each run with a real-time drive thread and a
+    // real-time master beside it; both pairs together on a 2-core machine make each other's
+    // frames miss the masters' few-ms timeouts, which is not what these tests look at.
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _turn = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let veth = Veth::new(tag).expect("create veth pair and namespace");
     let config = DriveConfig {
         clock: PlantClock::RealTime { max_step_s: 1e-3 },
