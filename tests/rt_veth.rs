@@ -487,10 +487,10 @@ fn relay_delay_3_ms_jitter_2_ms() {
     };
     assert_completed_and_learned(&r);
     // Within the default deadline: nothing lost, and late only what was still on its way
-    // when the stop sequence ended (a few frames at 1–5 ms); replies overtaking each other
-    // are counted and their older data discarded.
+    // when the stop sequence ended (each late reply is a frame given up at the stop); replies
+    // overtaking each other are counted and their older data discarded.
     assert_eq!(r.count("lost frames"), 0, "{r}");
-    assert!(r.count("late") <= 5, "{r}");
+    assert!(r.count("late") <= r.count("unanswered at the stop"), "{r}");
     assert!(r.count("reordered") > 0, "{r}");
 }
 
