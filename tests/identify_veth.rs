@@ -21,7 +21,7 @@ use fourbar::identify::{self, Options, exciting};
 use fourbar::runner::{self, RunOptions};
 use fourbar_cli::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
 use fourbar_core::Plant;
-use replay::{Recording, Replaying};
+use replay::{Recording, Replaying, run_offline};
 use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
 /// The robot identified from three simulated cycles of the exciting trajectory.
@@ -84,19 +84,7 @@ fn over_veth(cfg: &Config, tag: &str) -> (f64, f64, f64, f64) {
     let report = d.inner.report().unwrap();
     assert_eq!(report.counters.lost_frames, 0, "{report}");
     let mut sim = Replaying::new(SimDrive::new(cfg, None).unwrap(), &d);
-    let fast = RtOptions {
-        realtime: false,
-        ..RtOptions::default()
-    };
-    let pure = run_loop(
-        cfg,
-        controller_for(cfg).unwrap(),
-        &mut sim,
-        &fast,
-        None,
-        None,
-    )
-    .unwrap();
+    let pure = run_offline(cfg, &mut sim);
     // A reply overtaken by a newer one means two frames reached the drive swapped, which the
     // replay cannot know (rare): the comparison then allows 25 % (see tests/rt_veth.rs).
     let slack = if report.counters.reordered == 0 {

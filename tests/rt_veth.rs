@@ -18,7 +18,7 @@ use ethercat_drive::master::{Master, MasterConfig, Transport};
 use fourbar::config::Config;
 use fourbar_cli::rt::{EthercatDrive, RtOptions, SimDrive, controller_for, run_loop};
 use fourbar_core::Plant;
-use replay::{Recording, Replaying};
+use replay::{Recording, Replaying, run_offline};
 use virtual_drive::{DriveConfig, DriveHandle, PlantClock, VirtualDrive};
 
 #[test]
@@ -154,19 +154,7 @@ fn run(dc: bool, norm_optimal: bool) {
         SimDrive::new(&cfg, norm_optimal.then_some(&master_cfg)).unwrap(),
         &d,
     );
-    let fast = RtOptions {
-        realtime: false,
-        ..RtOptions::default()
-    };
-    let pure = run_loop(
-        &cfg,
-        controller_for(&cfg).unwrap(),
-        &mut sim,
-        &fast,
-        None,
-        None,
-    )
-    .unwrap();
+    let pure = run_offline(&cfg, &mut sim);
     assert_eq!(ec.iterations.len(), cfg.simulation.iterations as usize);
     // Every answered frame read the drive's clock, and its place in the SYNC0 period.
     match ec.sync0_offset {
@@ -208,15 +196,7 @@ fn run(dc: bool, norm_optimal: bool) {
         // prediction is only as good as the model, and the torque computed from it acts on the
         // plant), in the veth run as in its replay above.
         let mut on_time = SimDrive::new(&cfg, Some(&master_cfg)).unwrap();
-        let learned = run_loop(
-            &cfg,
-            controller_for(&cfg).unwrap(),
-            &mut on_time,
-            &fast,
-            None,
-            None,
-        )
-        .unwrap();
+        let learned = run_offline(&cfg, &mut on_time);
         let floor = q / 12f64.sqrt();
         let first = learned.iterations[0].rms_rad;
         let last = learned.iterations.last().unwrap().rms_rad;

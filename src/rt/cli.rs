@@ -113,6 +113,14 @@ pub struct RunArgs {
     pub virtual_clock_drift_ppm: f64,
 }
 
+impl RunArgs {
+    /// The SCHED_FIFO priority asked for; `None` with `--normal-scheduling`.
+    #[must_use]
+    pub fn fifo_priority(&self) -> Option<i32> {
+        (!self.normal_scheduling).then_some(self.priority)
+    }
+}
+
 fn config_err(origin: &str, reason: String) -> Error {
     Error::Config(ConfigError {
         origin: origin.to_owned(),
@@ -125,8 +133,7 @@ fn config_err(origin: &str, reason: String) -> Error {
 /// The flags whose values need no configuration to be refused: a FIFO priority out of range, a
 /// CPU that does not exist, an interface for a drive that has none.
 fn check_flags(args: &RunArgs) -> Result<(), Error> {
-    if !args.normal_scheduling {
-        let p = args.priority;
+    if let Some(p) = args.fifo_priority() {
         // libc: neither rustix nor nix wraps the scheduling-policy calls.
         // SAFETY: no preconditions; -1 on an unknown policy.
         let (lo, hi) = unsafe {
@@ -273,7 +280,7 @@ pub fn run(args: &RunArgs) -> Result<(), Error> {
     }
     let opts = RtOptions {
         realtime: !args.no_realtime,
-        fifo_priority: (!args.normal_scheduling).then_some(args.priority),
+        fifo_priority: args.fifo_priority(),
         cpu: args.cpu,
         lock_memory: args.lock_memory,
         ..RtOptions::default()

@@ -2,7 +2,21 @@
 //! measurements exactly as old and applies the same held commands: the two then agree within
 //! quantisation whatever the host's scheduling did.
 
-use fourbar_cli::rt::{Drive, DriveError, EthercatDrive, Measurement, SimDrive};
+use fourbar::config::Config;
+use fourbar_cli::rt::{
+    Drive, DriveError, EthercatDrive, Measurement, RtOptions, RtSummary, SimDrive, controller_for,
+    run_loop,
+};
+
+/// The loop of `cfg` against `drive` as fast as it answers (no real-time wait): the reference
+/// run a veth run is compared with.
+pub fn run_offline<D: Drive>(cfg: &Config, drive: &mut D) -> RtSummary {
+    let fast = RtOptions {
+        realtime: false,
+        ..RtOptions::default()
+    };
+    run_loop(cfg, controller_for(cfg).unwrap(), drive, &fast, None, None).unwrap()
+}
 
 /// The EtherCAT drive, with the age of every measurement it returned and, on each cycle where
 /// the master held the previous command (after a bad cycle), the torque it sent instead.

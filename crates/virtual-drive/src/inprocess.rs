@@ -278,7 +278,6 @@ pub fn run_replies<'sto>(
         d.with(|v| v.set_downstream_devices(drives.len() - 1 - i))?;
     }
     let waker = Waker::from(Arc::new(Unpark(thread::current())));
-    let mut buf: Vec<u8> = Vec::with_capacity(1514);
     let mut outbox: Vec<Vec<u8>> = Vec::new();
     let mut injector = (!faults.is_none()).then(|| Injector::new(faults));
     // Replies on their way back, with the time each is due.
@@ -297,13 +296,11 @@ pub fn run_replies<'sto>(
         }
         let frames = take_in_queued_order(&mut tx, &mut outbox);
         let sent_any = !frames.is_empty();
-        for data in frames {
-            buf.clear();
-            buf.extend_from_slice(data);
-            replies.sent(data);
+        for frame in frames.iter_mut() {
+            replies.sent(frame);
             let mut outcome = FrameOutcome::Reply;
             for d in drives {
-                outcome = d.process_frame(&mut buf)?;
+                outcome = d.process_frame(frame)?;
                 if outcome != FrameOutcome::Reply {
                     break;
                 }
@@ -312,9 +309,9 @@ pub fn run_replies<'sto>(
                 match injector.as_mut() {
                     // The frame was marked sent when it was taken: it is awaited.
                     None => {
-                        replies.deliver(&buf);
+                        replies.deliver(frame);
                     }
-                    Some(inj) => inj.inject(&buf, Instant::now(), &mut pending),
+                    Some(inj) => inj.inject(frame, Instant::now(), &mut pending),
                 }
             }
         }

@@ -1382,9 +1382,10 @@ impl Master {
         // 3) went unanswered — counted in frames, as in the cyclic exchange, not in time: one
         // lost frame costs a whole frame deadline, and a host that stalls stretches any time
         // window. The time bound is a backstop for frames that are never resolved at all.
-        let tolerated = u64::from(self.config.max_consecutive_bad_cycles.max(3));
-        let silence = (Duration::from_secs_f64(self.config.cycle_timeout_s) + period)
-            * (2 * (self.config.max_consecutive_bad_cycles.max(3) + 1));
+        let tolerated = self.config.max_consecutive_bad_cycles.max(3);
+        let silence =
+            (Duration::from_secs_f64(self.config.cycle_timeout_s) + period) * (2 * (tolerated + 1));
+        let tolerated = u64::from(tolerated);
         let mut lost_at_last_answer = self.counters().lost_frames;
         let stop_started = Instant::now();
         let mut link_dead = false;

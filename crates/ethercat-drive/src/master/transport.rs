@@ -406,8 +406,9 @@ const POLL_MS: i32 = 2;
 const SEND_BACKOFF: Duration = Duration::from_millis(1);
 
 /// Takes every frame ethercrab has waiting (marking each sent) and returns copies of them in
-/// the order the master queued them, for a TX/RX loop to send (`outbox` keeps the buffers
-/// from one call to the next: no allocation once it has grown).
+/// the order the master queued them, for a TX/RX loop to send (or, in process, to answer in
+/// place; `outbox` keeps the buffers from one call to the next: no allocation once it has
+/// grown).
 ///
 /// ethercrab offers the frames waiting in its slots lowest slot first and reuses the slots
 /// round-robin, so after the TX/RX thread was held up (a busy host) a newer frame can sit in a
@@ -415,7 +416,10 @@ const SEND_BACKOFF: Duration = Duration::from_millis(1);
 /// after a newer one. The copies are ordered by their first PDU's index, which ethercrab
 /// numbers in sequence (a u8 that wraps; the frames in flight span far less than half its
 /// range).
-pub fn take_in_queued_order<'o>(tx: &mut PduTx<'_>, outbox: &'o mut Vec<Vec<u8>>) -> &'o [Vec<u8>] {
+pub fn take_in_queued_order<'o>(
+    tx: &mut PduTx<'_>,
+    outbox: &'o mut Vec<Vec<u8>>,
+) -> &'o mut [Vec<u8>] {
     let mut taken = 0;
     while let Some(frame) = tx.next_sendable_frame() {
         if outbox.len() == taken {
@@ -494,7 +498,7 @@ fn raw_loop(
         }
         if send_paused_until.is_none_or(|t| Instant::now() >= t) {
             send_paused_until = None;
-            for frame in take_in_queued_order(&mut tx, &mut outbox) {
+            for frame in take_in_queued_order(&mut tx, &mut outbox).iter() {
                 replies.sent(frame);
                 if socket.send(frame, true).is_err() {
                     // The frame is lost (the master gives it up at its deadline); offering
